@@ -3,12 +3,14 @@
 Design (see docs/learning.md):
 
 * Inputs: each of the eight parameters through a piecewise-linear encoding (PLE) on fixed knots
-  (each paper category bin split into five equal parts; damping evenly over its range), the peg
+  (each paper category bin split into three equal parts; damping evenly over its range), the peg
   one-hot, and the PLE features multiplied by the one-hot, so each peg gets its own first layer
   on top of a shared one. Category steps (the paper's small/medium/large bins) and the step
   products of k_x x k_y and k_z x k_c are extra inputs.
 * Distillation: the success head also fits out-of-fold gradient-boosting probabilities of the
-  training rows (the booster is used only while training).
+  training rows (the booster is used only while training). The booster is constrained to be
+  non-decreasing in k_z, k_B and k_C, the stiffnesses whose success trend is positive on every
+  peg in the published data.
 * An ensemble of ``members`` small MLPs (two hidden ReLU layers) with two heads: success and
   partial success (an auxiliary target with 10x more positives). Member ``m`` trains on all rows
   but fold ``m`` of a peg-and-label stratified k-fold split and early-stops on fold ``m``.
@@ -34,7 +36,9 @@ from torch import nn
 from pegimp_ros.core.impedance import (
     CATEGORY_BINS, PARAMETER_NAMES, PEGS, RENDERABLE_LIMITS, ImpedanceError)
 
-SEGMENTS_PER_BIN: Final = 5
+SEGMENTS_PER_BIN: Final = 3
+#: Parameters (canonical indices) in which the distillation teacher is non-decreasing.
+TEACHER_INCREASING: Final = (2, 4, 5)
 #: Rows per chunk at inference (keeps the hidden activations in cache).
 INFERENCE_CHUNK: Final = 4096
 
@@ -63,7 +67,7 @@ class PegNetConfig:
     members: int = 5
     hidden: int = 32
     learning_rate: float = 1e-3
-    weight_decay: float = 1e-4
+    weight_decay: float = 1e-3
     batch_size: int = 256
     max_epochs: int = 100
     patience: int = 12
@@ -74,6 +78,8 @@ class PegNetConfig:
     #: Add the paper's category one-hots and the category interactions of ``category_pairs``.
     category_features: bool = True
     category_pairs: tuple[tuple[int, int], ...] = ((0, 1), (2, 5))
+    #: Parameters in which the distillation teacher is constrained to be non-decreasing.
+    teacher_increasing: tuple[int, ...] = TEACHER_INCREASING
 
 
 #: Parameter pairs whose category interactions are extra inputs (indices in canonical order).
@@ -235,18 +241,22 @@ class PegNet(nn.Module):
 
 
 def _boosting_out_of_fold(x: np.ndarray, peg_index: np.ndarray, y: np.ndarray,
-                          fold_of: np.ndarray, seed: int) -> np.ndarray:
+                          fold_of: np.ndarray, seed: int,
+                          increasing: tuple[int, ...] = TEACHER_INCREASING) -> np.ndarray:
     """Out-of-fold gradient-boosting success probabilities (the distillation teacher).
 
-    Row ``i`` is scored by a booster fitted on the rows of the other folds only.
+    Row ``i`` is scored by a booster fitted on the rows of the other folds only; the boosters
+    are non-decreasing in the parameters ``increasing`` (canonical indices).
     """
     from sklearn.ensemble import HistGradientBoostingClassifier
 
     features = np.column_stack([x, peg_index])
+    monotonic = [1 if j in increasing else 0 for j in range(x.shape[1])] + [0]
     teacher = np.empty(len(x))
     for fold in np.unique(fold_of):
         rows = fold_of == fold
-        booster = HistGradientBoostingClassifier(categorical_features=[8], random_state=seed)
+        booster = HistGradientBoostingClassifier(categorical_features=[8], random_state=seed,
+                                                 monotonic_cst=monotonic)
         booster.fit(features[~rows], y[~rows])
         teacher[rows] = booster.predict_proba(features[rows])[:, 1]
     return teacher
@@ -311,8 +321,9 @@ def train_pegnet(x: np.ndarray, peg: np.ndarray, success: np.ndarray, partial: n
     head_weight = torch.tensor([1.0, config.partial_weight])
     distill = config.distill_weight > 0
     if distill:
-        teacher = torch.as_tensor(_boosting_out_of_fold(x, peg_index, y, fold_of, seed),
-                                  dtype=torch.float32)
+        teacher = torch.as_tensor(
+            _boosting_out_of_fold(x, peg_index, y, fold_of, seed, config.teacher_increasing),
+            dtype=torch.float32)
     optimiser = torch.optim.AdamW(network.parameters(), lr=config.learning_rate,
                                   weight_decay=config.weight_decay)
     generator = torch.Generator().manual_seed(seed)

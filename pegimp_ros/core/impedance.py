@@ -231,10 +231,9 @@ def validate_array(values: np.ndarray) -> np.ndarray:
         raise ImpedanceError(f"expected an array of shape (n, 8), got {values.shape}")
     low, high = renderable_bounds()
     tolerance = 1e-9 * np.maximum(1.0, high)
-    finite = np.isfinite(values).all(axis=1)
+    # NaN fails both comparisons and +-inf one of them, so non-finite rows come out False.
     with np.errstate(invalid="ignore"):
-        inside = ((values >= low - tolerance) & (values <= high + tolerance)).all(axis=1)
-    return finite & inside
+        return ((values >= low - tolerance) & (values <= high + tolerance)).all(axis=1)
 
 
 def renderable_bounds() -> tuple[np.ndarray, np.ndarray]:

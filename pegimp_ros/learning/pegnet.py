@@ -3,7 +3,7 @@
 Design (see docs/learning.md):
 
 * Inputs: each of the eight parameters through a piecewise-linear encoding (PLE) on fixed knots
-  (each paper category bin split into three equal parts; damping evenly over its range), the peg
+  (each paper category bin split into two equal parts; damping evenly over its range), the peg
   one-hot, and the PLE features multiplied by the one-hot, so each peg gets its own first layer
   on top of a shared one. Category steps (the paper's small/medium/large bins) and the step
   products of k_x x k_y and k_z x k_c are extra inputs.
@@ -36,7 +36,7 @@ from torch import nn
 from pegimp_ros.core.impedance import (
     CATEGORY_BINS, PARAMETER_NAMES, PEGS, RENDERABLE_LIMITS, ImpedanceError)
 
-SEGMENTS_PER_BIN: Final = 3
+SEGMENTS_PER_BIN: Final = 2
 #: Parameters (canonical indices) in which the distillation teacher is non-decreasing.
 TEACHER_INCREASING: Final = (2, 4, 5)
 #: Rows per chunk at inference (keeps the hidden activations in cache).

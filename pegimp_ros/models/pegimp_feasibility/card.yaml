@@ -38,7 +38,7 @@ pegs:
 peg_input: true
 output: probability of success (final TCP z below -200 mm)
 seed: 0
-created: '2026-12-13T14:40:01+00:00'
+created: '2026-12-13T16:49:45+00:00'
 torch_version: 2.13.0+cpu
 version: 1.0.0
 training_data:
@@ -71,33 +71,33 @@ training_data:
       partial: 1027
   source: default
 training:
-  epochs_run: 48
+  epochs_run: 71
   best_epochs:
-  - 34
-  - 24
-  - 32
-  - 16
+  - 51
+  - 41
+  - 55
+  - 57
   - 28
   validation_bce:
-  - 0.045136
-  - 0.040252
-  - 0.040184
-  - 0.044341
-  - 0.047927
+  - 0.043099
+  - 0.036877
+  - 0.04054
+  - 0.042191
+  - 0.046765
   platt:
-  - 0.9715469938765334
-  - 0.09500939587430589
+  - 0.9936977997801467
+  - 0.05531027705026548
   folds: 5
   config:
     members: 5
     hidden: 32
     learning_rate: 0.001
-    weight_decay: 0.0001
+    weight_decay: 0.001
     batch_size: 256
     max_epochs: 100
     patience: 12
     partial_weight: 0.5
-    segments_per_bin: 5
+    segments_per_bin: 2
     distill_weight: 0.5
     category_features: true
     category_pairs:
@@ -105,7 +105,11 @@ training:
       - 1
     - - 2
       - 5
-  seconds: 20.42
+    teacher_increasing:
+    - 2
+    - 4
+    - 5
+  seconds: 23.41
   threads: 2
 made_by: scripts/train_shipped_model --cv-report pegimp_ros/models/pegimp_feasibility/cv_report.json --no-progress
 training_success_rate: 0.041007811011621265
@@ -235,59 +239,59 @@ metrics:
         pooled:
           n: 20996.0
           positives: 861.0
-          roc_auc: 0.9906866744711292
-          average_precision: 0.8483069125916876
-          accuracy: 0.9818536864164603
-          brier: 0.013275212991166163
-          ece: 0.0017652738252494742
-          precision_at_50: 0.98
-          precision_at_100: 0.97
+          roc_auc: 0.9914233972947414
+          average_precision: 0.8626083430449901
+          accuracy: 0.9826157363307296
+          brier: 0.012664893119860106
+          ece: 0.0026673165678745073
+          precision_at_50: 1.0
+          precision_at_100: 0.98
         triangle:
           n: 5249.0
           positives: 81.0
-          roc_auc: 0.9912280701754387
-          average_precision: 0.7752959703366821
-          accuracy: 0.9914269384644694
-          brier: 0.006479020652317032
-          ece: 0.0028333848169418267
-          precision_at_50: 0.78
-          precision_at_100: 0.64
+          roc_auc: 0.993659939609372
+          average_precision: 0.8050807731172293
+          accuracy: 0.9916174509430368
+          brier: 0.005949805607247528
+          ece: 0.0029561947979754575
+          precision_at_50: 0.82
+          precision_at_100: 0.66
         square:
           n: 5249.0
           positives: 517.0
-          roc_auc: 0.9840936477597688
-          average_precision: 0.8698451782379256
-          accuracy: 0.9618975042865308
-          brier: 0.027843297263884424
-          ece: 0.006052669685313741
+          roc_auc: 0.9844267843449513
+          average_precision: 0.8825112315300637
+          accuracy: 0.9628500666793675
+          brier: 0.027110574141783333
+          ece: 0.007817580681703273
           precision_at_50: 0.98
-          precision_at_100: 0.93
+          precision_at_100: 0.96
         hexagon:
           n: 5249.0
           positives: 145.0
-          roc_auc: 0.980653442871041
-          average_precision: 0.6521536825053226
-          accuracy: 0.9799961897504287
-          brier: 0.014794635996524154
-          ece: 0.004093810382870324
-          precision_at_50: 0.82
-          precision_at_100: 0.7
+          roc_auc: 0.9826207977515944
+          average_precision: 0.6561696518557385
+          accuracy: 0.980186702228996
+          brier: 0.0142284614001057
+          ece: 0.00511665102730139
+          precision_at_50: 0.76
+          precision_at_100: 0.71
         cylinder:
           n: 5249.0
           positives: 118.0
-          roc_auc: 0.9989792851031781
-          average_precision: 0.9611154044350845
-          accuracy: 0.9940941131644123
-          brier: 0.003983898051939042
-          ece: 0.00345861389198841
+          roc_auc: 0.9992617159241434
+          average_precision: 0.9711770587901662
+          accuracy: 0.9958087254715183
+          brier: 0.0033707313303038633
+          ece: 0.0035280169275351513
           precision_at_50: 1.0
-          precision_at_100: 0.94
+          precision_at_100: 0.96
       fold_roc_auc:
-        mean: 0.9908095823442846
-        std: 0.0017662999249767255
+        mean: 0.9915634716228336
+        std: 0.0015116789804772658
       fold_average_precision:
-        mean: 0.8509109398575221
-        std: 0.01615612883408555
+        mean: 0.8629834752391872
+        std: 0.016551410357560952
 ensemble:
   members: 5
   hidden: 32
@@ -297,4 +301,4 @@ ensemble:
     - 1
   - - 2
     - 5
-weights_sha256: 76be7ffe5a4dfa49a33b841cf983d27b82780d2b36699d580d6c764eebd6ed35
+weights_sha256: 7d3fd691c2a1bff316ef9203f297a256ca4cf43b79dc7262b359ffeab37708e5

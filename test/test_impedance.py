@@ -95,3 +95,13 @@ def test_array_validation_agrees_with_the_value_object(values):
     except ImpedanceError:
         valid = False
     assert bool(validate_array(np.array([values]))[0]) == valid
+
+
+def test_array_validation_rejects_non_finite_values_in_an_otherwise_valid_row():
+    row = np.array(GOOD, dtype=float)
+    assert validate_array(row[None, :]).all()
+    for column in range(len(row)):
+        for bad in (np.nan, np.inf, -np.inf):
+            rows = row[None, :].copy()
+            rows[0, column] = bad
+            assert not validate_array(rows)[0], (column, bad)

@@ -38,7 +38,7 @@ from pegimp_ros.core.impedance import (
 
 SEGMENTS_PER_BIN: Final = 2
 #: Parameters (canonical indices) in which the distillation teacher is non-decreasing.
-TEACHER_INCREASING: Final = (2, 4, 5)
+TEACHER_INCREASING: Final = tuple(PARAMETER_NAMES.index(n) for n in ("k_z", "k_b", "k_c"))
 #: Rows per chunk at inference (keeps the hidden activations in cache).
 INFERENCE_CHUNK: Final = 4096
 
@@ -242,7 +242,7 @@ class PegNet(nn.Module):
 
 def _boosting_out_of_fold(x: np.ndarray, peg_index: np.ndarray, y: np.ndarray,
                           fold_of: np.ndarray, seed: int,
-                          increasing: tuple[int, ...] = TEACHER_INCREASING) -> np.ndarray:
+                          increasing: tuple[int, ...]) -> np.ndarray:
     """Out-of-fold gradient-boosting success probabilities (the distillation teacher).
 
     Row ``i`` is scored by a booster fitted on the rows of the other folds only; the boosters

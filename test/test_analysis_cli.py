@@ -178,3 +178,42 @@ def test_campaign_csv_with_a_torn_last_row(tmp_path: Path) -> None:
     table = read_campaign_csv(tmp_path)
     assert table.outcome.tolist() == [1, 3]
     assert table.x[0].tolist() == [100.0, 200.0, 800.0, 50.0, 90.0, 150.0, 0.5, 0.2]
+
+
+def test_bags_left_by_a_killed_recording(txt_dir: Path, tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """No metadata.yaml: analysed from the MCAP files; a torn file: the recover command that
+    works, and after it the full analysis."""
+    import shutil
+
+    bag = tmp_path / "bag"
+    assert main(["bag", "import-paper", str(txt_dir), str(bag)]) == 0
+    assert main(["analyze", str(bag), "--out", str(tmp_path / "whole"), "--repetitions", "20",
+                 "--no-progress", "--no-figures"]) == 0
+    expected = json.loads((tmp_path / "whole" / "results.json").read_text())["success_rate"]
+    killed = tmp_path / "killed"
+    shutil.copytree(bag, killed)
+    (killed / "metadata.yaml").unlink()
+    capsys.readouterr()
+    assert main(["analyze", str(killed), "--out", str(tmp_path / "a"), "--repetitions", "20",
+                 "--no-progress", "--no-figures"]) == 0
+    assert json.loads((tmp_path / "a" / "results.json").read_text())["success_rate"] == expected
+
+    mcap = next(killed.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[:-100])  # the summary and end magic never written
+    capsys.readouterr()
+    for argv in (["analyze", str(killed), "--out", str(tmp_path / "b")],
+                 ["analyze", str(mcap), "--out", str(tmp_path / "b")],
+                 ["bag", "info", str(mcap)],
+                 ["bag", "info", str(killed)],
+                 ["bag", "recover", str(mcap)]):
+        assert main(argv) == 2, argv
+        error = capsys.readouterr().err
+        assert error.count("\n") == 1 and "Traceback" not in error, (argv, error)
+        hint = error.split("`")[1]
+        assert hint == f"pegimp bag recover {killed}", (argv, error)
+    assert not (tmp_path / "b" / "results.json").exists()
+    assert main(hint.split()[1:]) == 0
+    assert main(["analyze", str(killed), "--out", str(tmp_path / "c"), "--repetitions", "20",
+                 "--no-progress", "--no-figures"]) == 0
+    assert json.loads((tmp_path / "c" / "results.json").read_text())["success_rate"] == expected

@@ -191,22 +191,56 @@ def read_campaign_csv(path: str | os.PathLike[str]) -> TrialTable:
     return TrialTable.from_rows(pegs, rows, codes)
 
 
+def _bag_sources(path: Path) -> list[Path]:
+    """What to open for a bag: the directory, or its MCAP files when metadata.yaml is missing.
+
+    A recording that was killed leaves MCAP files without metadata.yaml (and the file being
+    written without its end); finished files are read as they are.
+
+    :raises AnalysisInputError: for an MCAP file that was never finished, naming the
+        ``pegimp bag recover`` command that repairs its bag directory.
+    """
+    from pegimp_ros.bag.errors import NotABagError
+    from pegimp_ros.bag.reader import is_complete, storage_files
+
+    if path.is_dir() and (path / "metadata.yaml").is_file():
+        files = None
+    else:
+        try:
+            files = [f for f in storage_files(path) if f.suffix == ".mcap"]
+        except NotABagError as error:
+            raise AnalysisInputError(str(error)) from None
+    for file in files or []:
+        try:
+            complete = is_complete(file)
+        except NotABagError as error:
+            raise AnalysisInputError(str(error)) from None
+        if not complete:
+            directory = file.parent
+            raise AnalysisInputError(
+                f"{file} was not closed properly (recording killed?); repair it with "
+                f"`pegimp bag recover {directory}`, then analyse {path} again")
+    return [path] if files is None or path.is_file() else files
+
+
 def read_bag(path: str | os.PathLike[str]) -> TrialTable:
     """Read every ``pegimp_msgs/msg/TrialResult`` on any topic of a rosbag2 bag or .mcap file.
 
     Types come from the definitions embedded in the bag. Messages are taken in the bag's time
-    order (ties keep the recorded order).
+    order (ties keep the recorded order). A bag directory without metadata.yaml (left by a
+    killed recording) is read from its finished MCAP files.
 
     :raises AnalysisInputError: when the bag cannot be opened or holds no TrialResult.
     """
     from rosbags.highlevel import AnyReader, AnyReaderError
 
     path = Path(path)
+    sources = _bag_sources(path)
     pegs: list[str] = []
     rows: list[list[float]] = []
     codes: list[int] = []
     try:
-        with AnyReader([path]) as reader:
+        with AnyReader(sources) as reader:
             connections = [c for c in reader.connections if c.msgtype == TRIAL_RESULT_TYPE]
             if not connections:
                 types = sorted({c.msgtype for c in reader.connections})

@@ -110,7 +110,7 @@ class BagReader:
                 if not is_complete(file):
                     raise NotABagError(
                         f"{file} was not closed properly (recording killed?); run "
-                        f"`pegimp bag recover {self.path}` first")
+                        f"`pegimp bag recover {file.parent}` first")
                 stream = self._stack.enter_context(open(file, "rb"))
                 reader = make_reader(stream)
                 try:
@@ -121,7 +121,8 @@ class BagReader:
                 if header.profile != "ros2":
                     raise NotABagError(f"{file} is MCAP with profile {header.profile!r}, not ros2")
                 if summary is None:
-                    raise NotABagError(f"{file} has no summary; run `pegimp bag recover`")
+                    raise NotABagError(f"{file} has no summary; run "
+                                       f"`pegimp bag recover {file.parent}`")
                 self._readers.append(reader)
         except BaseException:
             self._stack.close()

@@ -25,7 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "recover", help="rebuild a bag whose recording was killed",
         description="Keep every complete message of unfinished MCAP files, write indexed "
                     "files and metadata.yaml; the originals stay as <file>.mcap.orig.")
-    recover.add_argument("bag", type=Path, help="bag directory")
+    recover.add_argument("bag", type=Path, help="bag directory (the folder holding the .mcap "
+                                                "files)")
     recover.set_defaults(handler=_recover)
 
     play = commands.add_parser(
@@ -94,6 +95,9 @@ def _recover(args: argparse.Namespace) -> int:
     from pegimp_ros.bag.errors import BagError
     from pegimp_ros.bag.recover import recover_bag
 
+    if args.bag.is_file():
+        raise CommandError(f"{args.bag} is a file; recovery works on the bag directory that "
+                           f"holds it: `pegimp bag recover {args.bag.parent}`")
     try:
         report = recover_bag(args.bag)
     except BagError as error:

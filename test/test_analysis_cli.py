@@ -134,7 +134,14 @@ def test_predicted_sampling_stops_at_max_draws() -> None:
                                   rng=np.random.default_rng(0), max_draws=5_000, batch=1_000)
     assert summary["square"]["draws"] == 5_000
     assert not summary["square"]["reached_target"]
-    assert 0 < summary["square"]["successes"] < 10_000
+    # The same five batches of draws, counted here: every predicted success is kept.
+    rng = np.random.default_rng(0)
+    low, high = renderable_bounds()
+    x = np.concatenate([rng.uniform(low, high, size=(1_000, 8)) for _ in range(5)])
+    expected = int(ThresholdModel().predict("square", x).sum())
+    assert 800 < expected < 1200  # P = 0.1943 of 5000 draws
+    assert summary["square"]["successes"] == expected
+    assert summary["square"]["rate"] == expected / 5_000
 
 
 def test_predicted_section_reports_an_unavailable_model(txt_dir: Path, tmp_path: Path) -> None:
@@ -150,22 +157,28 @@ def test_predicted_section_reports_an_unavailable_model(txt_dir: Path, tmp_path:
     assert "learning package is not available" in (tmp_path / "out" / "report.md").read_text()
 
 
-def test_predicted_section_with_the_shipped_model_never_crashes(txt_dir: Path,
-                                                                tmp_path: Path) -> None:
+def test_predicted_section_with_the_shipped_model(txt_dir: Path, tmp_path: Path) -> None:
+    pytest.importorskip("torch", reason="the learning extras (torch) are not installed")
     out = tmp_path / "out"
     assert main(["analyze", str(txt_dir), "--out", str(out), "--repetitions", "20",
                  "--predicted-samples", "5", "--predicted-max-draws", "20000",
                  "--no-progress", "--no-figures"]) == 0
     predicted = json.loads((out / "results.json").read_text())["predicted"]
-    try:
-        import pegimp_ros.learning.service  # noqa: F401
-    except ImportError:
-        assert predicted["enabled"] is False and "learning" in predicted["reason"]
-    else:
-        if predicted["enabled"]:
-            assert all(s["draws"] <= 20000 for s in predicted["pegs"].values())
-        else:
-            assert "model" in predicted["reason"]
+    assert predicted["enabled"] is True, predicted.get("reason")
+    assert predicted["model"] == "shipped" and predicted["target"] == 5
+    assert set(predicted["pegs"]) == {"triangle", "cylinder"}
+    for summary in predicted["pegs"].values():
+        assert summary["successes"] == 5 and summary["reached_target"]
+        assert 5 <= summary["draws"] <= 20000
+    assert "Model: shipped" in (out / "report.md").read_text()
+
+
+def test_predicted_section_off_by_default(txt_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert main(["analyze", str(txt_dir), "--out", str(out), "--repetitions", "20",
+                 "--no-progress", "--no-figures"]) == 0
+    predicted = json.loads((out / "results.json").read_text())["predicted"]
+    assert predicted["enabled"] is False and "off" in predicted["reason"]
 
 
 def test_campaign_csv_with_a_torn_last_row(tmp_path: Path) -> None:

@@ -73,20 +73,51 @@ def test_predict_without_peg_is_a_user_error(tmp_path: Path, capsys) -> None:
     assert "peg" in capsys.readouterr().err
 
 
-def test_train_then_evaluate_model(tmp_path: Path, paper_data_dir: Path) -> None:
-    square = tmp_path / "data"
-    square.mkdir()
+def test_train_then_evaluate_model(tmp_path: Path, paper_data_dir: Path,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
     trials = read_paper_directory(paper_data_dir, pegs=("square",))
-    write_paper_file(square / "parameters_square.txt", trials.x, trials.success, trials.partial)
+    rows = np.random.default_rng(4).permutation(len(trials))
+    train_rows, held_rows = np.sort(rows[:3000]), np.sort(rows[3000:])
+    folders = {}
+    for name, chosen in (("train", train_rows), ("held", held_rows)):
+        folders[name] = tmp_path / name
+        folders[name].mkdir()
+        write_paper_file(folders[name] / "parameters_square.txt", trials.x[chosen],
+                         trials.success[chosen], trials.partial[chosen])
     model_dir = tmp_path / "model"
-    assert main(["train", "--data", str(square), "--arch", "pegimp", "--epochs", "3",
+    assert main(["train", "--data", str(folders["train"]), "--arch", "pegimp", "--epochs", "10",
                  "--seed", "1", "--out", str(model_dir), "--no-progress"]) == 0
     card = (model_dir / "card.yaml").read_text()
     assert "sha256" in card and "parameters_square.txt" in card
     report_path = tmp_path / "report.json"
-    assert main(["evaluate", "--data", str(square), "--model", str(model_dir),
+    capsys.readouterr()
+    assert main(["evaluate", "--data", str(folders["held"]), "--model", str(model_dir),
                  "--out", str(report_path), "--no-progress"]) == 0
+    assert "warning" not in capsys.readouterr().err
     report = json.loads(report_path.read_text())
+    assert report["held_out"] is True and report["rows"] == len(held_rows)
     metrics = next(iter(report["methods"].values()))["out_of_fold"]
-    assert metrics["square"]["roc_auc"] > 0.75  # three epochs; a constant scores 0.5
-    assert metrics["pooled"]["n"] == len(trials)
+    assert metrics["square"]["roc_auc"] > 0.75  # held-out rows, ten epochs; a constant scores 0.5
+    assert metrics["pooled"]["n"] == len(held_rows)
+
+    # The training data, as its folder or the file itself: refused unless asked for.
+    for data in (folders["train"], folders["train"] / "parameters_square.txt"):
+        assert main(["evaluate", "--data", str(data), "--model", str(model_dir),
+                     "--no-progress"]) == 2
+        error = capsys.readouterr().err
+        assert "trained on parameters_square.txt" in error and "--allow-training-data" in error
+        assert error.count("\n") == 1
+    assert main(["evaluate", "--data", str(folders["train"]), "--model", str(model_dir),
+                 "--allow-training-data", "--out", str(report_path), "--no-progress"]) == 0
+    assert "training scores" in capsys.readouterr().err
+    assert json.loads(report_path.read_text())["held_out"] is False
+
+
+def test_evaluate_shipped_model_on_its_training_data_is_refused(
+        paper_data_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from pegimp_ros.learning.artifact import SHIPPED_MODEL_DIR
+
+    assert main(["evaluate", "--data", str(paper_data_dir), "--model",
+                 str(SHIPPED_MODEL_DIR)]) == 2
+    error = capsys.readouterr().err
+    assert "trained on parameters_triangle.txt" in error and "Traceback" not in error

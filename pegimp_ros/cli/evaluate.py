@@ -15,17 +15,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Peg- and label-stratified k-fold cross-validation of the paper's recipe, "
                     "HistGradientBoosting with the peg as input, and the pegimp ensemble, on the "
                     "same folds; or, with --model, score one model on the given data.")
-    parser.add_argument("--data", default=None, help="data directory, authors' file or bag")
-    parser.add_argument("--folds", type=int, default=5)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--data", default=None,
+                        help="data directory, authors' file or bag (default: PEGIMP_DATA_DIR or "
+                             "the shared data folder)")
+    parser.add_argument("--folds", type=int, default=5,
+                        help="cross-validation folds, at least 2 (default 5)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the fold split and of the training runs (default 0)")
     parser.add_argument("--paper-epochs", type=int, default=8192,
                         help="epochs of the paper recipe in each fold (default 8192, as published)")
     parser.add_argument("--methods", default="paper,boosting,pegimp",
-                        help="comma-separated subset of paper,boosting,pegimp")
+                        help="comma-separated subset of paper,boosting,pegimp (default: all three)")
     parser.add_argument("--model", default=None,
-                        help="score this model directory (or authors' .pth) instead of running CV")
-    parser.add_argument("--out", default=None, help="write the report as JSON here")
-    parser.add_argument("--no-progress", action="store_true")
+                        help="score this model directory (or authors' .pth) instead of running "
+                             "CV; refused when the model's card shows it was trained on --data")
+    parser.add_argument("--allow-training-data", action="store_true",
+                        help="with --model: score it even on data it was trained on (training "
+                             "scores, not held-out ones; marked so in the report)")
+    parser.add_argument("--out", default=None,
+                        help="write the report as JSON here (default: print the table only)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no per-fold lines and progress bars on stderr")
     parser.set_defaults(handler=_evaluate)
 
 
@@ -49,6 +59,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             model = FeasibilityModel.load(args.model)
         except (ModelError, OSError) as error:
             raise CommandError(str(error)) from error
+        held_out = _check_held_out(model.card, args.data, args.allow_training_data)
         probability = np.empty(len(trials))
         for peg in np.unique(trials.peg):
             rows = trials.peg == peg
@@ -56,7 +67,7 @@ def _evaluate(args: argparse.Namespace) -> int:
                 probability[rows] = model.predict(str(peg), trials.x[rows])
             except ValueError as error:
                 raise CommandError(f"peg {peg}: {error}") from error
-        report = {"model": model.model_id, "rows": len(trials),
+        report = {"model": model.model_id, "rows": len(trials), "held_out": held_out,
                   "methods": {model.model_id: {"out_of_fold": report_metrics(trials, probability)}}}
     else:
         methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
@@ -75,3 +86,38 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.out:
         Path(args.out).write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
     return 0
+
+
+def _check_held_out(card: dict, data: str | None, allow: bool) -> bool | None:
+    """Tell from the card's data hashes whether ``data`` was held out from training.
+
+    :returns: True (no file in common), False (trained on it; only with ``allow``) or None
+        (the card does not list its training files).
+    :raises CommandError: trained on ``data`` and not ``allow``.
+    """
+    import sys
+
+    from pegimp_ros.learning.datasets import data_files, sha256_of
+
+    training = card.get("training_data")
+    known = {f.get("sha256"): f.get("name") for f in training.get("files", [])
+             if isinstance(f, dict)} if isinstance(training, dict) else {}
+    if not known:
+        said = f"; it says: {training}" if isinstance(training, str) else ""
+        print(f"pegimp evaluate: warning: cannot tell whether the model was trained on this "
+              f"data, its card records no data hashes{said}", file=sys.stderr)
+        return None
+    try:
+        files = data_files(data)
+    except (OSError, ValueError) as error:
+        raise CommandError(str(error)) from error
+    shared = [path.name for path in files if sha256_of(path) in known]
+    if not shared:
+        return True
+    what = f"the model was trained on {', '.join(shared)} (same content as its card records)"
+    if not allow:
+        raise CommandError(f"{what}: its scores there are training scores; give held-out data, "
+                           "or --allow-training-data to score it anyway")
+    print(f"pegimp evaluate: warning: {what}; these are training scores, not held-out ones",
+          file=sys.stderr)
+    return False

@@ -50,7 +50,12 @@ def test_table_one_counts_are_the_data_counts(results: dict[str, Any],
         row = results["success_rate"][peg]
         assert row["trials"] == int(mask.sum()) == 5249
         assert row["successes"] == int(trials.success[mask].sum()) == DEV_SUCCESSES[peg]
-        assert row["partials"] == int(trials.partial[mask].sum())
+        # The authors' partialSuccess column marks successes too; "partials" do not.
+        assert row["partials"] == int((trials.partial & ~trials.success)[mask].sum())
+        assert row["failures"] == int((~trials.partial)[mask].sum())
+        assert row["successes"] + row["partials"] + row["failures"] == row["trials"]
+        assert row["success_or_partial_rate"] == pytest.approx(
+            trials.partial[mask].sum() / row["trials"])
         assert row["rate"] == pytest.approx(row["successes"] / row["trials"])
     total = results["success_rate"]["all"]
     assert total["trials"] == 20996 and total["successes"] == sum(DEV_SUCCESSES.values())
@@ -76,7 +81,8 @@ def test_every_figure_is_a_png(txt_run: Path) -> None:
 
 def test_results_have_every_documented_key(results: dict[str, Any]) -> None:
     for group in GROUPS:
-        assert set(results["success_rate"][group]) >= {"trials", "successes", "partials", "rate"}
+        assert set(results["success_rate"][group]) >= {
+            "trials", "successes", "partials", "failures", "rate", "success_or_partial_rate"}
         for name in PARAMETER_NAMES:
             assert set(results["histogram_fits"][group][name]) >= {"r2", "slope", "p"}
         assert set(results["pca"][group]) >= {"vaf", "vaf3"}

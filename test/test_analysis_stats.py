@@ -175,7 +175,8 @@ def test_trial_table_excludes_aborted_and_rejected_rows() -> None:
                                  [1, 4, 2, 5, 3])
     assert table.outcome.tolist() == [1, 2, 3]
     assert table.success.tolist() == [True, False, False]
-    assert table.partial.tolist() == [True, True, False]
+    assert table.partial.tolist() == [False, True, False]
+    assert table.success_or_partial.tolist() == [True, True, False]
     assert table.excluded == {"square": {"aborted": 1, "rejected": 1}}
     with pytest.raises(AnalysisInputError):
         TrialTable.from_rows(["square"], x[:1], [7])

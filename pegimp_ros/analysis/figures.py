@@ -30,28 +30,45 @@ def _save(figure: Any, path: Path) -> Path:
     return path
 
 
+#: Below this a p-value is shown as a bound: double precision cannot resolve it further.
+P_FLOOR = 1e-16
+
+
+def format_p(value: float, digits: int = 2, relation: bool = False) -> str:
+    """``< 1e-16`` for p-values below double precision's resolution, else ``digits``
+    significant digits; with ``relation`` the equal sign is written too (``= 0.034``)."""
+    if value < P_FLOOR:
+        return "< 1e-16"
+    text = f"{value:.{digits}g}"
+    return f"= {text}" if relation else text
+
+
 def _label(name: str) -> str:
     unit = UNITS[name]
     return f"{name} ({unit})" if unit else name
 
 
 def success_rates(rates: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
-    """Bar chart of success and partial-success rate per peg (Table I)."""
-    figure = _figure(6.0, 3.5)
+    """Bar chart of the success and the success-or-partial rate per peg (Table I)."""
+    figure = _figure(6.0, 3.5, top=0.8)
     axes = figure.add_subplot()
     pegs = list(rates)
     positions = np.arange(len(pegs))
     success = [100.0 * (rates[p]["rate"] or 0.0) for p in pegs]
-    partial = [100.0 * (rates[p]["partial_rate"] or 0.0) for p in pegs]
-    axes.bar(positions - 0.2, success, 0.4, label="success")
-    axes.bar(positions + 0.2, partial, 0.4, label="partial (incl. success)")
-    for position, value in zip(positions, success):
-        axes.annotate(f"{value:.2f}%", (position - 0.2, value), ha="center", va="bottom",
-                      fontsize=8)
+    reached = [100.0 * (rates[p]["success_or_partial_rate"] or 0.0) for p in pegs]
+    for offset, values, label in ((-0.2, success, "success"),
+                                  (0.2, reached, "success or partial")):
+        axes.bar(positions + offset, values, 0.4, label=label)
+        for position, value in zip(positions, values):
+            axes.annotate(f"{value:.1f}%", (position + offset, value), ha="center",
+                          va="bottom", fontsize=7)
     axes.set_xticks(positions, pegs)
     axes.set_ylabel("rate (%)")
-    axes.set_title("Success rate per peg")
-    axes.legend()
+    axes.set_ylim(0, max(10.0, 1.12 * max(success + reached, default=0.0)))
+    axes.set_title("Success rate per peg", pad=22)
+    # Above the plot area, so that it never covers a bar.
+    axes.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, fontsize=8,
+                frameon=False)
     return _save(figure, path)
 
 
@@ -66,23 +83,31 @@ def histogram_fits(peg: str, fits: Mapping[str, HistogramFit], path: Path) -> Pa
         rate = np.nan_to_num(fit.rate) * 100.0
         axes.bar(fit.centres, rate, widths * 0.9, color=PEG_COLOURS.get(peg, "tab:gray"),
                  alpha=0.6)
+        empty = fit.trials == 0  # no trial in the bin: no rate (unlike a rate of 0%)
+        if empty.any():
+            axes.plot(fit.centres[empty], np.zeros(int(empty.sum())), "x", color="0.3", ms=5,
+                      clip_on=False)
         line = fit.fit
         if line.slope is not None and line.intercept is not None:
-            xs = np.linspace(fit.edges[0], fit.edges[-1], 100)
+            xs = np.linspace(fit.edges[0], fit.edges[-1], 200)
             axes.plot(xs, 100.0 * (line.intercept + line.slope * xs), color="black", lw=1.2)
             band = line.band(xs)
             if band is not None:
                 axes.fill_between(xs, 100.0 * band[0], 100.0 * band[1], color="black",
                                   alpha=0.15, lw=0)
             r2 = "n/a" if line.r2 is None else f"{line.r2:.2f}"
-            p = "n/a" if line.p is None else f"{line.p:.2g}"
-            axes.set_title(f"{name}: R²={r2}, p={p}", fontsize=9)
+            p = "p n/a" if line.p is None else "p " + format_p(line.p, relation=True)
+            axes.set_title(f"{name}: R² = {r2}, {p}", fontsize=9)
         else:
             axes.set_title(f"{name}: no fit", fontsize=9)
+        # A rate is never negative: the line and band leave the plot where they drop below 0%.
+        axes.set_ylim(bottom=0.0)
         axes.set_xlabel(_label(name), fontsize=8)
         axes.set_ylabel("success rate (%)", fontsize=8)
         axes.tick_params(labelsize=7)
-    figure.suptitle(f"Success rate per bin with linear fit and 95% band: {peg}")
+    figure.suptitle(f"Success rate per bin with linear fit and 95% band: {peg}"
+                    + (" (× = bin without trials)" if any((f.trials == 0).any()
+                                                          for f in fits.values()) else ""))
     return _save(figure, path)
 
 
@@ -106,48 +131,70 @@ def vaf(pcas: Mapping[str, PcaResult], path: Path) -> Path:
     return _save(figure, path)
 
 
+def _pc_axes(figure: Any, title: str) -> Any:
+    """3-D axes for PC scores, with room for the PC3 label beside its tick labels."""
+    axes = figure.add_subplot(projection="3d")
+    axes.set_box_aspect(None, zoom=0.88)
+    axes.set_xlabel("PC1", labelpad=8)
+    axes.set_ylabel("PC2", labelpad=8)
+    axes.set_zlabel("PC3", labelpad=14)
+    axes.tick_params(labelsize=8)
+    axes.tick_params(axis="z", pad=6)
+    axes.set_title(title)
+    return axes
+
+
 def projection(peg: str, result: PcaResult, success_x: np.ndarray, failure_x: np.ndarray,
                path: Path, max_failures: int = 3000, seed: int = 0) -> Path:
-    """Successes and failures projected into the successes' first three PCs."""
-    figure = _figure(6.5, 5.5, left=0.0, right=0.95, bottom=0.03, top=0.95)
-    axes = figure.add_subplot(projection="3d")
-    if failure_x.shape[0] > max_failures:
-        chosen = np.random.default_rng(seed).choice(failure_x.shape[0], max_failures,
+    """Successes and the other kept trials projected into the successes' first three PCs."""
+    figure = _figure(6.5, 5.5, left=0.0, right=0.93, bottom=0.02, top=0.93)
+    axes = _pc_axes(figure, f"Trials in the successes' 3-PC space: {peg}")
+    total_failures = failure_x.shape[0]
+    if total_failures > max_failures:
+        chosen = np.random.default_rng(seed).choice(total_failures, max_failures,
                                                     replace=False)
         failure_x = failure_x[np.sort(chosen)]
     failures = result.project(failure_x)
     successes = result.project(success_x)
     dims = min(3, successes.shape[1])
     if dims == 3:
-        axes.scatter(failures[:, 0], failures[:, 1], failures[:, 2], s=2, c="lightgray",
-                     alpha=0.4, label=f"failure/partial (shown {failure_x.shape[0]})")
-        axes.scatter(successes[:, 0], successes[:, 1], successes[:, 2], s=6,
-                     c=PEG_COLOURS.get(peg, "tab:blue"), label=f"success ({success_x.shape[0]})")
-    axes.set_xlabel("PC1")
-    axes.set_ylabel("PC2")
-    axes.set_zlabel("PC3")
-    axes.set_title(f"Trials in the successes' 3-PC space: {peg}")
-    axes.legend(fontsize=7, loc="upper left")
+        shown = (f"{failure_x.shape[0]} of {total_failures} shown"
+                 if failure_x.shape[0] < total_failures else f"{total_failures}")
+        axes.scatter(failures[:, 0], failures[:, 1], failures[:, 2], s=4, c="0.25",
+                     alpha=0.35, linewidths=0, depthshade=False,
+                     label=f"failure or partial ({shown})")
+        axes.scatter(successes[:, 0], successes[:, 1], successes[:, 2], s=9,
+                     c=PEG_COLOURS.get(peg, "tab:blue"), edgecolors="white", linewidths=0.3,
+                     depthshade=False, label=f"success ({success_x.shape[0]})")
+    axes.legend(fontsize=8, loc="upper left", markerscale=2.5)
     return _save(figure, path)
 
 
 def random_subsets(tests: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
     """Distribution of random-subset VAF slopes against the successes' slope, per peg."""
+    from matplotlib.ticker import MaxNLocator
+
     pegs = [p for p in tests if tests[p]["success_slope"] is not None]
-    figure = _figure(3.2 * max(1, len(pegs)), 3.4, left=0.06, bottom=0.16, top=0.8,
-                     wspace=0.3)
-    panels = figure.subplots(1, max(1, len(pegs)), squeeze=False)[0]
+    columns = min(3, max(1, len(pegs)))
+    rows = max(1, -(-len(pegs) // columns))
+    figure = _figure(3.6 * columns, 0.6 + 2.9 * rows, left=0.08 if columns > 1 else 0.16,
+                     right=0.98, bottom=0.12 if rows > 1 else 0.17,
+                     top=1.0 - 0.85 / (0.6 + 2.9 * rows), wspace=0.3, hspace=0.6)
+    panels = figure.subplots(rows, columns, squeeze=False).ravel()
+    for axes in panels[len(pegs):]:
+        axes.set_visible(False)
     for axes, peg in zip(panels, pegs):
         test = tests[peg]
         axes.hist(test["random_slopes"], bins=30, color="lightgray", edgecolor="gray")
-        axes.axvline(test["success_slope"], color=PEG_COLOURS.get(peg, "black"), lw=2,
-                     label="successes")
-        p = ("n/a" if test["p"] is None else "<1e-300" if test["p"] == 0 else
-             f"{test['p']:.2g}")
-        axes.set_title(f"{peg}: p={p}", fontsize=9)
+        axes.axvline(test["success_slope"], color=PEG_COLOURS.get(peg, "black"), lw=2)
+        p = "p n/a" if test["p"] is None else "p " + format_p(test["p"], relation=True)
+        axes.set_title(f"{peg}: {p}", fontsize=9)
         axes.set_xlabel("slope of VAF, PCs 1-3 (%/PC)", fontsize=8)
-        axes.legend(fontsize=7)
-    figure.suptitle("Successes vs random subsets of equal size")
+        axes.set_ylabel("random subsets", fontsize=8)
+        axes.xaxis.set_major_locator(MaxNLocator(5))
+        axes.tick_params(labelsize=7)
+    figure.suptitle("Successes (coloured line) vs random subsets of equal size (grey)",
+                    fontsize=10)
     return _save(figure, path)
 
 
@@ -164,7 +211,7 @@ def silhouettes(kmeans: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
             axes.plot([result["best_k"]], [result["silhouette"][str(result["best_k"])]],
                       marker="*", ms=14, color=PEG_COLOURS.get(peg))
     axes.set_xlabel("k")
-    axes.set_ylabel("mean silhouette (sqeuclidean)")
+    axes.set_ylabel("mean silhouette (squared Euclidean)")
     axes.set_title("K-means on successful trials")
     axes.legend(fontsize=8)
     return _save(figure, path)
@@ -173,19 +220,16 @@ def silhouettes(kmeans: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
 def clusters(peg: str, result: PcaResult, success_x: np.ndarray, labels: np.ndarray,
              path: Path) -> Path:
     """K-means clusters of the successes drawn in their 3-PC space."""
-    figure = _figure(6.5, 5.5, left=0.0, right=0.95, bottom=0.03, top=0.95)
-    axes = figure.add_subplot(projection="3d")
+    figure = _figure(6.5, 5.5, left=0.0, right=0.93, bottom=0.02, top=0.93)
+    axes = _pc_axes(figure, f"K-means clusters in PC space: {peg}")
     scores = result.project(success_x)
     if scores.shape[1] >= 3:
         for label in np.unique(labels):
             members = scores[labels == label]
-            axes.scatter(members[:, 0], members[:, 1], members[:, 2], s=8,
+            axes.scatter(members[:, 0], members[:, 1], members[:, 2], s=9,
+                         edgecolors="white", linewidths=0.3, depthshade=False,
                          label=f"cluster {label + 1} ({members.shape[0]})")
-    axes.set_xlabel("PC1")
-    axes.set_ylabel("PC2")
-    axes.set_zlabel("PC3")
-    axes.set_title(f"K-means clusters in PC space: {peg}")
-    axes.legend(fontsize=7, loc="upper left")
+    axes.legend(fontsize=8, loc="upper left", markerscale=1.5)
     return _save(figure, path)
 
 

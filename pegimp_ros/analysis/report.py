@@ -19,7 +19,7 @@ from pegimp_ros.analysis.table import TrialTable
 from pegimp_ros.core.impedance import CATEGORIES, PARAMETER_NAMES, PEGS, ImpedanceError, \
     category_of
 
-RESULTS_FORMAT = "pegimp-analysis/1"
+RESULTS_FORMAT = "pegimp-analysis/2"
 DEFAULT_PREDICTED_SAMPLES = 1000
 #: Seed offsets so that each peg's random draws are independent of the others.
 _PEG_STREAM = {name: index for index, name in enumerate((*PEGS, "all"))}
@@ -159,11 +159,12 @@ def analyse(table: TrialTable, options: AnalysisOptions,
         excluded: dict[str, dict[str, int]] = {}
         rates: dict[str, Any] = {}
         for peg, part in groups:
-            trials, successes, partials = len(part), int(part.success.sum()), int(
-                part.partial.sum())
-            rates[peg] = {"trials": trials, "successes": successes, "partials": partials,
+            trials, successes = len(part), int(part.success.sum())
+            reached = int(part.success_or_partial.sum())
+            rates[peg] = {"trials": trials, "successes": successes,
+                          "partials": reached - successes, "failures": trials - reached,
                           "rate": successes / trials if trials else None,
-                          "partial_rate": partials / trials if trials else None}
+                          "success_or_partial_rate": reached / trials if trials else None}
             if peg != "all":
                 counts = table.excluded.get(peg, {"aborted": 0, "rejected": 0})
                 excluded[peg] = {"aborted": counts.get("aborted", 0),
@@ -261,10 +262,8 @@ def _fmt(value: Any, digits: int = 3, percent: bool = False) -> str:
 
 
 def _p(value: float | None) -> str:
-    """A p-value; 0 means it underflowed double precision."""
-    if value is None:
-        return "n/a"
-    return "<1e-300" if value == 0.0 else f"{value:.3g}"
+    """A p-value for a table cell: ``< 1e-16`` below double precision's resolution."""
+    return "n/a" if value is None else figures.format_p(value, digits=3)
 
 
 def write_figures(results: dict[str, Any], extra: dict[str, Any], out: Path,
@@ -311,14 +310,19 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
              f"Runtime {elapsed_s:.1f} s. Every number is in `results.json` "
              "(null = undefined for these data).", ""]
     lines += ["## 1. Success rate per peg (Table I)", "",
-              "| peg | trials | successes | partials (incl. successes) | success rate | "
-              "aborted | rejected |", "|---|---|---|---|---|---|---|"]
+              "| peg | trials | successes | partials | failures | success rate | "
+              "success-or-partial rate | aborted | rejected |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for peg, row in results["success_rate"].items():
         excluded = results["excluded"].get(peg, {"aborted": 0, "rejected": 0})
         lines.append(f"| {peg} | {row['trials']} | {row['successes']} | {row['partials']} | "
-                     f"{_fmt(row['rate'], percent=True)} | {excluded['aborted']} | "
-                     f"{excluded['rejected']} |")
-    lines += ["", "Aborted and rejected trials are excluded from every statistic.", ""]
+                     f"{row['failures']} | {_fmt(row['rate'], percent=True)} | "
+                     f"{_fmt(row['success_or_partial_rate'], percent=True)} | "
+                     f"{excluded['aborted']} | {excluded['rejected']} |")
+    lines += ["", "Trials = successes + partials + failures; a partial is a trial that reached "
+              "the partial-success depth but not the success depth (the authors' "
+              "`partialSuccess` column is the success-or-partial count). Aborted and rejected "
+              "trials are excluded from every statistic.", ""]
     if "success_rates.png" in figure_names:
         lines += ["![success rates](success_rates.png)", ""]
     lines += ["Successes per design category (small/medium/large, the paper's bins):", "",

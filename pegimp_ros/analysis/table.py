@@ -3,8 +3,9 @@
 Outcome mapping (the same for every source):
 
 * ``success`` = outcome SUCCESS;
-* ``partial`` = outcome SUCCESS or PARTIAL. The authors' ``partialSuccess`` column includes the
-  successes (success is a subset of partial success), so ``partial`` does too;
+* ``partial`` = outcome PARTIAL (the partial-success depth reached, the success depth not), as
+  in the campaign's counts; ``success_or_partial`` = SUCCESS or PARTIAL, which is what the
+  authors' ``partialSuccess`` column marks (success is a subset of partial success);
 * ABORTED and REJECTED trials are left out of every statistic and only counted.
 
 The authors' rows map as: ``success`` -> SUCCESS, ``partialSuccess`` and not ``success`` ->
@@ -73,8 +74,13 @@ class TrialTable:
 
     @property
     def partial(self) -> np.ndarray:
-        return (self.outcome == OUTCOME_CODES["SUCCESS"]) | (
-            self.outcome == OUTCOME_CODES["PARTIAL"])
+        """Outcome PARTIAL: the partial-success depth reached, the success depth not."""
+        return self.outcome == OUTCOME_CODES["PARTIAL"]
+
+    @property
+    def success_or_partial(self) -> np.ndarray:
+        """SUCCESS or PARTIAL: what the authors' ``partialSuccess`` column marks."""
+        return self.success | self.partial
 
     def pegs(self) -> list[str]:
         """Pegs present, in the canonical peg order."""

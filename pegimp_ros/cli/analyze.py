@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from pegimp_ros.cli.main import CommandError
+from pegimp_ros.cli.main import CommandError, plural
 
 
 def _positive(text: str) -> int:
@@ -73,6 +73,9 @@ def _analyze(args: argparse.Namespace) -> int:
     except OSError as error:
         raise CommandError(f"cannot write into {args.out}: {error}") from None
     rates = results["success_rate"]["all"]
-    print(f"analysed {rates['trials']} trials ({rates['successes']} successes) from {kind} "
-          f"input in {time.perf_counter() - start:.1f} s; report: {args.out}/report.md")
+    counts = ", ".join(plural(rates[key], word) for key, word in (
+        ("successes", "success"), ("partials", "partial"), ("failures", "failure")))
+    print(f"analysed {plural(rates['trials'], 'trial')} ({counts}) from {kind} input in "
+          f"{time.perf_counter() - start:.1f} s; report: {args.out}/report.md")
     return 0
+

@@ -8,7 +8,7 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from pegimp_ros.cli.main import CommandError
+from pegimp_ros.cli.main import CommandError, plural
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -85,7 +85,8 @@ def _info(args: argparse.Namespace) -> int:
         ]
         for topic in sorted(reader.topics.values(), key=lambda t: t.name):
             qos = ", ".join(f"{q.reliability}/{q.durability}" for q in topic.qos_profiles) or "-"
-            lines.append(f"  {topic.name} | {topic.type} | {topic.message_count} messages | "
+            messages = plural(topic.message_count, "message")
+            lines.append(f"  {topic.name} | {topic.type} | {messages} | "
                          f"cdr | offered QoS: {qos}")
     print("\n".join(lines))
     return 0
@@ -104,11 +105,12 @@ def _recover(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from None
     for item in report.files:
         if item.was_complete:
-            print(f"{item.path.name}: complete, {item.messages} messages (kept as it is)")
+            print(f"{item.path.name}: complete, {plural(item.messages, 'message')} "
+                  "(kept as it is)")
         else:
-            print(f"{item.path.name}: rebuilt with {item.messages} messages "
+            print(f"{item.path.name}: rebuilt with {plural(item.messages, 'message')} "
                   f"(original kept as {item.backup.name if item.backup else '-'})")
-    print(f"{args.bag}: {report.messages} messages, metadata.yaml written")
+    print(f"{args.bag}: {plural(report.messages, 'message')}, metadata.yaml written")
     return 0
 
 
@@ -165,7 +167,7 @@ def _play(args: argparse.Namespace) -> int:
                 if not args.loop:
                     break
             _wait_for_delivery(publishers, _DELIVERY_TIMEOUT_S)
-            print(f"played {played} messages on {len(publishers)} topics")
+            print(f"played {plural(played, 'message')} on {plural(len(publishers), 'topic')}")
         except BagError as error:
             raise CommandError(str(error)) from None
         except ExternalShutdownException:

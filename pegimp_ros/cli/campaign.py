@@ -294,10 +294,10 @@ class _Monitor:
         restarts: dict[str, int] = {}
         bar = None
         if progress:
-            from tqdm import tqdm
+            from pegimp_ros.cli.progress import progress_bar
 
-            bar = tqdm(total=None, unit="trial", desc=self.config.campaign_id, file=sys.stderr,
-                       dynamic_ncols=True)
+            bar = progress_bar(total=None, unit="trial", desc=self.config.campaign_id,
+                               file=sys.stderr, dynamic_ncols=True)
         try:
             while not interrupted.is_set() and scheduler.running:
                 self._spin(0.2)

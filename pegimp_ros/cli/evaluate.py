@@ -25,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--paper-epochs", type=int, default=8192,
                         help="epochs of the paper recipe in each fold (default 8192, as published)")
     parser.add_argument("--methods", default="paper,boosting,pegimp",
-                        help="comma-separated subset of paper,boosting,pegimp (default: all three)")
+                        help="comma-separated subset of paper,boosting,pegimp (default: all)")
     parser.add_argument("--model", default=None,
                         help="score this model directory (or authors' .pth) instead of running "
                              "CV; refused when the model's card shows it was trained on --data")

@@ -6,7 +6,7 @@ import argparse
 import shlex
 import sys
 
-from pegimp_ros.cli.main import CommandError
+from pegimp_ros.cli.main import CommandError, plural
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -46,6 +46,6 @@ def _train(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from error
     directory = save_model(args.out, network, card)
     training = card["training"]
-    print(f"wrote {directory} ({args.arch}, {card['training_data']['rows']} rows, "
-          f"{training['epochs_run']} epochs, {training['seconds']:.1f} s)")
+    print(f"wrote {directory} ({args.arch}, {plural(card['training_data']['rows'], 'row')}, "
+          f"{plural(training['epochs_run'], 'epoch')}, {training['seconds']:.1f} s)")
     return 0

@@ -114,7 +114,7 @@ def train_paper(x: np.ndarray, y: np.ndarray, *, epochs: int = PAPER_EPOCHS, see
 
     Unlike the original run, torch is seeded, so the result is deterministic for ``seed``.
     """
-    from tqdm import tqdm
+    from pegimp_ros.cli.progress import progress_bar
 
     torch.manual_seed(seed)
     network = PaperNetwork()
@@ -123,8 +123,8 @@ def train_paper(x: np.ndarray, y: np.ndarray, *, epochs: int = PAPER_EPOCHS, see
     optimiser = torch.optim.Adam(network.parameters(), lr=PAPER_LEARNING_RATE)
     loss_function = nn.BCELoss()
     network.train()
-    for _ in tqdm(range(epochs), desc="paper recipe", unit="epoch", file=sys.stderr,
-                  disable=not progress, leave=False):
+    for _ in progress_bar(range(epochs), desc="paper recipe", unit="epoch", file=sys.stderr,
+                          disable=not progress, leave=False):
         optimiser.zero_grad()
         loss = loss_function(network(inputs), targets)
         loss.backward()

@@ -291,7 +291,8 @@ def train_pegnet(x: np.ndarray, peg: np.ndarray, success: np.ndarray, partial: n
     :returns: the network (in eval mode) and a training summary (epochs, validation losses).
     """
     from sklearn.model_selection import StratifiedKFold
-    from tqdm import tqdm
+
+    from pegimp_ros.cli.progress import progress_bar
 
     x = np.asarray(x, dtype=np.float64)
     peg_index = np.array([pegs.index(p) for p in peg])
@@ -331,8 +332,8 @@ def train_pegnet(x: np.ndarray, peg: np.ndarray, success: np.ndarray, partial: n
     best_epoch = torch.zeros(members, dtype=torch.long)
     best_state = {k: v.detach().clone() for k, v in network.named_parameters()}
     epochs = config.max_epochs if max_epochs is None else max_epochs
-    bar = tqdm(range(epochs), desc="pegimp ensemble", unit="epoch", file=sys.stderr,
-               disable=not progress, leave=False)
+    bar = progress_bar(range(epochs), desc="pegimp ensemble", unit="epoch", file=sys.stderr,
+                       disable=not progress, leave=False)
     epoch = 0
     for epoch in bar:
         network.train()

@@ -128,6 +128,7 @@ def test_pca_vaf_and_random_subset_test(results: dict[str, Any]) -> None:
         # Successes are more low-dimensional than random trials of the same number.
         assert subset["success_slope"] < subset["random_slope_mean"]
         assert subset["p"] < 0.001
+        assert subset["rank_p"] == 1 / 1001  # steeper than every random subset
 
 
 def test_kmeans_choice_and_manova(results: dict[str, Any], paper_data_dir: Path) -> None:

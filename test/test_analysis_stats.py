@@ -98,8 +98,21 @@ def test_random_subset_test_detects_a_low_dimensional_success_set() -> None:
     result = stats.random_subset_test(x, success, 50, np.random.default_rng(0))
     assert result["success_slope"] < result["random_slope_mean"] - 10
     assert result["p"] < 1e-6
+    assert result["rank_p"] == 1 / 51  # no random subset is as steep
     again = stats.random_subset_test(x, success, 50, np.random.default_rng(0))
     assert again == result
+
+
+def test_random_subset_rank_p_of_a_typical_success_set() -> None:
+    """Successes drawn like any other trials: their slope ranks among the random ones."""
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(500, 5)) * [5, 4, 3, 2, 1]
+    success = np.zeros(500, bool)
+    success[rng.choice(500, 60, replace=False)] = True
+    result = stats.random_subset_test(x, success, 400, np.random.default_rng(0))
+    slopes = np.asarray(result["random_slopes"])
+    assert result["rank_p"] == (1 + (slopes <= result["success_slope"]).sum()) / 401
+    assert 0.05 < result["rank_p"] < 0.95
 
 
 def test_kmeans_finds_three_separated_blobs_and_numbers_them_by_appearance() -> None:

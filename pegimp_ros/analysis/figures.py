@@ -187,8 +187,9 @@ def random_subsets(tests: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
         test = tests[peg]
         axes.hist(test["random_slopes"], bins=30, color="lightgray", edgecolor="gray")
         axes.axvline(test["success_slope"], color=PEG_COLOURS.get(peg, "black"), lw=2)
-        p = "p n/a" if test["p"] is None else "p " + format_p(test["p"], relation=True)
-        axes.set_title(f"{peg}: {p}", fontsize=9)
+        p = "n/a" if test["p"] is None else format_p(test["p"], relation=True)
+        rank = "" if test.get("rank_p") is None else f", rank p = {test['rank_p']:.2g}"
+        axes.set_title(f"{peg}: t-test p {p}{rank}", fontsize=9)
         axes.set_xlabel("slope of VAF, PCs 1-3 (%/PC)", fontsize=8)
         axes.set_ylabel("random subsets", fontsize=8)
         axes.xaxis.set_major_locator(MaxNLocator(5))
@@ -244,11 +245,12 @@ def predicted(peg: str, summary: Mapping[str, Any], observed: np.ndarray, path: 
         counts = np.asarray(histogram["counts"], dtype=float)
         total = counts.sum()
         axes.stairs(counts / total if total else counts, edges, fill=True, alpha=0.5,
-                    label="predicted")
+                    label=f"predicted successes ({int(total)})")
         if observed.shape[0]:
             seen, _ = np.histogram(np.clip(observed[:, column], edges[0], edges[-1]),
                                    bins=edges)
-            axes.stairs(seen / seen.sum(), edges, color="black", label="observed")
+            axes.stairs(seen / seen.sum(), edges, color="black",
+                        label=f"observed successes ({observed.shape[0]})")
         axes.set_xlabel(_label(name), fontsize=8)
         axes.set_ylabel("fraction", fontsize=8)
         axes.tick_params(labelsize=7)

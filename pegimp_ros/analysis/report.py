@@ -348,7 +348,7 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
             lines += [f"![histograms {peg}](histograms_{peg}.png)", ""]
     lines += ["## 3. PCA of the successful trials (raw units, mean-centred)", "",
               "| peg | successes | VAF PC1..PC8 (%) | VAF3 (%) | success slope | random slope "
-              "(mean ± sd) | t | p |", "|---|---|---|---|---|---|---|---|"]
+              "(mean ± sd) | t | p | rank p |", "|---|---|---|---|---|---|---|---|---|"]
     for peg, result in results["pca"].items():
         test = results["random_subset"][peg]
         vaf = " / ".join(_fmt(v, 1) for v in result["vaf"]) if result["vaf"] else "n/a"
@@ -356,10 +356,13 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
                         f"{test['random_slope_mean']:.2f} ± {test['random_slope_sd']:.2f}")
         lines.append(f"| {peg} | {result['n']} | {vaf} | {_fmt(result['vaf3'], 2)} | "
                      f"{_fmt(test['success_slope'], 2)} | {random_slope} | {_fmt(test['t'], 2)} "
-                     f"| {_p(test['p'])} |")
+                     f"| {_p(test['p'])} | {_fmt(test.get('rank_p'), 2)} |")
     lines += ["", "Slope: least-squares slope of the VAF of PCs 1-3 against PC number "
               "(percent per PC); random subsets have as many trials as there are successes, "
-              "drawn from all trials of the peg.", ""]
+              "drawn from all trials of the peg. t and p: the paper's paired t-test of the "
+              "successes' slope against the random slopes (its p shrinks as repetitions grow); "
+              "rank p: the share of random subsets at least as steep as the successes, "
+              "(1 + count) / (1 + repetitions).", ""]
     lines += [f"![{name}]({name})" for name in figure_names
               if name.startswith(("pca_vaf", "pca_projection", "random_subsets"))]
     lines += ["", "## 4. K-means clusters of the successful trials", "",

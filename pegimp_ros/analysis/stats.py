@@ -200,6 +200,10 @@ def random_subset_test(x: np.ndarray, success: np.ndarray, repetitions: int,
     pairs the successes' slope with each random slope; as the successes' slope is one number,
     it equals a one-sample t-test of the random slopes against it. A more negative slope means
     the variance falls off faster, i.e. the successes lie closer to a low-dimensional subspace.
+
+    That t-test's p shrinks with the number of repetitions whatever the data; ``rank_p``, the
+    share of random slopes at or below the successes' one, (1 + count) / (1 + repetitions), is
+    the permutation-test answer to "is the successes' slope unusually steep?".
     """
     x = np.asarray(x, dtype=np.float64)
     success = np.asarray(success, dtype=bool)
@@ -207,7 +211,7 @@ def random_subset_test(x: np.ndarray, success: np.ndarray, repetitions: int,
     if n < 4 or repetitions < 2 or x.shape[0] <= n:
         return {"n": n, "repetitions": repetitions, "success_slope": None,
                 "random_slope_mean": None, "random_slope_sd": None, "t": None, "p": None,
-                "random_slopes": []}
+                "rank_p": None, "random_slopes": []}
     own = vaf_slope(x[success])
     randoms = np.array([vaf_slope(x[rng.choice(x.shape[0], n, replace=False)])
                         for _ in range(repetitions)])
@@ -219,6 +223,7 @@ def random_subset_test(x: np.ndarray, success: np.ndarray, repetitions: int,
     return {"n": n, "repetitions": repetitions, "success_slope": own,
             "random_slope_mean": float(randoms.mean()),
             "random_slope_sd": float(randoms.std(ddof=1)), "t": t_value, "p": p_value,
+            "rank_p": float((1 + int((randoms <= own).sum())) / (1 + repetitions)),
             "random_slopes": [float(v) for v in randoms]}
 
 

@@ -230,3 +230,18 @@ def test_bags_left_by_a_killed_recording(txt_dir: Path, tmp_path: Path,
     assert main(["analyze", str(killed), "--out", str(tmp_path / "c"), "--repetitions", "20",
                  "--no-progress", "--no-figures"]) == 0
     assert json.loads((tmp_path / "c" / "results.json").read_text())["success_rate"] == expected
+
+
+def test_summary_line_counts_in_words(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    header = "trial_id,peg," + ",".join(PARAMETER_NAMES) + ",outcome\n"
+    row = "{},square,{}.0,200.0,800.0,50.0,90.0,150.0,0.5,0.2,{}\n"
+    outcomes = ["SUCCESS", "PARTIAL", "PARTIAL", "FAILURE", "FAILURE", "FAILURE", "ABORTED"]
+    (tmp_path / "results.csv").write_text(
+        header + "".join(row.format(i, 100 + i, o) for i, o in enumerate(outcomes)))
+    capsys.readouterr()
+    assert main(["analyze", str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress",
+                 "--no-figures"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("analysed 6 trials (1 success, 2 partials, 3 failures) from campaign")
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "| square | 6 | 1 | 2 | 3 | 16.67% | 50.00% | 1 | 0 |" in report

@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     ".mcap) holding pegimp_msgs/msg/TrialResult messages. Writes report.md, "
                     "results.json and PNG figures into --out.")
     parser.add_argument("input", help="txt folder or file, campaign directory, bag or .mcap")
-    parser.add_argument("--out", required=True, help="output directory (created if missing)")
+    parser.add_argument("--out", required=True,
+                        help="output directory, created if missing (required)")
     parser.add_argument("--bins", type=_positive, default=10,
                         help="equal-width bins per parameter histogram (default 10)")
     parser.add_argument("--seed", type=int, default=0,
@@ -38,16 +39,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--repetitions", type=_positive, default=1000,
                         help="random subsets in the PCA subset test (default 1000)")
     parser.add_argument("--model", default=None,
-                        help="feasibility model file for the predicted-success section")
+                        help="feasibility model directory or authors' .pth for the "
+                             "predicted-success section; turns the section on (default: off)")
     parser.add_argument("--predicted-samples", type=_non_negative, default=0,
                         help="predicted successes wanted per peg; > 0 turns the section on "
                              "with the shipped model unless --model is given (default 0: off; "
                              "1000 when only --model is given)")
     parser.add_argument("--predicted-max-draws", type=_positive, default=500_000,
-                        help="most uniform draws per peg in the predicted section")
+                        help="most uniform draws per peg in the predicted section "
+                             "(default 500000)")
     parser.add_argument("--no-figures", action="store_true",
-                        help="numbers and report only, no PNG figures (faster)")
-    parser.add_argument("--no-progress", action="store_true", help="no step lines on stderr")
+                        help="numbers and report only, no PNG figures (faster; default: "
+                             "draw them)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no step lines on stderr (default: one line per step)")
     parser.set_defaults(handler=_analyze)
 
 

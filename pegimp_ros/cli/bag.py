@@ -33,13 +33,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "play", help="republish a bag with its original timing (the stand-in for ros2 bag play)")
     play.add_argument("bag", type=Path, help="bag directory or .mcap file")
     play.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1.0)")
-    play.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
-    play.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
+    play.add_argument("--topics", nargs="+", metavar="TOPIC",
+                      help="play only these topics (default: every topic)")
+    play.add_argument("--loop", action="store_true",
+                      help="play again and again until Ctrl-C (default: once)")
     play.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                       help="before playing, wait up to S seconds until every topic has a "
                            "subscriber (default: do not wait)")
     play.add_argument("--delay", type=float, default=0.0, metavar="S",
-                      help="wait S seconds after creating the publishers (discovery)")
+                      help="wait S seconds after creating the publishers, for discovery "
+                           "(default 0)")
     play.set_defaults(handler=_play)
 
     imp = commands.add_parser(

@@ -29,40 +29,61 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run an impedance campaign: starts the trial scheduler, one robot bridge "
                     "per cell, the recorder and the predictor, and stops them at the end.")
     parser.add_argument("--peg", action="append", required=True,
-                        help="peg to run (repeat for several): triangle square hexagon cylinder")
+                        help="peg to run (repeat for several): triangle square hexagon cylinder "
+                             "(required)")
     parser.add_argument("--design", default="paper",
                         help="paper | uniform | file | suggested (default paper)")
     parser.add_argument("--count", type=int, default=0,
-                        help="sets per peg: uniform and suggested designs; for the paper design a "
-                             "random subset of its 6561 rows (0 = all)")
-    parser.add_argument("--design-file", default="", help="CSV/YAML/txt file for --design file")
+                        help="sets per peg: needed by the uniform and suggested designs; for the "
+                             "paper design a seeded random subset of its 6561 rows (default 0: "
+                             "all 6561, about 40 h a peg on a real robot)")
+    parser.add_argument("--design-file", default="",
+                        help="CSV/YAML/txt file for --design file (default: none)")
     parser.add_argument("--min-probability", type=float, default=0.5,
                         help="suggested design: minimum predicted success (default 0.5)")
     parser.add_argument("--repeats", type=int, default=1, help="runs of each set (default 1)")
     parser.add_argument("--limit", type=int, default=0,
-                        help="stop after this many trials (--resume continues)")
-    parser.add_argument("--seed", type=int, default=0, help="design and simulation seed")
-    parser.add_argument("--cells", type=int, default=1, help="robots working in parallel")
-    parser.add_argument("--backend", default="sim", choices=("sim", "sunrise"))
-    parser.add_argument("--host", default="127.0.0.1", help="Sunrise controller (sunrise)")
+                        help="stop after this many trials; --resume continues (default 0: "
+                             "no limit)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="design and simulation seed (default 0)")
+    parser.add_argument("--cells", type=int, default=1,
+                        help="robots working in parallel, one bridge each (default 1)")
+    parser.add_argument("--backend", default="sim", choices=("sim", "sunrise"),
+                        help="sim: the simulated robot; sunrise: a KUKA Sunrise controller "
+                             "over TCP (default sim)")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="Sunrise controller address (sunrise; default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=30001,
-                        help="Sunrise port of cell 1; cell k uses port + k - 1 (sunrise)")
+                        help="Sunrise port of cell 1; cell k uses port + k - 1 (sunrise; default "
+                             "30001)")
     parser.add_argument("--time-scale", type=float, default=0.0,
-                        help="sim: 1 = real time (~22 s a trial), 0 = as fast as possible")
+                        help="sim: 1 = real time (~22 s a trial), 0 = as fast as possible "
+                             "(default 0)")
     parser.add_argument("--wrench-rate-hz", type=float, default=10.0,
                         help="sim: wrench samples per second of trial time (default 10)")
-    parser.add_argument("--trial-timeout", type=float, default=60.0, help="seconds per trial")
+    parser.add_argument("--trial-timeout", type=float, default=60.0,
+                        help="seconds a trial may take before it is aborted and retried "
+                             "(default 60)")
     parser.add_argument("--max-retries", type=int, default=2,
                         help="retries of an aborted or timed-out trial (default 2)")
-    parser.add_argument("--campaign-id", default="", help="default: the name of --out")
-    parser.add_argument("--out", required=True, help="campaign directory")
+    parser.add_argument("--campaign-id", default="",
+                        help="name of the campaign (default: the name of --out)")
+    parser.add_argument("--out", required=True,
+                        help="campaign directory: results.csv, bag/, logs/, params/ (required)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the campaign in --out (same configuration)")
-    parser.add_argument("--no-record", action="store_true", help="do not record a bag")
+    parser.add_argument("--no-record", action="store_true",
+                        help="do not record a bag (default: record)")
     parser.add_argument("--no-predictor", action="store_true",
-                        help="do not start the predictor (the suggested design needs it)")
-    parser.add_argument("--model", default="", help="predictor model (default: shipped)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+                        help="do not start the predictor (the suggested design needs it; "
+                             "default: start it)")
+    parser.add_argument("--model", default="",
+                        help="predictor model directory or authors' .pth (default: the shipped "
+                             "model)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar on stderr (default: a bar on a terminal, a line "
+                             "every few seconds otherwise)")
     parser.set_defaults(handler=run_campaign)
 
 

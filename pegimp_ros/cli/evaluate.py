@@ -28,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="comma-separated subset of paper,boosting,pegimp (default: all)")
     parser.add_argument("--model", default=None,
                         help="score this model directory (or authors' .pth) instead of running "
-                             "CV; refused when the model's card shows it was trained on --data")
+                             "CV; refused when the model's card shows it was trained on --data "
+                             "(default: none, run CV)")
     parser.add_argument("--allow-training-data", action="store_true",
                         help="with --model: score it even on data it was trained on (training "
                              "scores, not held-out ones; marked so in the report)")

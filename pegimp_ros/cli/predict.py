@@ -25,11 +25,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "optional peg column) and write a CSV with a probability column.")
     parser.add_argument("--model", default=None,
                         help="model directory or authors' .pth (default: the shipped model)")
-    parser.add_argument("--input", required=True, help="authors' .txt or CSV file")
+    parser.add_argument("--input", required=True, help="authors' .txt or CSV file (required)")
     parser.add_argument("--peg", default=None,
                         help="peg for every row (default: the peg column, or the authors' file "
                              "name)")
-    parser.add_argument("--output", required=True, help="CSV file to write")
+    parser.add_argument("--output", required=True, help="CSV file to write (required)")
     parser.set_defaults(handler=_predict)
 
 

@@ -20,13 +20,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--arch", choices=("paper", "pegimp"), default="pegimp",
                         help="paper: the authors' 8-64-64-1 network and recipe; pegimp: the "
                              "peg-aware calibrated ensemble (default)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the initial weights, batches and folds (default 0)")
     parser.add_argument("--epochs", type=int, default=None,
                         help="epochs (paper: exactly this many, default 8192; pegimp: at most "
                              "this many, default 200 with early stopping)")
-    parser.add_argument("--name", default=None, help="model name in the card")
-    parser.add_argument("--out", required=True, help="model directory to write")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--name", default=None,
+                        help="model name in the card (default: pegimp-<arch>)")
+    parser.add_argument("--out", required=True,
+                        help="model directory to write: model.safetensors and card.yaml "
+                             "(required)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar on stderr (default: a bar on a terminal, a line "
+                             "every few seconds otherwise)")
     parser.set_defaults(handler=_train)
 
 

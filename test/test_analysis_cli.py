@@ -245,3 +245,29 @@ def test_summary_line_counts_in_words(tmp_path: Path, capsys: pytest.CaptureFixt
     assert out.startswith("analysed 6 trials (1 success, 2 partials, 3 failures) from campaign")
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| square | 6 | 1 | 2 | 3 | 16.67% | 50.00% | 1 | 0 |" in report
+
+
+def test_bad_options_name_the_option(txt_dir: Path, tmp_path: Path,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    for option in ("--bins", "--repetitions"):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["analyze", str(txt_dir), "--out", str(tmp_path / "o"), option, "1"])
+        assert exit_info.value.code == 2
+        assert f"argument {option}: must be at least 2, got 1" in capsys.readouterr().err
+    a_file = tmp_path / "taken"
+    a_file.write_text("")
+    assert main(["analyze", str(txt_dir), "--out", str(a_file), "--no-progress"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and f"--out {a_file} is a file" in error
+
+
+def test_unloadable_model_is_reported_on_stderr(txt_dir: Path, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["analyze", str(txt_dir), "--out", str(tmp_path / "o"), "--repetitions", "20",
+                 "--model", str(tmp_path / "no_model"), "--no-progress", "--no-figures"]) == 0
+    error = capsys.readouterr().err
+    assert "warning: predicted-success section not computed" in error
+    assert "no_model" in error
+    assert main(["analyze", str(txt_dir), "--out", str(tmp_path / "p"), "--repetitions", "20",
+                 "--no-progress", "--no-figures"]) == 0
+    assert "warning" not in capsys.readouterr().err  # the section is off, as asked

@@ -121,3 +121,21 @@ def test_evaluate_shipped_model_on_its_training_data_is_refused(
                  str(SHIPPED_MODEL_DIR)]) == 2
     error = capsys.readouterr().err
     assert "trained on parameters_triangle.txt" in error and "Traceback" not in error
+
+
+def test_bad_options_are_one_line_errors(tmp_path: Path, paper_data_dir: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    (taken / "notes.txt").write_text("keep me")
+    cases = [
+        (["evaluate", "--methods", "paper,forest"], "unknown method forest; choose from"),
+        (["evaluate", "--methods", ","], "no method given"),
+        (["evaluate", "--paper-epochs", "0", "--methods", "paper"], "--paper-epochs must be"),
+        (["train", "--out", str(taken), "--epochs", "1"], "not an empty directory"),
+    ]
+    for argv, message in cases:
+        assert main(argv + ["--data", str(paper_data_dir), "--no-progress"]) == 2, argv
+        error = capsys.readouterr().err
+        assert message in error and error.count("\n") == 1, (argv, error)
+    assert (taken / "notes.txt").read_text() == "keep me" and len(list(taken.iterdir())) == 1

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 from pegimp_ros.cli.main import CommandError, plural
 
@@ -12,6 +14,13 @@ def _positive(text: str) -> int:
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _at_least_two(text: str) -> int:
+    value = int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be at least 2, got {text}")
     return value
 
 
@@ -32,11 +41,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("input", help="txt folder or file, campaign directory, bag or .mcap")
     parser.add_argument("--out", required=True,
                         help="output directory, created if missing (required)")
-    parser.add_argument("--bins", type=_positive, default=10,
+    parser.add_argument("--bins", type=_at_least_two, default=10,
                         help="equal-width bins per parameter histogram (default 10)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed for k-means, random subsets and sampling (default 0)")
-    parser.add_argument("--repetitions", type=_positive, default=1000,
+    parser.add_argument("--repetitions", type=_at_least_two, default=1000,
                         help="random subsets in the PCA subset test (default 1000)")
     parser.add_argument("--model", default=None,
                         help="feasibility model directory or authors' .pth for the "
@@ -64,6 +73,9 @@ def _analyze(args: argparse.Namespace) -> int:
     from pegimp_ros.analysis.table import AnalysisInputError, load_input
 
     start = time.perf_counter()
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"--out {out} is a file; give a directory (created if missing)")
     try:
         options = AnalysisOptions(bins=args.bins, seed=args.seed, repetitions=args.repetitions,
                                   model=args.model, predicted_samples=args.predicted_samples,
@@ -76,7 +88,11 @@ def _analyze(args: argparse.Namespace) -> int:
     try:
         results = run_analysis(table, args.out, options, source=f"{args.input} ({kind})")
     except OSError as error:
-        raise CommandError(f"cannot write into {args.out}: {error}") from None
+        raise CommandError(f"cannot write into {args.out}: {error.strerror or error}") from None
+    predicted = results["predicted"]
+    if options.predicted_target and not predicted.get("enabled"):
+        print(f"pegimp analyze: warning: predicted-success section not computed: "
+              f"{predicted.get('reason')}", file=sys.stderr)
     rates = results["success_rate"]["all"]
     counts = ", ".join(plural(rates[key], word) for key, word in (
         ("successes", "success"), ("partials", "partial"), ("failures", "failure")))

@@ -74,9 +74,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
         unknown = [m for m in methods if m not in METHODS]
         if unknown or not methods:
-            raise CommandError(f"unknown method(s) {unknown}; choose from {', '.join(METHODS)}")
+            what = f"unknown method {', '.join(unknown)}" if unknown else "no method given"
+            raise CommandError(f"{what}; choose from {', '.join(METHODS)}")
         if args.folds < 2:
             raise CommandError(f"--folds must be at least 2, got {args.folds}")
+        if args.paper_epochs < 1:
+            raise CommandError(f"--paper-epochs must be positive, got {args.paper_epochs}")
         try:
             report = cross_validate(trials, folds=args.folds, seed=args.seed,
                                     paper_epochs=args.paper_epochs, methods=methods,

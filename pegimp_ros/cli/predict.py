@@ -13,7 +13,7 @@ import csv
 import math
 from pathlib import Path
 
-from pegimp_ros.cli.main import CommandError
+from pegimp_ros.cli.main import CommandError, plural
 from pegimp_ros.core.impedance import (
     AUTHORS_COLUMNS, PARAMETER_NAMES, ImpedanceError, check_value, validate_peg)
 
@@ -129,6 +129,6 @@ def _predict(args: argparse.Namespace) -> int:
                 writer.writerow(cells + ["" if error or math.isnan(p) else f"{p:.6g}", error])
     except OSError as failure:
         raise CommandError(f"cannot write {args.output}: {failure}") from failure
-    print(f"wrote {len(rows)} rows to {args.output} (model {model.model_id}, "
+    print(f"wrote {plural(len(rows), 'row')} to {args.output} (model {model.model_id}, "
           f"{int(ok.sum())} scored, {len(rows) - int(ok.sum())} rejected)")
     return 0

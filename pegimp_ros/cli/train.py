@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from pathlib import Path
 
 from pegimp_ros.cli.main import CommandError, plural
 
@@ -43,6 +44,10 @@ def _train(args: argparse.Namespace) -> int:
 
     if args.epochs is not None and args.epochs <= 0:
         raise CommandError(f"--epochs must be positive, got {args.epochs}")
+    out = Path(args.out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise CommandError(f"--out {out} exists and is not an empty directory; models are not "
+                           "overwritten, choose a new directory")
     command = "pegimp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
     try:
         network, card = train_from_source(args.data, args.arch, seed=args.seed,

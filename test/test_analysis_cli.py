@@ -225,6 +225,8 @@ def test_bags_left_by_a_killed_recording(txt_dir: Path, tmp_path: Path,
         assert error.count("\n") == 1 and "Traceback" not in error, (argv, error)
         hint = error.split("`")[1]
         assert hint == f"pegimp bag recover {killed}", (argv, error)
+        prefix = "pegimp bag " + argv[1] if argv[0] == "bag" else "pegimp analyze"
+        assert error.startswith(f"{prefix}: error: "), error
     assert not (tmp_path / "b" / "results.json").exists()
     assert main(hint.split()[1:]) == 0
     assert main(["analyze", str(killed), "--out", str(tmp_path / "c"), "--repetitions", "20",

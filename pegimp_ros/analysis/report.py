@@ -351,7 +351,7 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
               "(mean ± sd) | t | p | rank p |", "|---|---|---|---|---|---|---|---|---|"]
     for peg, result in results["pca"].items():
         test = results["random_subset"][peg]
-        vaf = " / ".join(_fmt(v, 1) for v in result["vaf"]) if result["vaf"] else "n/a"
+        vaf = " / ".join(f"{v:.1f}" for v in result["vaf"]) if result["vaf"] else "n/a"
         random_slope = ("n/a" if test["random_slope_mean"] is None else
                         f"{test['random_slope_mean']:.2f} ± {test['random_slope_sd']:.2f}")
         lines.append(f"| {peg} | {result['n']} | {vaf} | {_fmt(result['vaf3'], 2)} | "
@@ -371,7 +371,7 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
         best = result["best_k"]
         score = result["silhouette"].get(str(best)) if best is not None else None
         lines.append(f"| {peg} | {best if best is not None else 'n/a'} | {_fmt(score)} | "
-                     f"{result['sizes'] if result['sizes'] else 'n/a'} |")
+                     f"{' / '.join(map(str, result['sizes'])) if result['sizes'] else 'n/a'} |")
     lines += [""] + [f"![{name}]({name})" for name in figure_names
                      if name.startswith("kmeans")]
     lines += ["", "## 5. One-way MANOVA of the clusters (MATLAB manova1 dimension test)", "",

@@ -48,13 +48,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    name = " ".join(["pegimp", args.command]
+                    + [getattr(args, "bag_command", None) or ""]).strip()
     try:
         return int(args.handler(args) or 0)
     except CommandError as error:
-        print(f"pegimp {args.command}: error: {error}", file=sys.stderr)
+        print(f"{name}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"pegimp {args.command}: interrupted", file=sys.stderr)
+        print(f"{name}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -302,7 +302,7 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
                   elapsed_s: float) -> str:
     """The Markdown report: every table of the paper this data allows, with the figures."""
     lines = ["# Analysis report", "",
-             f"Input: `{source}`. Seed {results['settings']['seed']}, "
+             f"Input: {source}. Seed {results['settings']['seed']}, "
              f"{results['settings']['bins']} histogram bins, "
              f"{results['settings']['random_subset_repetitions']} random subsets, k-means "
              f"k = {results['settings']['kmeans_k'][0]}..{results['settings']['kmeans_k'][-1]} "
@@ -405,7 +405,10 @@ def run_analysis(table: TrialTable, out: str | Path, options: AnalysisOptions = 
                  source: str = "trials",
                  predictor_factory: Callable[[str | None], SuccessPredictor] = load_predictor
                  ) -> dict[str, Any]:
-    """Analyse ``table``; write ``results.json``, ``report.md`` and PNG figures into ``out``."""
+    """Analyse ``table``; write ``results.json``, ``report.md`` and PNG figures into ``out``.
+
+    ``source`` names the input in the report (Markdown, e.g. ``"`runs/a/bag` (bag)"``).
+    """
     start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -86,7 +86,7 @@ def _analyze(args: argparse.Namespace) -> int:
     except (AnalysisInputError, ValueError) as error:
         raise CommandError(str(error)) from None
     try:
-        results = run_analysis(table, args.out, options, source=f"{args.input} ({kind})")
+        results = run_analysis(table, args.out, options, source=f"`{args.input}` ({kind})")
     except OSError as error:
         raise CommandError(f"cannot write into {args.out}: {error.strerror or error}") from None
     predicted = results["predicted"]

@@ -233,6 +233,15 @@ def test_bags_left_by_a_killed_recording(txt_dir: Path, tmp_path: Path,
                  "--no-progress", "--no-figures"]) == 0
     assert json.loads((tmp_path / "c" / "results.json").read_text())["success_rate"] == expected
 
+    # metadata.yaml present, a file torn all the same: the same repair is named.
+    torn = tmp_path / "torn"
+    shutil.copytree(bag, torn)
+    mcap = next(torn.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[:-100])
+    capsys.readouterr()
+    assert main(["analyze", str(torn), "--out", str(tmp_path / "d")]) == 2
+    assert f"`pegimp bag recover {torn}`" in capsys.readouterr().err
+
 
 def test_summary_line_counts_in_words(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     header = "trial_id,peg," + ",".join(PARAMETER_NAMES) + ",outcome\n"

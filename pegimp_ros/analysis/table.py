@@ -209,14 +209,13 @@ def _bag_sources(path: Path) -> list[Path]:
     from pegimp_ros.bag.errors import NotABagError
     from pegimp_ros.bag.reader import is_complete, storage_files
 
-    if path.is_dir() and (path / "metadata.yaml").is_file():
-        files = None
-    else:
-        try:
-            files = [f for f in storage_files(path) if f.suffix == ".mcap"]
-        except NotABagError as error:
-            raise AnalysisInputError(str(error)) from None
-    for file in files or []:
+    try:
+        files = [f for f in storage_files(path) if f.suffix == ".mcap"]
+    except NotABagError as error:
+        if path.is_dir() and (path / "metadata.yaml").is_file():
+            return [path]  # e.g. a .db3 bag: rosbags reads it, or says why not
+        raise AnalysisInputError(str(error)) from None
+    for file in files:
         try:
             complete = is_complete(file)
         except NotABagError as error:
@@ -226,7 +225,9 @@ def _bag_sources(path: Path) -> list[Path]:
             raise AnalysisInputError(
                 f"{file} was not closed properly (recording killed?); repair it with "
                 f"`pegimp bag recover {directory}`, then analyse {path} again")
-    return [path] if files is None or path.is_file() else files
+    if path.is_file() or (path / "metadata.yaml").is_file():
+        return [path]
+    return files
 
 
 def read_bag(path: str | os.PathLike[str]) -> TrialTable:

@@ -27,7 +27,7 @@ def describe_data(source: str | os.PathLike[str] | None, trials: PaperTrials) ->
     files = [{"name": path.name, "sha256": sha256_of(path)} for path in data_files(source)]
     per_peg = {peg: {"rows": int((trials.peg == peg).sum()),
                      "successes": int(trials.success[trials.peg == peg].sum()),
-                     "partial": int(trials.partial[trials.peg == peg].sum())}
+                     "success_or_partial": int(trials.partial[trials.peg == peg].sum())}
                for peg in PEGS if (trials.peg == peg).any()}
     return {"files": files, "rows": len(trials), "per_peg": per_peg}
 

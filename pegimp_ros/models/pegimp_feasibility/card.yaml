@@ -56,19 +56,19 @@ training_data:
     triangle:
       rows: 5249
       successes: 81
-      partial: 2159
+      success_or_partial: 2159
     square:
       rows: 5249
       successes: 517
-      partial: 1817
+      success_or_partial: 1817
     hexagon:
       rows: 5249
       successes: 145
-      partial: 1904
+      success_or_partial: 1904
     cylinder:
       rows: 5249
       successes: 118
-      partial: 1027
+      success_or_partial: 1027
   source: default
 training:
   epochs_run: 71

@@ -58,3 +58,5 @@ def test_plural() -> None:
     assert plural(0, "trial") == "0 trials"
     assert plural(1, "partial") == "1 partial"
     assert plural(74, "partial") == "74 partials"
+    assert plural(20, "epoch") == "20 epochs"
+    assert plural(1, "epoch") == "1 epoch"

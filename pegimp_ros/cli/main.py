@@ -25,7 +25,7 @@ def plural(count: int, word: str) -> str:
     """``1 success``, ``2 successes``, ``0 trials``: a count with its noun."""
     if count == 1:
         return f"1 {word}"
-    return f"{count} {word}{'es' if word.endswith(('s', 'sh', 'ch', 'x')) else 's'}"
+    return f"{count} {word}{'es' if word.endswith(('s', 'sh', 'x')) else 's'}"
 
 
 def build_parser() -> argparse.ArgumentParser:

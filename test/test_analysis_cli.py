@@ -211,6 +211,9 @@ def test_bags_left_by_a_killed_recording(txt_dir: Path, tmp_path: Path,
     assert main(["analyze", str(killed), "--out", str(tmp_path / "a"), "--repetitions", "20",
                  "--no-progress", "--no-figures"]) == 0
     assert json.loads((tmp_path / "a" / "results.json").read_text())["success_rate"] == expected
+    assert main(["bag", "info", str(killed)]) == 0
+    assert f"metadata.yaml:     no (ros2 bag needs it; `pegimp bag recover {killed}` writes it)" \
+        in capsys.readouterr().out
 
     mcap = next(killed.glob("*.mcap"))
     mcap.write_bytes(mcap.read_bytes()[:-100])  # the summary and end magic never written

@@ -73,11 +73,13 @@ def _info(args: argparse.Namespace) -> int:
         start, end = reader.time_range()
         count = reader.message_count
         size = sum(f.stat().st_size for f in reader.files)
+        directory = args.bag if args.bag.is_dir() else args.bag.parent
+        metadata = ("yes" if has_metadata(directory) else
+                    f"no (ros2 bag needs it; `pegimp bag recover {directory}` writes it)")
         lines = [
             f"Bag:               {args.bag}",
             f"Files:             {', '.join(f.name for f in reader.files)}",
-            f"metadata.yaml:     "
-            f"{'yes' if args.bag.is_dir() and has_metadata(args.bag) else 'no'}",
+            f"metadata.yaml:     {metadata}",
             f"Size:              {size / 1024:.1f} KiB",
             "Storage id:        mcap",
             f"Duration:          {(end - start) / 1e9 if count else 0:.3f} s",

@@ -126,6 +126,8 @@ def vaf(pcas: Mapping[str, PcaResult], path: Path) -> Path:
     right.set_xlabel("number of PCs")
     right.set_ylabel("cumulative VAF (%)")
     right.axvline(3, color="gray", ls=":")
+    right.annotate("3 PCs (VAF3)", (3, 0.02), xycoords=("data", "axes fraction"),
+                   xytext=(4, 0), textcoords="offset points", fontsize=8, color="gray")
     right.set_title("Cumulative VAF")
     left.legend(fontsize=8)
     return _save(figure, path)

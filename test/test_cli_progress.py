@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import select
 
 from tqdm import tqdm
 
@@ -50,8 +51,13 @@ def test_terminal_gets_a_redrawn_bar() -> None:
                 bar.update(1)
             bar.close()
             terminal.flush()
-        written = os.read(primary, 65536).decode()
-        assert "\r" in written and "3/3" in written
+        written = b""
+        while select.select([primary], [], [], 0.5)[0]:
+            chunk = os.read(primary, 65536)
+            if not chunk:
+                break
+            written += chunk
+        assert b"\r" in written and b"3/3" in written
     finally:
         os.close(primary)
         os.close(secondary)

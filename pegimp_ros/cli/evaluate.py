@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from pegimp_ros.cli.main import CommandError
@@ -99,8 +100,6 @@ def _check_held_out(card: dict, data: str | None, allow: bool) -> bool | None:
         (the card does not list its training files).
     :raises CommandError: trained on ``data`` and not ``allow``.
     """
-    import sys
-
     from pegimp_ros.learning.datasets import data_files, sha256_of
 
     training = card.get("training_data")

@@ -14,6 +14,12 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1,
 
 REPO = Path(__file__).resolve().parent.parent
 
+# The shared secret of the Sunrise channel for every test: backends, fake servers, bridge nodes
+# and child processes (campaigns, fake-sunrise) read it from the environment. Tests about a
+# missing or wrong secret override it locally.
+os.environ.pop("PEGIMP_SUNRISE_SECRET_FILE", None)
+os.environ["PEGIMP_SUNRISE_SECRET"] = "pegimp-test-secret-0123456789"
+
 
 @pytest.fixture(scope="session")
 def paper_data_dir() -> Path:

@@ -27,6 +27,7 @@ from pegimp_ros.robot.sim.backend import SimBackend
 from pegimp_ros.robot.sunrise import protocol as p
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
 from pegimp_ros.robot.sunrise.fake_server import FakeSunriseServer
+from sunrise_servers import TEST_SECRET
 
 PARAMS = ImpedanceParameters(350.0, 350.0, 500.0, 20.0, 35.0, 35.0, 0.7, 0.7)
 RUN_OUTCOMES = (Outcome.SUCCESS, Outcome.PARTIAL, Outcome.FAILURE)
@@ -178,7 +179,7 @@ def test_wrong_answer_to_hello_is_a_connection_error() -> None:
 
 
 def test_robot_going_silent_mid_trial_is_detected_by_the_heartbeat() -> None:
-    raw = RawServer(b"WELCOME Silent 1\n")
+    raw = RawServer(f"WELCOME Silent {p.PROTOCOL_VERSION}\n".encode())
     try:
         with backend_for(raw.port, read_timeout_s=0.6, heartbeat_period_s=0.2,
                          reconnect_backoff_s=(5.0, 5.0)) as backend:
@@ -199,8 +200,8 @@ def test_fake_server_speaks_the_protocol_to_a_raw_client(server: FakeSunriseServ
                 reader.feed(raw.recv(65536))
             return line
 
-        raw.sendall(b"HELLO pegimp 1\n")
-        assert p.decode(read_line()) == p.Welcome("PegimpFakeSunrise", 1)
+        raw.sendall(f"HELLO pegimp {p.PROTOCOL_VERSION} {TEST_SECRET}\n".encode())
+        assert p.decode(read_line()) == p.Welcome("PegimpFakeSunrise", p.PROTOCOL_VERSION)
         raw.sendall(b"NONSENSE\n" + b"x" * 3000 + b"\nPING 9\n")
         assert p.decode(read_line()).code == "bad_request"  # type: ignore[union-attr]
         assert p.decode(read_line()).code == "line_too_long"  # type: ignore[union-attr]
@@ -214,7 +215,7 @@ def test_fake_server_speaks_the_protocol_to_a_raw_client(server: FakeSunriseServ
         with socket.create_connection(("127.0.0.1", server.port), timeout=5.0) as second:
             assert second.recv(1024).startswith(b"ERROR 0 busy")
     with socket.create_connection(("127.0.0.1", server.port), timeout=5.0) as raw:
-        raw.sendall(b"HELLO pegimp 2\n")
+        raw.sendall(f"HELLO pegimp {p.PROTOCOL_VERSION + 1} {TEST_SECRET}\n".encode())
         assert raw.recv(1024).startswith(b"ERROR 0 version")
 
 

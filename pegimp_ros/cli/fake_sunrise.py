@@ -24,12 +24,21 @@ def _non_negative(text: str) -> float:
     return value
 
 
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not (value > 0.0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
+    return value
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "fake-sunrise", help="run a fake KUKA Sunrise trial server (sim-driven) for testing",
         description="Serve the Sunrise command-channel protocol (docs/sunrise_protocol.md) on a "
-                    "TCP port, running every trial in the sim backend. One client at a time. "
-                    "Prints the bound port; stop with Ctrl-C.")
+                    "TCP port, running every trial in the sim backend. One client at a time; "
+                    "clients must send the shared secret (--secret-file or the "
+                    "PEGIMP_SUNRISE_SECRET_FILE / PEGIMP_SUNRISE_SECRET environment variables, "
+                    "never on the command line). Prints the bound address; stop with Ctrl-C.")
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback)")
     parser.add_argument("--port", type=int, default=30001,
                         help="port to bind; 0 picks a free one (default 30001)")
@@ -40,6 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="wrench samples per simulated second (default 200)")
     parser.add_argument("--rot-damping", choices=("fixed", "original"), default="fixed",
                         help="rotational-damping mode reported with each result")
+    parser.add_argument("--secret-file", metavar="PATH",
+                        help="file whose first line is the shared secret clients must send "
+                             "(default: $PEGIMP_SUNRISE_SECRET_FILE, else $PEGIMP_SUNRISE_SECRET)")
+    parser.add_argument("--client-timeout-s", type=_positive_float, default=5.0,
+                        help="drop a client that sent no valid line for this long (default 5)")
     faults = parser.add_argument_group("fault injection")
     faults.add_argument("--drop-after-samples", type=_positive_int, metavar="N",
                         help="drop the connection after N samples of each trial")
@@ -55,13 +69,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from pegimp_ros.robot.sunrise import protocol as p
     from pegimp_ros.robot.sunrise.fake_server import FakeSunriseServer
 
     if not 0 <= args.port < 65536:
         raise CommandError(f"--port must be in 0..65535, got {args.port}")
     try:
+        secret = p.load_secret(args.secret_file)
+    except p.SecretError as error:
+        raise CommandError(str(error)) from None
+    try:
         server = FakeSunriseServer(
-            args.host, args.port, seed=args.seed, time_scale=args.time_scale,
+            args.host, args.port, seed=args.seed, time_scale=args.time_scale, secret=secret,
+            client_timeout_s=args.client_timeout_s,
             wrench_rate_hz=args.wrench_rate_hz, rot_damping=args.rot_damping,
             drop_after_samples=args.drop_after_samples, delay_s=args.delay_s,
             garbage_every=args.garbage_every, oversized_every=args.oversized_every,

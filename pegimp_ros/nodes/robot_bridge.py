@@ -56,6 +56,9 @@ BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("frame_id", "lbr_tcp", "frame_id of the published wrench"),
     ParameterSpec("force_limit_n", 55.0, "insertion stops at this force along tool z, N (sim)",
                   1.0, 150.0),
+    ParameterSpec("secret_file", "",
+                  "file holding the Sunrise shared secret; empty: $PEGIMP_SUNRISE_SECRET_FILE or "
+                  "$PEGIMP_SUNRISE_SECRET (sunrise)"),
     ParameterSpec("connect_timeout_s", 5.0, "TCP connect timeout (sunrise)", 0.1, 120.0),
     ParameterSpec("read_timeout_s", 2.0, "silence after which the link counts as lost (sunrise)",
                   0.1, 120.0),
@@ -79,6 +82,7 @@ class BridgeConfig:
     wrench_rate_hz: float
     frame_id: str
     force_limit_n: float
+    secret_file: str
     connect_timeout_s: float
     read_timeout_s: float
     default_trial_timeout_s: float
@@ -90,7 +94,7 @@ class BridgeConfig:
                     "wrench_rate_hz": self.wrench_rate_hz, "force_limit_n": self.force_limit_n}
         return {"host": self.host, "port": self.port,
                 "connect_timeout_s": self.connect_timeout_s,
-                "read_timeout_s": self.read_timeout_s}
+                "read_timeout_s": self.read_timeout_s, "secret_file": self.secret_file}
 
 
 def _stamp_after(start_ns: int, seconds: float) -> Time:

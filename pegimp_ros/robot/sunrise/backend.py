@@ -62,6 +62,10 @@ class SunriseBackend(RobotBackend):
     :param reconnect_backoff_s: first and largest wait between connection attempts.
     :param connect_in_background: connect at construction and after losses without waiting for
         a trial (False: only when a trial or :meth:`connect` needs the link).
+    :param secret_file: file whose first line is the shared secret sent in ``HELLO``; empty or
+        None: ``$PEGIMP_SUNRISE_SECRET_FILE``, else ``$PEGIMP_SUNRISE_SECRET``
+        (:func:`protocol.load_secret`). The secret is never logged.
+    :raises protocol.SecretError: no usable secret.
     """
 
     name = "sunrise"
@@ -70,7 +74,8 @@ class SunriseBackend(RobotBackend):
                  connect_timeout_s: float = 5.0, read_timeout_s: float = 2.0,
                  heartbeat_period_s: float = 1.0,
                  reconnect_backoff_s: tuple[float, float] = (0.5, 8.0),
-                 *, connect_in_background: bool = True) -> None:
+                 *, connect_in_background: bool = True,
+                 secret_file: str | os.PathLike[str] | None = None) -> None:
         for label, value in (("connect_timeout_s", connect_timeout_s),
                              ("read_timeout_s", read_timeout_s),
                              ("heartbeat_period_s", heartbeat_period_s)):
@@ -85,6 +90,7 @@ class SunriseBackend(RobotBackend):
                              f"got {reconnect_backoff_s}")
         if not (isinstance(port, int) and 0 < port < 65536):
             raise ValueError(f"port must be an integer in 1..65535, got {port!r}")
+        self._secret = p.load_secret(secret_file)
         self.host = str(host)
         self.port = port
         self.connect_timeout_s = float(connect_timeout_s)
@@ -360,7 +366,7 @@ class SunriseBackend(RobotBackend):
                 break
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             sock.settimeout(self.read_timeout_s)
-            sock.sendall(p.encode(p.Hello()))
+            sock.sendall(p.encode(p.Hello(secret=self._secret)))
             reader = p.LineReader()
             while True:
                 line = reader.next_line()

@@ -1,15 +1,20 @@
 """A TCP server speaking the Sunrise protocol, driven by the ``sim`` backend (for tests and demos).
 
-It stands in for the robot-side Java application: the same handshake, range re-check, sample
-stream, abort and heartbeat rules (``docs/sunrise_protocol.md``), one client at a time, bound to
+It stands in for the robot-side Java application and follows the same rules
+(``docs/sunrise_protocol.md``): handshake with the shared secret, one client at a time, one
+trial slot released exactly once after its ``RESULT`` was written, a watchdog fed only by
+complete valid lines, bounded sends (a writer thread; a stalled write or a full queue closes the
+connection and aborts the trial), and the same answer to every line as the Java server. It binds
 127.0.0.1 by default. Fault injection knobs (dropping the connection mid-trial, delays, garbage
 and oversized lines, a silent handshake) are constructor options.
 """
 
 from __future__ import annotations
 
+import hmac
 import logging
 import math
+import queue
 import select
 import socket
 import threading
@@ -24,6 +29,8 @@ from pegimp_ros.robot.sunrise import protocol as p
 _LOG = logging.getLogger(__name__)
 _POLL_S: Final = 0.05
 _FLUSH_SAMPLES: Final = 64
+_SEND_QUEUE_ITEMS: Final = 4096
+_SEND_BUFFER_BYTES: Final = 32768
 #: Garbage lines the server sends when ``garbage_every`` is set (malformed, not oversized).
 GARBAGE_LINES: Final = (b"GARBAGE !!\n", b"W 1 not numbers at all\n", b"\xff\xfe\x00binary\n",
                         b"RESULT 1 maybe\n", b"\n")
@@ -32,31 +39,38 @@ GARBAGE_LINES: Final = (b"GARBAGE !!\n", b"W 1 not numbers at all\n", b"\xff\xfe
 class FakeSunriseServer:
     """In-process stand-in for the Sunrise Java application.
 
-    Counters (read them from tests): ``received_trials`` (valid ``RUN`` lines),
-    ``received_invalid`` (``RUN`` lines whose parameter set, peg or timeout failed the re-check:
-    answered ``ERROR invalid_parameters`` and not run), ``completed_trials``, ``aborts_received``,
-    ``connections``, ``dropped_connections``, ``protocol_errors`` (bad lines from the client),
-    ``pings``.
+    Counters (read them from tests): ``received_trials`` (valid ``RUN`` lines that started a
+    trial), ``received_invalid`` (``RUN`` lines refused ``invalid_parameters`` or
+    ``bad_request``: not run), ``completed_trials``, ``aborts_received``, ``connections``
+    (greeted clients), ``refused_handshakes``, ``dropped_connections``, ``protocol_errors``
+    (bad lines from the client), ``pings``, ``max_concurrent_trials``.
 
     :param host: address to bind (loopback by default).
     :param port: port to bind; 0 picks a free one (see :attr:`port`).
     :param seed, time_scale, wrench_rate_hz: passed to :class:`SimBackend`.
     :param rot_damping: ``fixed`` or ``original``, reported with each result.
+    :param secret: the shared secret clients must send in ``HELLO``; None reads it like the PC
+        does (:func:`protocol.load_secret`: ``$PEGIMP_SUNRISE_SECRET_FILE`` or
+        ``$PEGIMP_SUNRISE_SECRET``).
     :param drop_after_samples: close the connection after this many samples of a trial.
     :param delay_s: wait this long before handling each received line.
     :param garbage_every: send a malformed line after every N-th sample.
     :param oversized_every: send a line longer than the limit after every N-th sample.
     :param answer_handshake: False: accept connections but never answer ``HELLO``.
-    :param client_timeout_s: silence from the client after which it is dropped.
+    :param client_timeout_s: no complete valid line for this long drops the client (and aborts
+        its trial).
+    :param handshake_timeout_s: limit from accepting to a complete ``HELLO``.
+    :param write_timeout_s: a send that makes no progress for this long closes the connection.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *, seed: int = 0,
                  time_scale: float = 0.0, wrench_rate_hz: float = 100.0,
-                 rot_damping: str = "fixed", drop_after_samples: int | None = None,
+                 rot_damping: str = "fixed", secret: str | None = None,
+                 drop_after_samples: int | None = None,
                  delay_s: float = 0.0, garbage_every: int | None = None,
                  oversized_every: int | None = None, answer_handshake: bool = True,
                  client_timeout_s: float = 5.0, handshake_timeout_s: float = 10.0,
-                 app_name: str = "PegimpFakeSunrise") -> None:
+                 write_timeout_s: float = 2.0, app_name: str = "PegimpFakeSunrise") -> None:
         if rot_damping not in p.ROT_DAMPING_MODES:
             raise ValueError(f"rot_damping must be one of {', '.join(p.ROT_DAMPING_MODES)}")
         for label, value in (("drop_after_samples", drop_after_samples),
@@ -66,6 +80,13 @@ class FakeSunriseServer:
                 raise ValueError(f"{label} must be at least 1, got {value}")
         if not (math.isfinite(delay_s) and delay_s >= 0.0):
             raise ValueError(f"delay_s must be finite and >= 0, got {delay_s}")
+        for label, limit in (("client_timeout_s", client_timeout_s),
+                             ("handshake_timeout_s", handshake_timeout_s),
+                             ("write_timeout_s", write_timeout_s)):
+            if not (math.isfinite(limit) and limit > 0.0):
+                raise ValueError(f"{label} must be positive and finite, got {limit}")
+        self._secret = (p.load_secret() if secret is None
+                        else p.check_secret(secret, "the fake server's secret")).encode("ascii")
         self.host = host
         self._requested_port = port
         self.seed = seed
@@ -79,25 +100,28 @@ class FakeSunriseServer:
         self.answer_handshake = answer_handshake
         self.client_timeout_s = client_timeout_s
         self.handshake_timeout_s = handshake_timeout_s
+        self.write_timeout_s = write_timeout_s
         self.app_name = p.sanitize_token(app_name)
         self.received_trials = 0
         self.received_invalid = 0
         self.completed_trials = 0
         self.aborts_received = 0
         self.connections = 0
+        self.refused_handshakes = 0
         self.dropped_connections = 0
         self.protocol_errors = 0
         self.pings = 0
+        self.max_concurrent_trials = 0
         #: Outcome names of completed trials by trial id, in order of completion.
         self.outcomes: dict[int, str] = {}
         self._sim = SimBackend(seed=seed, time_scale=time_scale, wrench_rate_hz=wrench_rate_hz)
         self._listener: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self._send_lock = threading.Lock()
-        self._trial_active = threading.Event()
-        self._trial: threading.Thread | None = None
-        self._trial_rid: int | None = None
+        self._slot_lock = threading.Lock()
+        self._slot: _Trial | None = None
+        self._running = 0
+        self._session: _Session | None = None
         self._stopped = False
 
     # --- lifecycle ------------------------------------------------------------------------------
@@ -111,7 +135,7 @@ class FakeSunriseServer:
         listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             listener.bind((self.host, self._requested_port))
-            listener.listen(4)
+            listener.listen(8)
         except OSError:
             listener.close()
             raise
@@ -132,6 +156,13 @@ class FakeSunriseServer:
             self._thread.join(timeout_s)
             if self._thread.is_alive():
                 _LOG.warning("fake Sunrise server thread did not stop within %g s", timeout_s)
+        session = self._session
+        if session is not None:
+            session.close("server stopped")
+            session.join(timeout_s)
+        trial = self._slot
+        if trial is not None:
+            trial.thread.join(timeout_s)
         if self._listener is not None:
             self._listener.close()
         self._sim.close()
@@ -155,39 +186,32 @@ class FakeSunriseServer:
     def address(self) -> str:
         return f"{self.host}:{self.port}"
 
+    @property
+    def trial_running(self) -> bool:
+        """True while a trial owns the slot."""
+        return self._slot is not None
+
     # --- accept loop ----------------------------------------------------------------------------
     def _serve_forever(self) -> None:
         assert self._listener is not None
         listener = self._listener
-        client: socket.socket | None = None
-        session: _Session | None = None
         while not self._stop.is_set():
-            watched = [listener] if client is None else [listener, client]
             try:
-                readable = select.select(watched, [], [], _POLL_S)[0]
+                readable = select.select([listener], [], [], _POLL_S)[0]
             except (OSError, ValueError):
                 break
-            # Serve the current client first, so that one which just went away (EOF arrives
-            # before a reconnecting client's SYN) is gone before the next connection is judged.
-            if client is not None and session is not None:
-                if not self._service_client(client, session, client in readable):
-                    self._end_session(client)
-                    client, session = None, None
-            if listener in readable:
-                try:
-                    incoming, _ = listener.accept()
-                except OSError:
-                    continue
-                if client is None:
-                    client = incoming
-                    client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                    client.settimeout(5.0)
-                    session = _Session(time.monotonic())
-                    self.connections += 1
-                else:
-                    self._reject_second_client(incoming)
-        if client is not None:
-            self._end_session(client)
+            if not readable:
+                continue
+            try:
+                incoming, _ = listener.accept()
+            except OSError:
+                continue
+            current = self._session
+            if current is not None and not current.closed:
+                self._reject_second_client(incoming)
+                continue
+            self._session = _Session(self, incoming)
+            self._session.start()
 
     def _reject_second_client(self, incoming: socket.socket) -> None:
         try:
@@ -198,181 +222,109 @@ class FakeSunriseServer:
         finally:
             incoming.close()
 
-    def _end_session(self, client: socket.socket) -> None:
-        self._sim.abort()
-        trial = self._trial
-        if trial is not None:
-            trial.join(5.0)
-        self._trial = None
-        self._trial_rid = None
-        with self._send_lock:
-            client.close()
-
-    def _service_client(self, client: socket.socket, session: "_Session", readable: bool) -> bool:
-        """Handle one poll cycle for the connected client; False ends the session."""
-        now = time.monotonic()
-        if readable:
-            try:
-                data = client.recv(65536)
-            except OSError:
-                return False
-            if not data:
-                return False
-            session.last_rx = now
-            session.reader.feed(data)
-        elif not session.greeted and now - session.started > self.handshake_timeout_s:
-            return False
-        elif session.greeted and now - session.last_rx > self.client_timeout_s:
-            _LOG.warning("client silent for %g s; dropping it", self.client_timeout_s)
-            return False
-        if session.dropped:
-            return False
-        while True:
-            try:
-                line = session.reader.next_line()
-            except p.LineTooLongError as error:
-                self.protocol_errors += 1
-                if not self._send(client, p.Error(0, "line_too_long", str(error))):
-                    return False
-                continue
-            except p.MalformedLineError as error:
-                self.protocol_errors += 1
-                if not self._send(client, p.Error(0, "bad_request", str(error))):
-                    return False
-                continue
-            if line is None:
+    # --- slot -----------------------------------------------------------------------------------
+    def _claim_slot(self, trial: "_Trial") -> bool:
+        with self._slot_lock:
+            owner = self._slot
+            if owner is None:
+                self._slot = trial
                 return True
-            if self.delay_s > 0.0 and self._stop.wait(self.delay_s):
-                return False
-            if not self._handle_line(client, session, line):
-                return False
+        # A trial that only writes its RESULT frees the slot within the write timeout.
+        if owner.finishing.is_set():
+            owner.released.wait(self.write_timeout_s + 0.5)
+        with self._slot_lock:
+            if self._slot is None:
+                self._slot = trial
+                return True
+        return False
 
-    def _handle_line(self, client: socket.socket, session: "_Session", line: str) -> bool:
-        if not session.greeted:
-            return self._handshake(client, session, line)
-        try:
-            message = p.decode(line)
-        except p.InvalidParametersError as error:
-            self.received_invalid += 1
-            return self._send(client, p.Error(error.request_id, "invalid_parameters",
-                                              p.sanitize_text(str(error))))
-        except p.MalformedLineError as error:
-            if line.startswith("RUN "):
-                self.received_invalid += 1
-            self.protocol_errors += 1
-            return self._send(client, p.Error(error.request_id, "bad_request",
-                                              p.sanitize_text(str(error))))
-        if isinstance(message, p.Ping):
-            self.pings += 1
-            return self._send(client, p.Pong(message.request_id))
-        if isinstance(message, p.Pong):
-            return True
-        if isinstance(message, p.RunTrial):
-            if self._trial_active.is_set():
-                return self._send(client, p.Error(message.request_id, "busy",
-                                                  "a trial is already running"))
-            self._trial_active.set()
-            self.received_trials += 1
-            self._trial_rid = message.request_id
-            self._trial = threading.Thread(target=self._run_trial,
-                                           args=(client, session, message), daemon=True,
-                                           name=f"fake-sunrise-trial-{message.trial_id}")
-            self._trial.start()
-            return True
-        if isinstance(message, p.Abort):
-            self.aborts_received += 1
-            ok = self._send(client, p.Ok(message.request_id))
-            if message.run_id == self._trial_rid:
-                self._sim.abort()
-            return ok
-        self.protocol_errors += 1
-        return self._send(client, p.Error(0, "bad_request",
-                                          f"unexpected {type(message).__name__} from a client"))
+    def _release_slot(self, trial: "_Trial") -> None:
+        with self._slot_lock:
+            if self._slot is trial:
+                self._slot = None
+        trial.released.set()
 
-    def _handshake(self, client: socket.socket, session: "_Session", line: str) -> bool:
-        if not self.answer_handshake:
-            return True
-        try:
-            message = p.decode(line)
-        except p.MalformedLineError:
-            message = None
-        if not isinstance(message, p.Hello):
-            self._send(client, p.Error(0, "handshake", "expected HELLO pegimp <version>"))
-            return False
-        if message.app != p.CLIENT_APP or message.version != p.PROTOCOL_VERSION:
-            self._send(client, p.Error(0, "version", f"this server speaks {p.CLIENT_APP} "
-                                                     f"protocol {p.PROTOCOL_VERSION}"))
-            return False
-        session.greeted = True
-        return self._send(client, p.Welcome(self.app_name, p.PROTOCOL_VERSION))
-
-    def _send(self, client: socket.socket, message: p.Message) -> bool:
-        return self._send_raw(client, p.encode(message))
-
-    def _send_raw(self, client: socket.socket, data: bytes) -> bool:
-        with self._send_lock:
-            try:
-                client.sendall(data)
-            except OSError:
-                return False
-        return True
+    def _check_hello(self, line: str) -> p.Error | None:
+        """None if ``line`` is a valid HELLO with the secret, else the refusal."""
+        if not p._PRINTABLE.match(line):
+            return p.Error(0, "handshake", "control or non-ASCII character")
+        fields = line.split(" ")
+        if fields[0] != "HELLO" or not 3 <= len(fields) <= 4:
+            return p.Error(0, "handshake", "expected HELLO pegimp <version> <secret>")
+        if fields[1] != p.CLIENT_APP or fields[2] != str(p.PROTOCOL_VERSION):
+            return p.Error(0, "version", f"this server speaks {p.CLIENT_APP} protocol "
+                                         f"{p.PROTOCOL_VERSION}")
+        offered = fields[3].encode("ascii") if len(fields) == 4 else b""
+        if not hmac.compare_digest(offered, self._secret):
+            return p.Error(0, "auth", "wrong or missing secret")
+        return None
 
     # --- trial ----------------------------------------------------------------------------------
-    def _run_trial(self, client: socket.socket, session: "_Session", run: p.RunTrial) -> None:
+    def _run_trial(self, trial: "_Trial") -> None:
+        with self._slot_lock:
+            self._running += 1
+            self.max_concurrent_trials = max(self.max_concurrent_trials, self._running)
         try:
-            self._run_trial_body(client, session, run)
+            self._run_trial_body(trial)
         finally:
-            self._trial_active.clear()
+            with self._slot_lock:
+                self._running -= 1
+            trial.finishing.set()
+            self._release_slot(trial)  # the only place the slot is freed, by its owner
 
-    def _run_trial_body(self, client: socket.socket, session: "_Session",
-                        run: p.RunTrial) -> None:
+    def _run_trial_body(self, trial: "_Trial") -> None:
+        session, run = trial.session, trial.run
         rid = run.request_id
-        if not self._send(client, p.Accepted(rid, run.trial_id)):
-            return
+        session.send(p.encode(p.Accepted(rid, run.trial_id)))
         pending: list[bytes] = []
-        state = {"sent": 0, "broken": False}
+        state = {"sent": 0, "pending": 0, "broken": False}
 
         def flush() -> None:
             if pending and not state["broken"]:
-                if not self._send_raw(client, b"".join(pending)):
+                if session.send(b"".join(pending)):
+                    state["sent"] += state["pending"]
+                else:
                     state["broken"] = True
                     self._sim.abort()
             pending.clear()
+            state["pending"] = 0
 
         def on_wrench(sample: WrenchSample) -> None:
-            if state["broken"]:
+            if state["broken"] or trial.abort.is_set():
+                self._sim.abort()
                 return
             pending.append(p.encode(p.Wrench(rid, sample)))
-            state["sent"] += 1
-            count = state["sent"]
+            state["pending"] += 1
+            count = state["sent"] + state["pending"]
             if self.garbage_every and count % self.garbage_every == 0:
                 pending.append(GARBAGE_LINES[(count // self.garbage_every) % len(GARBAGE_LINES)])
             if self.oversized_every and count % self.oversized_every == 0:
                 pending.append(b"W " + b"9" * (2 * p.MAX_LINE_BYTES) + b"\n")
             if self.drop_after_samples is not None and count >= self.drop_after_samples:
                 flush()
+                session.flush(self.write_timeout_s)
                 state["broken"] = True
-                session.dropped = True
                 self.dropped_connections += 1
-                try:
-                    client.shutdown(socket.SHUT_RDWR)
-                except OSError:
-                    pass
+                session.close("dropped on purpose (fault injection)")
                 self._sim.abort()
                 return
             if self.time_scale > 0.0 or len(pending) >= _FLUSH_SAMPLES:
                 flush()
 
         request = TrialRequest(run.trial_id, run.peg, run.parameters, run.timeout_s)
+        if trial.abort.is_set():
+            return  # the session ended before the motion started: nothing runs
         try:
             report: TrialReport = self._sim.run_trial(request, on_wrench)
         except RobotError as error:
             flush()
-            self._trial_active.clear()  # the client may send the next RUN as soon as it reads this
-            self._send(client, p.Error(rid, "internal", p.sanitize_text(str(error))))
+            trial.finishing.set()
+            session.send(p.encode(p.Error(rid, "internal", p.sanitize_text(str(error)))),
+                         wait_s=self.write_timeout_s)
             return
         flush()
-        if state["broken"]:
+        trial.finishing.set()
+        if state["broken"] or session.closed:
             return
         outcome = report.outcome
         if outcome is Outcome.ABORTED:
@@ -383,21 +335,250 @@ class FakeSunriseServer:
             fired = "none"  # the insertion ran its full path
         self.completed_trials += 1
         self.outcomes[run.trial_id] = outcome.name.lower()
-        self._trial_active.clear()  # the client may send the next RUN as soon as it reads this
-        self._send(client, p.Result(
+        session.send(p.encode(p.Result(
             request_id=rid, outcome=outcome.name.lower(),
             insertion_depth_m=report.insertion_depth_m, final_z_m=report.final_z_m,
             duration_s=report.duration_s, samples=state["sent"], rot_damping=self.rot_damping,
             break_condition=fired, detail=p.sanitize_text(f"sim seed {self.seed}: "
-                                                          f"{report.detail}")))
+                                                          f"{report.detail}"))),
+            wait_s=self.write_timeout_s)
+
+
+class _Trial:
+    """One accepted trial; owns the slot from acceptance until its RESULT was written."""
+
+    def __init__(self, server: FakeSunriseServer, session: "_Session", run: p.RunTrial) -> None:
+        self.session = session
+        self.run = run
+        self.abort = threading.Event()
+        self.finishing = threading.Event()
+        self.released = threading.Event()
+        self.thread = threading.Thread(target=server._run_trial, args=(self,), daemon=True,
+                                       name=f"fake-sunrise-trial-{run.trial_id}")
 
 
 class _Session:
-    """State of the connected client."""
+    """One connected client: a reader thread (this object) and a writer thread."""
 
-    def __init__(self, started: float) -> None:
-        self.started = started
-        self.last_rx = started
-        self.greeted = False
-        self.dropped = False
-        self.reader = p.LineReader()
+    def __init__(self, server: FakeSunriseServer, sock: socket.socket) -> None:
+        self.server = server
+        self.sock = sock
+        self.closed = False
+        self._close_lock = threading.Lock()
+        self._queue: queue.Queue[tuple[bytes, threading.Event | None]] = queue.Queue(
+            _SEND_QUEUE_ITEMS)
+        self._write_started: float | None = None
+        self.trial: _Trial | None = None
+        self._reader = threading.Thread(target=self._read_loop, daemon=True,
+                                        name="fake-sunrise-session")
+        self._writer = threading.Thread(target=self._write_loop, daemon=True,
+                                        name="fake-sunrise-writer")
+
+    def start(self) -> None:
+        self._writer.start()
+        self._reader.start()
+
+    def join(self, timeout_s: float) -> None:
+        self._reader.join(timeout_s)
+        self._writer.join(timeout_s)
+
+    # --- sending --------------------------------------------------------------------------------
+    def send(self, data: bytes, wait_s: float | None = None) -> bool:
+        """Queue ``data`` without blocking (``wait_s``: then wait until written); False and the
+        session closes when the queue is full."""
+        if self.closed:
+            return False
+        done = threading.Event() if wait_s is not None else None
+        try:
+            self._queue.put_nowait((data, done))
+        except queue.Full:
+            self.close("send queue full (the client stopped reading)")
+            return False
+        if done is not None:
+            return done.wait(wait_s + 0.5) and not self.closed
+        return True
+
+    def flush(self, wait_s: float) -> bool:
+        return self.send(b"", wait_s=wait_s)
+
+    def _write_loop(self) -> None:
+        batch: list[tuple[bytes, threading.Event | None]] = []
+        try:
+            while not self.closed:
+                try:
+                    first = self._queue.get(timeout=_POLL_S)
+                except queue.Empty:
+                    continue
+                batch = [first]
+                size = len(first[0])
+                while size < 8192:
+                    try:
+                        item = self._queue.get_nowait()
+                    except queue.Empty:
+                        break
+                    batch.append(item)
+                    size += len(item[0])
+                data = b"".join(item[0] for item in batch)
+                self._write_started = time.monotonic()
+                if data:
+                    self.sock.sendall(data)
+                self._write_started = None
+                for _, done in batch:
+                    if done is not None:
+                        done.set()
+                batch = []
+        except OSError as error:
+            self.close(f"send failed: {error}")
+        finally:
+            self._write_started = None
+            for _, done in batch:
+                if done is not None:
+                    done.set()
+            while True:
+                try:
+                    _, done = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if done is not None:
+                    done.set()
+
+    def close(self, reason: str) -> None:
+        """End the session once: abort its trial, close the socket (unblocks both threads)."""
+        with self._close_lock:
+            if self.closed:
+                return
+            self.closed = True
+        trial = self.trial
+        if trial is not None:
+            trial.abort.set()
+            if self.server._slot is trial:
+                self.server._sim.abort()
+        try:
+            self.sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        self.sock.close()
+        _LOG.info("client session ended: %s", reason)
+
+    # --- reading --------------------------------------------------------------------------------
+    def _read_loop(self) -> None:
+        server = self.server
+        reason = "closed by the client"
+        reader = p.LineReader()
+        try:
+            self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SEND_BUFFER_BYTES)
+            self.sock.settimeout(_POLL_S)
+            started = time.monotonic()
+            greeted = False
+            last_valid = started
+            while not self.closed and not server._stop.is_set():
+                try:
+                    data = self.sock.recv(65536)
+                except socket.timeout:
+                    data = None
+                except OSError as error:
+                    reason = f"receive failed: {error}"
+                    break
+                if data == b"":
+                    break
+                if data:
+                    reader.feed(data)
+                while not self.closed:
+                    if not greeted:
+                        try:
+                            line = reader.next_line()
+                        except p.MalformedLineError as error:
+                            self.send(p.encode(p.Error(0, "handshake", str(error))),
+                                      wait_s=server.write_timeout_s)
+                            server.refused_handshakes += 1
+                            reason = "bad first line"
+                            return
+                        if line is None:
+                            break
+                        if not server.answer_handshake:
+                            continue
+                        refusal = server._check_hello(line)
+                        if refusal is not None:
+                            self.send(p.encode(refusal), wait_s=server.write_timeout_s)
+                            server.refused_handshakes += 1
+                            reason = f"handshake refused: {refusal.code}"
+                            return
+                        greeted = True
+                        server.connections += 1
+                        last_valid = time.monotonic()
+                        self.send(p.encode(p.Welcome(server.app_name, p.PROTOCOL_VERSION)))
+                        continue
+                    try:
+                        line = reader.next_line()
+                    except p.MalformedLineError as error:
+                        server.protocol_errors += 1
+                        code = "line_too_long" if isinstance(error, p.LineTooLongError) \
+                            else "bad_request"
+                        self.send(p.encode(p.Error(0, code, p.sanitize_text(str(error)))))
+                        continue
+                    if line is None:
+                        break
+                    if server.delay_s > 0.0 and server._stop.wait(server.delay_s):
+                        return
+                    if self._handle(line):
+                        last_valid = time.monotonic()
+                now = time.monotonic()
+                if not greeted and now - started > server.handshake_timeout_s:
+                    self.send(p.encode(p.Error(
+                        0, "handshake", f"no HELLO within {server.handshake_timeout_s:g} s")),
+                        wait_s=server.write_timeout_s)
+                    reason = "no HELLO in time"
+                    return
+                if greeted and now - last_valid > server.client_timeout_s:
+                    reason = f"no valid line from the client for {server.client_timeout_s:g} s"
+                    _LOG.warning("%s; dropping it", reason)
+                    return
+                started_write = self._write_started
+                if started_write is not None and now - started_write > server.write_timeout_s:
+                    reason = (f"a send blocked for more than {server.write_timeout_s:g} s "
+                              f"(the client stopped reading)")
+                    return
+        finally:
+            self.close(reason)
+
+    def _handle(self, line: str) -> bool:
+        """Answer one line; True if it was a valid request (it feeds the watchdog)."""
+        server = self.server
+        try:
+            message = p.decode_request(line)
+        except p.InvalidParametersError as error:
+            server.received_invalid += 1
+            self.send(p.encode(p.Error(error.request_id, "invalid_parameters",
+                                       p.sanitize_text(str(error)))))
+            return True
+        except p.MalformedLineError as error:
+            if line.startswith("RUN "):
+                server.received_invalid += 1
+            server.protocol_errors += 1
+            self.send(p.encode(p.Error(error.request_id, "bad_request",
+                                       p.sanitize_text(str(error)))))
+            return False
+        if isinstance(message, p.Ping):
+            server.pings += 1
+            self.send(p.encode(p.Pong(message.request_id)))
+        elif isinstance(message, p.Abort):
+            server.aborts_received += 1
+            self.send(p.encode(p.Ok(message.request_id)))
+            trial = self.trial
+            if trial is not None and trial.run.request_id == message.run_id \
+                    and server._slot is trial:
+                trial.abort.set()
+                server._sim.abort()
+        elif isinstance(message, p.RunTrial):
+            trial = _Trial(server, self, message)
+            if not server._claim_slot(trial):
+                self.send(p.encode(p.Error(message.request_id, "busy",
+                                           "a trial is already running")))
+                return True
+            server.received_trials += 1
+            self.trial = trial
+            if self.closed:
+                trial.abort.set()
+            trial.thread.start()
+        return True

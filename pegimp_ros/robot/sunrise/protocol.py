@@ -10,10 +10,12 @@ invalid set can never be serialised.
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections import deque
-from dataclasses import dataclass
-from typing import Final, Union
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Final, Mapping, Union
 
 from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,
@@ -24,8 +26,8 @@ from pegimp_ros.core.impedance import (
 from pegimp_ros.robot.base import WrenchSample
 from pegimp_ros.robot.errors import ProtocolError
 
-#: Protocol version spoken by this codec.
-PROTOCOL_VERSION: Final = 1
+#: Protocol version spoken by this codec (2: HELLO carries the shared secret).
+PROTOCOL_VERSION: Final = 2
 #: Application name the PC sends in ``HELLO``.
 CLIENT_APP: Final = "pegimp"
 #: Maximum line length in bytes, including the terminating ``\n``.
@@ -41,8 +43,25 @@ OUTCOMES: Final = ("success", "partial", "failure", "aborted")
 #: Rotational-damping modes reported in ``RESULT``.
 ROT_DAMPING_MODES: Final = ("fixed", "original")
 #: Error codes of ``ERROR`` replies.
-ERROR_CODES: Final = ("version", "handshake", "bad_request", "line_too_long",
+ERROR_CODES: Final = ("version", "handshake", "auth", "bad_request", "line_too_long",
                       "invalid_parameters", "busy", "internal")
+#: Environment variable naming a file whose first line is the shared secret (preferred).
+SECRET_FILE_ENV: Final = "PEGIMP_SUNRISE_SECRET_FILE"
+#: Environment variable holding the shared secret itself.
+SECRET_ENV: Final = "PEGIMP_SUNRISE_SECRET"
+#: The robot application's own limits (``sunrise/src/pegimp/sunrise/RobotLimits.java``; a test
+#: keeps both equal). The robot enforces them whatever the PC sends.
+ROBOT_LIMITS: Final[Mapping[str, float]] = {
+    "MAX_TRIAL_TIMEOUT_S": MAX_TRIAL_TIMEOUT_S,
+    "MAX_FORCE_N": 80.0,
+    "WORKSPACE_XY_MM": 100.0,
+    "WORKSPACE_DOWN_MM": 200.0,
+    "WORKSPACE_UP_MM": 10.0,
+    "MAX_LIFT_MM": 175.0,
+    "LIFT_TIMEOUT_S": 30.0,
+}
+#: Verbs a client may send after the handshake, with their field counts.
+CLIENT_VERBS: Final = {"RUN": 13, "ABORT": 3, "PING": 2, "PONG": 2}
 
 _NUMBER = re.compile(r"[-+]?[0-9]+(\.[0-9]+)?([eE][-+]?[0-9]+)?\Z")
 _ID = re.compile(r"(0|[1-9][0-9]{0,18})\Z")
@@ -50,6 +69,7 @@ _TOKEN = re.compile(r"[A-Za-z0-9_.:=/+-]{1,64}\Z")
 _PRINTABLE = re.compile(r"[\x20-\x7e]*\Z")
 _NON_PRINTABLE = re.compile(r"[^\x20-\x7e]")
 _NON_TOKEN = re.compile(r"[^A-Za-z0-9_.:=/+-]")
+_SECRET = re.compile(r"[A-Za-z0-9_.:=/+-]{16,64}\Z")
 
 
 class MalformedLineError(ProtocolError, ValueError):
@@ -71,13 +91,56 @@ class InvalidParametersError(MalformedLineError):
     """A ``RUN`` line whose parameter set, peg or timeout fails the range check."""
 
 
+class SecretError(ValueError):
+    """No usable shared secret (the message names the source, never the value)."""
+
+
+def check_secret(secret: str, source: str = "the secret") -> str:
+    """Return ``secret`` if it is 16-64 characters of ``[A-Za-z0-9_.:=/+-]``.
+
+    :raises SecretError: otherwise (without showing the value).
+    """
+    if not _SECRET.match(secret):
+        raise SecretError(f"{source} must be 16 to 64 characters of A-Z a-z 0-9 _ . : = / + - "
+                          f"(got {len(secret)} characters)")
+    return secret
+
+
+def load_secret(secret_file: str | os.PathLike[str] | None = None,
+                environ: Mapping[str, str] | None = None) -> str:
+    """The shared secret of the Sunrise channel, never from a command line.
+
+    Taken from ``secret_file`` if given, else from the file named by ``$PEGIMP_SUNRISE_SECRET_FILE``,
+    else from ``$PEGIMP_SUNRISE_SECRET``; a file's first line counts, surrounding white space
+    removed.
+
+    :raises SecretError: none configured, the file cannot be read, or the value is unusable.
+    """
+    env = os.environ if environ is None else environ
+    path = secret_file if secret_file else env.get(SECRET_FILE_ENV) or None
+    if path:
+        try:
+            text = Path(path).read_text(encoding="ascii")
+        except (OSError, UnicodeDecodeError) as error:
+            raise SecretError(f"cannot read the Sunrise secret file {os.fspath(path)}: "
+                              f"{getattr(error, 'strerror', None) or error}") from None
+        first = text.splitlines()[0].strip() if text.strip() else ""
+        return check_secret(first, f"the secret in {os.fspath(path)}")
+    value = env.get(SECRET_ENV)
+    if value is None or not value.strip():
+        raise SecretError(f"no Sunrise secret: set {SECRET_FILE_ENV} to a file holding it (or "
+                          f"{SECRET_ENV}), or give a secret file")
+    return check_secret(value.strip(), f"${SECRET_ENV}")
+
+
 # --- messages -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Hello:
-    """``HELLO <app> <version>``: the client's first line."""
+    """``HELLO <app> <version> <secret>``: the client's first line (the secret is not shown)."""
 
     app: str = CLIENT_APP
     version: int = PROTOCOL_VERSION
+    secret: str = field(default="", repr=False)
 
 
 @dataclass(frozen=True)
@@ -299,8 +362,11 @@ def _encode_fields(message: Message) -> str:
         return f"{line} {message.text}" if message.text else line
     if isinstance(message, (Hello, Welcome)):
         verb = "HELLO" if isinstance(message, Hello) else "WELCOME"
-        return (f"{verb} {_fmt_token(message.app, 'app')} "
+        line = (f"{verb} {_fmt_token(message.app, 'app')} "
                 f"{_fmt_id(message.version, 'version', 1, MAX_REQUEST_ID)}")
+        if isinstance(message, Hello) and message.secret:
+            line += " " + check_secret(message.secret)
+        return line
     if isinstance(message, Accepted):
         return (f"ACCEPTED {_fmt_id(message.request_id, 'request_id')} "
                 f"{_fmt_id(message.trial_id, 'trial_id', 0, MAX_TRIAL_ID)}")
@@ -349,6 +415,9 @@ def decode(line: str | bytes) -> Message:
     request_id = 0
     if verb not in ("HELLO", "WELCOME") and len(fields) > 1 and _ID.match(fields[1]):
         request_id = int(fields[1]) if int(fields[1]) <= MAX_REQUEST_ID else 0
+    if verb == "HELLO" and len(fields) == 4 and fields[3]:
+        return Hello(_parse_token(fields[1], "app"),
+                     _parse_int(fields[2], "version", MAX_REQUEST_ID, 1), fields[3])
     if len(fields) != _FIELD_COUNTS[verb] or "" in fields:
         raise MalformedLineError(
             f"{verb} needs {_FIELD_COUNTS[verb] - 1} single-space-separated fields, "
@@ -369,6 +438,22 @@ def decode(line: str | bytes) -> Message:
     if verb == "ABORT":
         return Abort(rid, _parse_int(fields[2], "run_id", MAX_REQUEST_ID, 1, rid))
     return {"OK": Ok, "PING": Ping, "PONG": Pong}[verb](rid)
+
+
+def decode_request(line: str) -> Message:
+    """Decode one line a client sent after the handshake, by the rules both robot-side servers
+    follow (``docs/sunrise_protocol.md`` section 4): only ``RUN``, ``ABORT``, ``PING`` and
+    ``PONG`` are requests; anything else is malformed with request id 0.
+
+    :raises InvalidParametersError: a ``RUN`` whose parameters, peg or timeout fail the check.
+    :raises MalformedLineError: anything else that is not a valid request.
+    """
+    if not _PRINTABLE.match(line):
+        raise MalformedLineError("control or non-ASCII character")
+    verb = line.split(" ", 1)[0]
+    if verb not in CLIENT_VERBS:
+        raise MalformedLineError(f"unknown or unexpected verb {verb[:32]!r}")
+    return decode(line)
 
 
 def _decode_run(rid: int, fields: list[str]) -> RunTrial:

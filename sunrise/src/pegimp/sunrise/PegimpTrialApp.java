@@ -4,6 +4,12 @@ import static com.kuka.roboticsAPI.motionModel.BasicMotions.linRel;
 import static com.kuka.roboticsAPI.motionModel.BasicMotions.positionHold;
 import static com.kuka.roboticsAPI.motionModel.BasicMotions.ptp;
 
+import java.util.Collections;
+import java.util.IdentityHashMap;
+import java.util.List;
+import java.util.Map;
+import java.util.concurrent.CountDownLatch;
+import java.util.concurrent.LinkedBlockingQueue;
 import java.util.concurrent.TimeUnit;
 
 import javax.inject.Inject;
@@ -12,9 +18,10 @@ import javax.inject.Named;
 import com.kuka.common.ThreadUtil;
 import com.kuka.roboticsAPI.applicationModel.RoboticsAPIApplication;
 import com.kuka.roboticsAPI.conditionModel.ForceCondition;
-import com.kuka.roboticsAPI.conditionModel.IFiredConditionInfo;
+import com.kuka.roboticsAPI.deviceModel.Device;
 import com.kuka.roboticsAPI.deviceModel.JointPosition;
 import com.kuka.roboticsAPI.deviceModel.LBR;
+import com.kuka.roboticsAPI.executionModel.IFiredConditionInfo;
 import com.kuka.roboticsAPI.geometricModel.CartDOF;
 import com.kuka.roboticsAPI.geometricModel.Frame;
 import com.kuka.roboticsAPI.geometricModel.ObjectFrame;
@@ -25,6 +32,8 @@ import com.kuka.roboticsAPI.geometricModel.math.Matrix;
 import com.kuka.roboticsAPI.geometricModel.math.Rotation;
 import com.kuka.roboticsAPI.geometricModel.math.Transformation;
 import com.kuka.roboticsAPI.geometricModel.math.Vector;
+import com.kuka.roboticsAPI.motionModel.ErrorHandlingAction;
+import com.kuka.roboticsAPI.motionModel.IErrorHandler;
 import com.kuka.roboticsAPI.motionModel.IMotion;
 import com.kuka.roboticsAPI.motionModel.IMotionContainer;
 import com.kuka.roboticsAPI.motionModel.controlModeModel.CartesianImpedanceControlMode;
@@ -34,47 +43,43 @@ import com.kuka.roboticsAPI.sensorModel.ForceSensorData;
 import com.kuka.task.ITaskLogger;
 
 /**
- * Robot application: serves the pegimp command channel (protocol version 1) and runs each
- * requested trial with the authors' Algorithm 1 (TrainingApp motion table). Targets the
- * Sunrise.OS 1.x API layout ({@code com.kuka.roboticsAPI...}).
+ * Robot application: serves the pegimp command channel and runs each requested trial with the
+ * authors' Algorithm 1 ({@link TrialSequence}). Targets the Sunrise.OS 1.x API layout
+ * ({@code com.kuka.roboticsAPI...}).
+ *
+ * <p>The command channel runs in its own threads; every motion is commanded from the
+ * application's main thread ({@link #run()} takes the accepted trials from a queue), so the
+ * smartPAD's start/stop and the application's lifecycle apply to the motions as to any
+ * application. Network settings and the shared secret come from the application's process data
+ * ({@code pegimp_bind_address}, {@code pegimp_port}, {@code pegimp_secret}; sunrise/README.md).
  *
  * <p>Differences to the authors' app: parameters come over the network and are range-checked
  * here again; the insertion's sine mode gets the trial's rotational damping unless
- * {@link #REPRODUCE_ORIGINAL_ROT_DAMPING} is true (then, as in the original, it keeps Sunrise's
- * default); the choice is reported with each result; the fired break condition is reported;
- * external force/torque is streamed at 200 Hz from a sampler thread while each motion runs
- * asynchronously; an abort or timeout cancels the motion and lifts the tool clear.
+ * {@link #REPRODUCE_ORIGINAL_ROT_DAMPING} is true; the fired break condition is reported;
+ * external force/torque is streamed at 200 Hz while each motion runs asynchronously; a motion
+ * error, abort, timeout or robot limit ({@link RobotLimits}) ends the trial ABORTED; the lift
+ * moves back up only by what the trial moved down.
  */
 public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecutor {
 
-    /** TCP port of the command channel. */
-    public static final int PORT = 30001;
-    /** Silence from the PC after which the trial is aborted and the client dropped, ms. */
+    /** Process data keys (RoboticsAPI.data.xml of the Sunrise project). */
+    static final String KEY_BIND_ADDRESS = "pegimp_bind_address";
+    static final String KEY_PORT = "pegimp_port";
+    static final String KEY_SECRET = "pegimp_secret";
+    /** No complete, valid line from the PC for this long aborts the trial and drops it, ms. */
     public static final long CLIENT_TIMEOUT_MS = 5000;
     /** Wrench sampling rate of the sampler thread, Hz (protocol: at least 100 Hz). */
     public static final double SAMPLE_RATE_HZ = 200.0;
     /** True reproduces the authors' bug: the insertion runs with default ROT damping. */
     public static final boolean REPRODUCE_ORIGINAL_ROT_DAMPING = false;
 
-    // Algorithm 1 (kuka_sunrise.md section 1), lengths in mm as Sunrise uses them.
-    static final double[] Q0_DEG = {-42.91, 84.58, 1.0, -71.79, 80.35, 35.83, -11.6};
     static final double VEL_FAST = 0.45;
     static final double VEL_SLOW = 0.1;
     static final double VEL_VERY_SLOW = 0.03;
-    static final double CONTACT_FORCE_N = 10.0;
-    static final double INSERT_FORCE_N = 55.0;
     static final double SINE_AMPLITUDE = 0.6;
     static final double SINE_FREQUENCY_HZ = 4.5;
-    static final double ALIGN_LOWER_MM = 6.0;
-    static final double INSERT_MM = 90.0;
-    static final double LIFT_MM = 175.0;
-    static final long CONTACT_PAUSE_MS = 200;
-    static final long HOLD_MS = 300;
     static final double HOLD_JOINT_STIFFNESS = 400.0;
     static final double NULL_SPACE_DAMPING = 0.7;
-    /** Success and partial thresholds on the final TCP z in the world frame, mm (calibrate!). */
-    static final double SUCCESS_Z_MM = -200.0;
-    static final double PARTIAL_Z_MM = -180.0;
     static final String TARGET_FRAME = "/p_ori_fin_des";
 
     @Inject
@@ -93,10 +98,17 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
     private ForceCondition contactForce;
     private ForceCondition insertForce;
     private volatile TrialServer server;
+    private volatile boolean disposing;
+    /** Trials accepted by the server, run one by one by the main thread. */
+    private final LinkedBlockingQueue<Job> jobs = new LinkedBlockingQueue<Job>();
+    /** Motion containers the controller reported as failed (message by container). */
+    private final Map<IMotionContainer, String> failures =
+            Collections.synchronizedMap(new IdentityHashMap<IMotionContainer, String>());
 
     @Override
     public void initialize() {
         super.initialize();
+        RobotLimits.check();
         adapter.attachTo(lbr.getFlange());
         tcp = adapter.getFrame("/TCP");
         liftMode = new CartesianImpedanceControlMode();
@@ -113,14 +125,36 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
                 HOLD_JOINT_STIFFNESS, HOLD_JOINT_STIFFNESS, HOLD_JOINT_STIFFNESS,
                 HOLD_JOINT_STIFFNESS, HOLD_JOINT_STIFFNESS);
         contactForce = ForceCondition.createSpatialForceCondition(
-                adapter.getDefaultMotionFrame(), CONTACT_FORCE_N);
+                adapter.getDefaultMotionFrame(), TrialSequence.CONTACT_FORCE_N);
         insertForce = ForceCondition.createNormalForceCondition(
-                adapter.getDefaultMotionFrame(), CoordinateAxis.Z, INSERT_FORCE_N);
+                adapter.getDefaultMotionFrame(), CoordinateAxis.Z, TrialSequence.INSERT_FORCE_N);
+        // A failed asynchronous motion is recorded and ends the trial (TrialSequence polls it);
+        // the following motions of the trial are not started.
+        getApplicationControl().registerMoveAsyncErrorHandler(new IErrorHandler() {
+            @Override
+            public ErrorHandlingAction handleError(Device device, IMotionContainer failed,
+                                                   List<IMotionContainer> canceled) {
+                String message = String.valueOf(failed.getErrorMessage());
+                failures.put(failed, message);
+                for (IMotionContainer other : canceled) {
+                    failures.put(other, "cancelled after a failed motion: " + message);
+                }
+                logger.warn("motion failed: " + message);
+                return ErrorHandlingAction.Ignore;
+            }
+        });
     }
 
     @Override
     public void run() {
-        server = new TrialServer(PORT, "PegimpTrialServer", this, new TrialServer.Log() {
+        TrialServer.Config config = new TrialServer.Config();
+        String bind = processData(KEY_BIND_ADDRESS);
+        Integer port = processData(KEY_PORT);
+        config.bindAddress = bind;
+        config.port = port.intValue();
+        config.secret = processData(KEY_SECRET);
+        config.clientTimeoutMs = CLIENT_TIMEOUT_MS;
+        final TrialServer current = new TrialServer(config, this, new TrialServer.Log() {
             @Override
             public void info(String message) {
                 logger.info(message);
@@ -130,16 +164,56 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
             public void warn(String message) {
                 logger.warn(message);
             }
-        }, CLIENT_TIMEOUT_MS);
+        });
+        server = current;
+        final Throwable[] failed = {null};
+        Thread channel = new Thread("pegimp-command-channel") {
+            @Override
+            public void run() {
+                try {
+                    current.serve();
+                } catch (Throwable e) {
+                    failed[0] = e;
+                }
+            }
+        };
+        channel.setDaemon(true);
+        channel.start();
+        // The main thread commands every motion.
+        while (!disposing && channel.isAlive()) {
+            Job job;
+            try {
+                job = jobs.poll(100, TimeUnit.MILLISECONDS);
+            } catch (InterruptedException e) {
+                break;
+            }
+            if (job != null) {
+                job.runHere();
+            }
+        }
+        current.stop();
+        if (failed[0] != null) {
+            logger.error("command channel failed: " + failed[0]);
+        }
+    }
+
+    /** A process data value; a missing key stops the application with a clear message. */
+    private <T> T processData(String key) {
         try {
-            server.serve();
-        } catch (java.io.IOException e) {
-            logger.error("command channel failed: " + e);
+            T value = getApplicationData().getProcessData(key).getValue();
+            if (value == null) {
+                throw new IllegalStateException("process data '" + key + "' has no value");
+            }
+            return value;
+        } catch (RuntimeException e) {
+            throw new IllegalStateException("process data '" + key + "' missing or empty: "
+                    + "define it in the project's RoboticsAPI.data.xml (sunrise/README.md)", e);
         }
     }
 
     @Override
     public void dispose() {
+        disposing = true;
         TrialServer current = server;
         if (current != null) {
             current.stop();
@@ -152,107 +226,193 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         return REPRODUCE_ORIGINAL_ROT_DAMPING ? "original" : "fixed";
     }
 
-    /** Thrown inside a trial when the abort flag or the timeout ends it. */
-    private static final class Stopped extends Exception {
-        private static final long serialVersionUID = 1L;
-        final String why;
-
-        Stopped(String why) {
-            super(why);
-            this.why = why;
-        }
-    }
-
+    /** Called by the server's trial thread: hand the trial to the main thread and wait. */
     @Override
     public Outcome execute(Protocol.TrialSpec spec, SampleSink sink, AbortFlag abort)
             throws Exception {
-        // The robot checks the ranges itself, whatever the PC did.
-        for (int i = 0; i < 8; i++) {
-            Protocol.checkParameter(i, spec.parameters[i], spec.requestId);
-        }
-        double[] k = spec.parameters;
-        CartesianImpedanceControlMode alignMode = new CartesianImpedanceControlMode();
-        setTrialStiffness(alignMode, k);
-        alignMode.parametrize(CartDOF.TRANSL).setDamping(k[6]);
-        alignMode.parametrize(CartDOF.ROT).setDamping(k[7]);
-        alignMode.setNullSpaceDamping(NULL_SPACE_DAMPING);
-        // A fresh sine mode per trial, so "default rotational damping" means Sunrise's default.
-        CartesianSineImpedanceControlMode sineMode = new CartesianSineImpedanceControlMode();
-        setTrialStiffness(sineMode, k);
-        sineMode.parametrize(CartDOF.TRANSL).setDamping(k[6]);
-        if (!REPRODUCE_ORIGINAL_ROT_DAMPING) {
-            sineMode.parametrize(CartDOF.ROT).setDamping(k[7]);  // the fix
-        }
-        sineMode.parametrize(CartDOF.A).setAmplitude(SINE_AMPLITUDE);
-        sineMode.parametrize(CartDOF.A).setFrequency(SINE_FREQUENCY_HZ);
-        sineMode.setNullSpaceDamping(NULL_SPACE_DAMPING);
-
-        long started = System.nanoTime();
-        long deadline = started + (long) (spec.timeoutS * 1e9);
-        Sampler sampler = new Sampler(sink, started);
-        sampler.start();
-        double zContactMm = Double.NaN;
-        double zFinalMm = Double.NaN;
-        String fired = "none";
-        String firedText = "";
-        try {
-            try {
-                double[] q0 = new double[7];
-                for (int i = 0; i < 7; i++) {
-                    q0[i] = Math.toRadians(Q0_DEG[i]);
-                }
-                runMotion(ptp(new JointPosition(q0)).setJointVelocityRel(VEL_FAST), abort,
-                        deadline);
-                runMotion(linRel(0.0, 0.0, -20.0, World.Current.getRootFrame())
-                        .setJointVelocityRel(VEL_VERY_SLOW), abort, deadline);
-                IMotionContainer slide = runMotion(linRel(-15.0, -20.0, -2.0,
-                        World.Current.getRootFrame()).setJointVelocityRel(VEL_VERY_SLOW)
-                        .breakWhen(contactForce), abort, deadline);
-                String contact = slide.getFiredBreakConditionInfo() == null
-                        ? "no contact on the slide" : "contact at 10 N";
-                ThreadUtil.milliSleep(CONTACT_PAUSE_MS);
-                runMotion(linRel(alignment(), tcp).setJointVelocityRel(VEL_SLOW)
-                        .setMode(alignMode), abort, deadline);
-                zContactMm = lbr.getCurrentCartesianPosition(tcp).getZ();
-                IMotionContainer insert = runMotion(linRel(0.0, 0.0, -INSERT_MM,
-                        World.Current.getRootFrame()).setJointVelocityRel(VEL_VERY_SLOW)
-                        .setMode(sineMode).breakWhen(insertForce), abort, deadline);
-                IFiredConditionInfo info = insert.getFiredBreakConditionInfo();
-                fired = info == null ? "none" : "insert_force_55N";
-                firedText = contact + "; insertion ended by "
-                        + (info == null ? "end of path" : String.valueOf(info.getFiredCondition()));
-                runMotion(positionHold(holdMode, HOLD_MS, TimeUnit.MILLISECONDS), abort,
-                        deadline);
-                zFinalMm = lbr.getCurrentCartesianPosition(tcp).getZ();
-            } finally {
-                // Always move clear of the hole, also after an abort or timeout.
-                adapter.move(linRel(0.0, 0.0, LIFT_MM, World.Current.getRootFrame())
-                        .setJointVelocityRel(VEL_SLOW).setMode(liftMode));
+        Job job = new Job(spec, sink, abort);
+        jobs.put(job);
+        while (!job.done.await(100, TimeUnit.MILLISECONDS)) {
+            if (disposing && jobs.remove(job)) {
+                return new Outcome("aborted", Double.NaN, Double.NaN, 0.0, "abort",
+                        "application stopping");
             }
-        } catch (Stopped stop) {
-            sampler.finish();
-            return new Outcome("aborted", Double.NaN, Double.NaN, (System.nanoTime() - started) / 1e9,
-                    stop.why, "stopped: " + stop.why);
         }
-        sampler.finish();
-        String outcome = zFinalMm < SUCCESS_Z_MM ? "success"
-                : zFinalMm < PARTIAL_Z_MM ? "partial" : "failure";
-        return new Outcome(outcome, (zContactMm - zFinalMm) / 1000.0, zFinalMm / 1000.0,
-                (System.nanoTime() - started) / 1e9, fired, firedText);
+        if (job.error != null) {
+            throw job.error;
+        }
+        return job.outcome;
     }
 
-    /** Start {@code motion} asynchronously and wait for it, cancelling on abort or timeout. */
-    private IMotionContainer runMotion(IMotion motion, AbortFlag abort, long deadline)
-            throws Stopped {
-        IMotionContainer container = adapter.moveAsync(motion);
-        while (!container.isFinished()) {
-            if (abort.isRaised() || System.nanoTime() > deadline) {
-                container.cancel();
-                throw new Stopped(abort.isRaised() ? "abort" : "timeout");
-            }
-            ThreadUtil.milliSleep(5);
+    /** One trial handed from the server's trial thread to the main thread. */
+    private final class Job {
+        final Protocol.TrialSpec spec;
+        final SampleSink sink;
+        final AbortFlag abort;
+        final CountDownLatch done = new CountDownLatch(1);
+        Outcome outcome;
+        Exception error;
+
+        Job(Protocol.TrialSpec spec, SampleSink sink, AbortFlag abort) {
+            this.spec = spec;
+            this.sink = sink;
+            this.abort = abort;
         }
-        return container;
+
+        void runHere() {
+            try {
+                failures.clear();
+                outcome = new TrialSequence(new SunriseArm(spec)).run(spec, sink, abort);
+            } catch (Exception e) {
+                error = e;
+            } finally {
+                done.countDown();
+            }
+        }
+    }
+
+    /** The LBR as {@link TrialSequence} sees it, with the trial's control modes. */
+    private final class SunriseArm implements TrialSequence.Arm {
+        private final CartesianImpedanceControlMode alignMode;
+        private final CartesianSineImpedanceControlMode sineMode;
+
+        SunriseArm(Protocol.TrialSpec spec) {
+            double[] k = spec.parameters;
+            alignMode = new CartesianImpedanceControlMode();
+            setTrialStiffness(alignMode, k);
+            alignMode.parametrize(CartDOF.TRANSL).setDamping(k[6]);
+            alignMode.parametrize(CartDOF.ROT).setDamping(k[7]);
+            alignMode.setNullSpaceDamping(NULL_SPACE_DAMPING);
+            // A fresh sine mode per trial, so "default rotational damping" means Sunrise's.
+            sineMode = new CartesianSineImpedanceControlMode();
+            setTrialStiffness(sineMode, k);
+            sineMode.parametrize(CartDOF.TRANSL).setDamping(k[6]);
+            if (!REPRODUCE_ORIGINAL_ROT_DAMPING) {
+                sineMode.parametrize(CartDOF.ROT).setDamping(k[7]);  // the fix
+            }
+            sineMode.parametrize(CartDOF.A).setAmplitude(SINE_AMPLITUDE);
+            sineMode.parametrize(CartDOF.A).setFrequency(SINE_FREQUENCY_HZ);
+            sineMode.setNullSpaceDamping(NULL_SPACE_DAMPING);
+        }
+
+        @Override
+        public TrialSequence.Motion start(TrialSequence.Step step, Protocol.TrialSpec spec,
+                                          double liftMm) throws Exception {
+            IMotion motion;
+            ObjectFrame root = World.Current.getRootFrame();
+            switch (step) {
+                case PTP:
+                    double[] q0 = new double[7];
+                    for (int i = 0; i < 7; i++) {
+                        q0[i] = Math.toRadians(TrialSequence.Q0_DEG[i]);
+                    }
+                    motion = ptp(new JointPosition(q0)).setJointVelocityRel(VEL_FAST);
+                    break;
+                case APPROACH:
+                    motion = linRel(0.0, 0.0, -TrialSequence.APPROACH_MM, root)
+                            .setJointVelocityRel(VEL_VERY_SLOW);
+                    break;
+                case CONTACT:
+                    motion = linRel(TrialSequence.SLIDE_MM[0], TrialSequence.SLIDE_MM[1],
+                            TrialSequence.SLIDE_MM[2], root).setJointVelocityRel(VEL_VERY_SLOW)
+                            .breakWhen(contactForce);
+                    break;
+                case ALIGN:
+                    motion = linRel(alignment(), tcp).setJointVelocityRel(VEL_SLOW)
+                            .setMode(alignMode);
+                    break;
+                case INSERT:
+                    motion = linRel(0.0, 0.0, -TrialSequence.INSERT_MM, root)
+                            .setJointVelocityRel(VEL_VERY_SLOW).setMode(sineMode)
+                            .breakWhen(insertForce);
+                    break;
+                case HOLD:
+                    motion = positionHold(holdMode, TrialSequence.HOLD_MS, TimeUnit.MILLISECONDS);
+                    break;
+                case LIFT:
+                    motion = linRel(0.0, 0.0, Math.min(liftMm, RobotLimits.MAX_LIFT_MM), root)
+                            .setJointVelocityRel(VEL_SLOW).setMode(liftMode);
+                    break;
+                default:
+                    throw new IllegalArgumentException("unknown step " + step);
+            }
+            final IMotionContainer container = adapter.moveAsync(motion);
+            return new TrialSequence.Motion() {
+                @Override
+                public boolean isFinished() {
+                    return container.isFinished();
+                }
+
+                @Override
+                public String error() {
+                    String own = failures.get(container);
+                    if (own != null) {
+                        return own;
+                    }
+                    synchronized (failures) {
+                        // Any failure of this trial stops it, also one reported late.
+                        return failures.isEmpty() ? null : failures.values().iterator().next();
+                    }
+                }
+
+                @Override
+                public void cancel() {
+                    container.cancel();
+                }
+
+                @Override
+                public String firedBreak() {
+                    IFiredConditionInfo info = container.getFiredBreakConditionInfo();
+                    return info == null ? null : String.valueOf(info);
+                }
+            };
+        }
+
+        @Override
+        public double[] tcpMm() {
+            Frame pose = lbr.getCurrentCartesianPosition(tcp);
+            return new double[] {pose.getX(), pose.getY(), pose.getZ()};
+        }
+
+        @Override
+        public double forceN() {
+            Vector force = lbr.getExternalForceTorque(tcp, World.Current.getRootFrame())
+                    .getForce();
+            double x = force.getX();
+            double y = force.getY();
+            double z = force.getZ();
+            return Math.sqrt(x * x + y * y + z * z);
+        }
+
+        @Override
+        public double[] alignGoalMm() {
+            Vector goal = getApplicationData().getFrame(TARGET_FRAME)
+                    .getTransformationFromParent().getTranslation();
+            return new double[] {goal.getX(), goal.getY(),
+                goal.getZ() - TrialSequence.ALIGN_LOWER_MM};
+        }
+
+        @Override
+        public TrialSequence.Sampler startSampler(SampleSink sink, long startedNs) {
+            Sampler sampler = new Sampler(sink, startedNs);
+            sampler.start();
+            return sampler;
+        }
+
+        @Override
+        public void sleep(long ms) {
+            ThreadUtil.milliSleep(ms);
+        }
+
+        @Override
+        public long elapsedNs(long startedNs) {
+            return System.nanoTime() - startedNs;
+        }
+
+        @Override
+        public long nowNs() {
+            return System.nanoTime();
+        }
     }
 
     /** Relative motion from the current /TCP pose to the target frame lowered 6 mm, in /TCP. */
@@ -262,14 +422,14 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
                 .getTransformationFromParent();
         Matrix worldToTcp = current.getRotation().getMatrix().transpose();
         Vector goal = target.getTranslation();
-        goal = goal.withZ(goal.getZ() - ALIGN_LOWER_MM);
+        goal = goal.withZ(goal.getZ() - TrialSequence.ALIGN_LOWER_MM);
         Vector delta = worldToTcp.multiply(goal.subtract(current.getTranslation()));
         Rotation turn = Rotation.of(worldToTcp).compose(target.getRotation());
         return Transformation.of(delta, turn);
     }
 
-    /** Samples external force/torque and TCP z every 5 ms while a trial runs. */
-    private final class Sampler extends Thread {
+    /** Samples external force/torque and TCP z every 5 ms until stopped. */
+    private final class Sampler extends Thread implements TrialSequence.Sampler {
         private final SampleSink sink;
         private final long started;
         private volatile boolean running = true;
@@ -285,15 +445,23 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         public void run() {
             long periodNs = (long) (1e9 / SAMPLE_RATE_HZ);
             long next = System.nanoTime();
+            boolean warned = false;
             while (running) {
-                ForceSensorData data = lbr.getExternalForceTorque(tcp,
-                        World.Current.getRootFrame());
-                Frame pose = lbr.getCurrentCartesianPosition(tcp);
-                Vector force = data.getForce();
-                Vector torque = data.getTorque();
-                sink.sample((System.nanoTime() - started) / 1e9, force.getX(), force.getY(),
-                        force.getZ(), torque.getX(), torque.getY(), torque.getZ(),
-                        pose.getZ() / 1000.0);
+                try {
+                    ForceSensorData data = lbr.getExternalForceTorque(tcp,
+                            World.Current.getRootFrame());
+                    Frame pose = lbr.getCurrentCartesianPosition(tcp);
+                    Vector force = data.getForce();
+                    Vector torque = data.getTorque();
+                    sink.sample((System.nanoTime() - started) / 1e9, force.getX(), force.getY(),
+                            force.getZ(), torque.getX(), torque.getY(), torque.getZ(),
+                            pose.getZ() / 1000.0);
+                } catch (RuntimeException e) {
+                    if (!warned) {
+                        logger.warn("wrench sampling failed: " + e);
+                        warned = true;
+                    }
+                }
                 next += periodNs;
                 long sleep = (next - System.nanoTime()) / 1000000L;
                 if (sleep > 0) {
@@ -304,7 +472,8 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
             }
         }
 
-        void finish() {
+        @Override
+        public void finish() {
             running = false;
             try {
                 join(1000);

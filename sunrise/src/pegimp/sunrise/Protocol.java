@@ -8,12 +8,12 @@ import java.util.regex.Pattern;
  */
 public final class Protocol {
 
-    public static final int VERSION = 1;
+    public static final int VERSION = 2;
     public static final String CLIENT_APP = "pegimp";
     /** Maximum line length in bytes, including the terminating newline. */
     public static final int MAX_LINE_BYTES = 1024;
     public static final long MAX_REQUEST_ID = 2147483647L;
-    public static final double MAX_TRIAL_TIMEOUT_S = 3600.0;
+    public static final double MAX_TRIAL_TIMEOUT_S = RobotLimits.MAX_TRIAL_TIMEOUT_S;
 
     // Renderable limits; must equal RENDERABLE_LIMITS in pegimp_ros/core/impedance.py
     // (test/test_sunrise_java.py compares them).
@@ -31,6 +31,7 @@ public final class Protocol {
     private static final Pattern NUMBER =
             Pattern.compile("[-+]?[0-9]+(\\.[0-9]+)?([eE][-+]?[0-9]+)?");
     private static final Pattern ID = Pattern.compile("0|[1-9][0-9]{0,18}");
+    private static final Pattern SECRET = Pattern.compile("[A-Za-z0-9_.:=/+-]{16,64}");
     private static final Pattern NON_TOKEN = Pattern.compile("[^A-Za-z0-9_.:=/+-]");
 
     private Protocol() {
@@ -125,13 +126,9 @@ public final class Protocol {
      * @throws BadLineException code bad_request (grammar) or invalid_parameters (ranges)
      */
     public static TrialSpec parseRun(String[] fields) throws BadLineException {
-        long rid = 0;
-        if (fields.length > 1 && ID.matcher(fields[1]).matches() && fields[1].length() < 11) {
-            rid = Long.parseLong(fields[1]);
-            rid = rid <= MAX_REQUEST_ID ? rid : 0;
-        }
+        long rid = leadingId(fields);
         if (fields.length != 13) {
-            throw new BadLineException("invalid_parameters", rid,
+            throw new BadLineException("bad_request", rid,
                     "RUN needs 12 fields, got " + (fields.length - 1));
         }
         rid = parseId(fields[1], "request_id", 1, MAX_REQUEST_ID, rid);
@@ -163,6 +160,122 @@ public final class Protocol {
             checkParameter(i, values[i], rid);
         }
         return new TrialSpec(rid, trialId, peg, timeout, values);
+    }
+
+    /** The request id a refusal of {@code fields} carries: field 1 if it is a valid id, else 0. */
+    public static long leadingId(String[] fields) {
+        if (fields.length > 1 && ID.matcher(fields[1]).matches()) {
+            try {
+                long value = Long.parseLong(fields[1]);
+                return value <= MAX_REQUEST_ID ? value : 0;
+            } catch (NumberFormatException e) {
+                return 0;
+            }
+        }
+        return 0;
+    }
+
+    /** One parsed client request: PING, PONG, ABORT or RUN. */
+    public static final class Request {
+        public final String verb;
+        public final long requestId;
+        /** ABORT: the id of the RUN to stop. */
+        public final long runId;
+        /** RUN: the validated trial. */
+        public final TrialSpec trial;
+
+        Request(String verb, long requestId, long runId, TrialSpec trial) {
+            this.verb = verb;
+            this.requestId = requestId;
+            this.runId = runId;
+            this.trial = trial;
+        }
+    }
+
+    /**
+     * Parse one line from the client after the handshake (the rules the fake server follows
+     * too, so both answer every line alike; protocol section 4).
+     *
+     * @throws BadLineException bad_request (grammar) or invalid_parameters (RUN ranges)
+     */
+    public static Request parseRequest(String line) throws BadLineException {
+        for (int i = 0; i < line.length(); i++) {
+            char c = line.charAt(i);
+            if (c < 0x20 || c > 0x7e) {
+                throw new BadLineException("bad_request", 0, "control or non-ASCII character");
+            }
+        }
+        String[] fields = line.split(" ", -1);
+        String verb = fields[0];
+        int expected;
+        if (verb.equals("RUN")) {
+            expected = 13;
+        } else if (verb.equals("ABORT")) {
+            expected = 3;
+        } else if (verb.equals("PING") || verb.equals("PONG")) {
+            expected = 2;
+        } else {
+            throw new BadLineException("bad_request", 0,
+                    "unknown or unexpected verb '" + clip(verb) + "'");
+        }
+        long rid = leadingId(fields);
+        boolean empty = false;
+        for (String field : fields) {
+            empty |= field.length() == 0;
+        }
+        if (fields.length != expected || empty) {
+            throw new BadLineException("bad_request", rid, verb + " needs " + (expected - 1)
+                    + " single-space-separated fields, got " + (fields.length - 1));
+        }
+        if (verb.equals("RUN")) {
+            TrialSpec spec = parseRun(fields);
+            return new Request(verb, spec.requestId, 0, spec);
+        }
+        long id = parseId(fields[1], "request_id", 1, MAX_REQUEST_ID, 0);
+        long runId = verb.equals("ABORT") ? parseId(fields[2], "run_id", 1, MAX_REQUEST_ID, id)
+                : 0;
+        return new Request(verb, id, runId, null);
+    }
+
+    /** Null if {@code secret} is a usable shared secret, else what is wrong (never the value). */
+    public static String checkSecret(String secret) {
+        if (secret == null || secret.length() == 0) {
+            return "no secret configured";
+        }
+        if (!SECRET.matcher(secret).matches()) {
+            return "the secret must be 16 to 64 characters of A-Z a-z 0-9 _ . : = / + -";
+        }
+        return null;
+    }
+
+    /**
+     * The shared secret from the environment: the file named by PEGIMP_SUNRISE_SECRET_FILE
+     * (first line, surrounding white space removed), else PEGIMP_SUNRISE_SECRET.
+     */
+    public static String secretFromEnvironment() throws java.io.IOException {
+        String path = System.getenv("PEGIMP_SUNRISE_SECRET_FILE");
+        if (path != null && path.length() > 0) {
+            java.io.BufferedReader in = new java.io.BufferedReader(new java.io.InputStreamReader(
+                    new java.io.FileInputStream(path), "US-ASCII"));
+            try {
+                String first = in.readLine();
+                return first == null ? "" : first.trim();
+            } finally {
+                in.close();
+            }
+        }
+        String value = System.getenv("PEGIMP_SUNRISE_SECRET");
+        return value == null ? null : value.trim();
+    }
+
+    /** US-ASCII bytes of {@code text} (other characters become '?'). */
+    public static byte[] asciiBytes(String text) {
+        byte[] data = new byte[text.length()];
+        for (int i = 0; i < text.length(); i++) {
+            char c = text.charAt(i);
+            data[i] = (byte) (c < 0x80 ? c : '?');
+        }
+        return data;
     }
 
     /** Format a measurement: Double.toString (locale independent), NaN as "nan". */

@@ -3,16 +3,31 @@ package pegimp.sunrise;
 import java.io.IOException;
 import java.io.InputStream;
 import java.io.OutputStream;
+import java.net.InetAddress;
 import java.net.InetSocketAddress;
 import java.net.ServerSocket;
 import java.net.Socket;
 import java.net.SocketTimeoutException;
+import java.security.MessageDigest;
+import java.util.ArrayList;
+import java.util.List;
+import java.util.concurrent.ArrayBlockingQueue;
+import java.util.concurrent.CountDownLatch;
+import java.util.concurrent.TimeUnit;
 import java.util.concurrent.atomic.AtomicBoolean;
+import java.util.concurrent.atomic.AtomicReference;
 
 /**
- * TCP server of the pegimp command channel, protocol version 1: one client at a time,
- * handshake, RUN/ABORT/PING, wrench stream, heartbeat watchdog. Plain Java (no Sunrise API);
- * the motion is delegated to a {@link TrialExecutor}.
+ * TCP server of the pegimp command channel (docs/sunrise_protocol.md): one client at a time,
+ * handshake with a shared secret, RUN/ABORT/PING, wrench stream, watchdog. Plain Java (no
+ * Sunrise API); the motion is delegated to a {@link TrialExecutor}.
+ *
+ * <p>Safety rules it keeps: one trial slot for the whole server, owned by the running trial and
+ * released exactly once, after its RESULT was written; the PC counts as gone when no complete,
+ * valid line arrived for {@code clientTimeoutMs} (a byte trickle does not count) and the
+ * running trial is then aborted; no thread ever blocks in a socket write for longer than
+ * {@code writeTimeoutMs} (a dedicated writer thread; a stalled write or a full send queue
+ * closes the connection and aborts the trial).
  */
 public final class TrialServer {
 
@@ -23,29 +38,53 @@ public final class TrialServer {
         void warn(String message);
     }
 
-    private static final int POLL_MS = 100;
-    private static final long HANDSHAKE_TIMEOUT_MS = 10000;
+    /** Settings of the server; see the protocol document, section 6, for the defaults. */
+    public static final class Config {
+        /** Address to bind: the controller's own interface address, never a wildcard. */
+        public String bindAddress = "127.0.0.1";
+        public int port = 30001;
+        public String appName = "PegimpTrialServer";
+        /** Shared secret the client must send in HELLO (token, 16 to 64 characters). */
+        public String secret;
+        public long clientTimeoutMs = 5000;
+        public long handshakeTimeoutMs = 10000;
+        public long writeTimeoutMs = 2000;
+    }
 
-    private final int port;
-    private final String appName;
+    private static final int POLL_MS = 50;
+    private static final int SEND_QUEUE_LINES = 4096;
+    private static final int SEND_BUFFER_BYTES = 32768;
+    private static final int WRITE_BATCH_BYTES = 8192;
+
+    private final Config config;
+    private final byte[] secret;
     private final TrialExecutor executor;
     private final Log log;
-    private final long clientTimeoutMs;
     private volatile boolean stopped;
     private volatile Session session;
-    /** The running trial, across sessions: a new client cannot start one while the arm moves. */
-    private volatile Thread trial;
-    /** True from an accepted RUN until just before its RESULT (or error) is sent. */
-    private final AtomicBoolean trialActive = new AtomicBoolean(false);
-    private ServerSocket listener;
+    /** The one trial slot, across sessions: owned by the running trial, null when free. */
+    private final AtomicReference<Trial> slot = new AtomicReference<Trial>();
+    private volatile ServerSocket listener;
 
-    public TrialServer(int port, String appName, TrialExecutor executor, Log log,
-                       long clientTimeoutMs) {
-        this.port = port;
-        this.appName = Protocol.token(appName);
+    public TrialServer(Config config, TrialExecutor executor, Log log) {
+        String problem = Protocol.checkSecret(config.secret);
+        if (problem != null) {
+            throw new IllegalArgumentException("pegimp secret: " + problem);
+        }
+        if (config.bindAddress == null || config.bindAddress.trim().length() == 0
+                || isWildcard(config.bindAddress)) {
+            throw new IllegalArgumentException("bind address must be the controller's own "
+                    + "interface address, not '" + config.bindAddress + "'");
+        }
+        this.config = config;
+        this.secret = Protocol.asciiBytes(config.secret);
         this.executor = executor;
         this.log = log;
-        this.clientTimeoutMs = clientTimeoutMs;
+    }
+
+    private static boolean isWildcard(String address) {
+        String a = address.trim();
+        return a.equals("0.0.0.0") || a.equals("::") || a.equals("*") || a.equals("[::]");
     }
 
     /** Ask {@link #serve()} to return; a running trial is aborted. */
@@ -63,35 +102,47 @@ public final class TrialServer {
         return socket == null ? -1 : socket.getLocalPort();
     }
 
+    /** True while a trial owns the slot (for tests and the application's status). */
+    public boolean trialRunning() {
+        return slot.get() != null;
+    }
+
     /** Accept and serve clients until {@link #stop()}. */
     public void serve() throws IOException {
-        listener = new ServerSocket();
-        listener.setReuseAddress(true);
-        listener.bind(new InetSocketAddress(port));
-        listener.setSoTimeout(POLL_MS * 5);
-        log.info("pegimp trial server listening on port " + listener.getLocalPort());
+        ServerSocket socket = new ServerSocket();
+        socket.setReuseAddress(true);
+        socket.bind(new InetSocketAddress(InetAddress.getByName(config.bindAddress.trim()),
+                config.port));
+        socket.setSoTimeout(POLL_MS * 4);
+        listener = socket;
+        log.info("pegimp trial server listening on " + config.bindAddress.trim() + ":"
+                + socket.getLocalPort());
         try {
             while (!stopped) {
                 Socket client;
                 try {
-                    client = listener.accept();
+                    client = socket.accept();
                 } catch (SocketTimeoutException e) {
                     continue;
                 }
                 Session current = session;
-                if (current != null && current.isAlive()) {
+                if (current != null && !current.isClosed()) {
                     refuse(client);
                     continue;
                 }
                 session = new Session(client);
-                session.start();
+                session.begin();
             }
         } finally {
-            listener.close();
+            socket.close();
             Session current = session;
             if (current != null) {
                 current.close("server stopped");
                 current.joinQuietly(5000);
+            }
+            Trial running = slot.get();
+            if (running != null) {
+                running.joinQuietly(5000);
             }
         }
     }
@@ -110,13 +161,7 @@ public final class TrialServer {
     }
 
     static byte[] ascii(String line) {
-        String text = line + "\n";
-        byte[] data = new byte[text.length()];
-        for (int i = 0; i < text.length(); i++) {
-            char c = text.charAt(i);
-            data[i] = (byte) (c < 0x80 ? c : '?');
-        }
-        return data;
+        return Protocol.asciiBytes(line + "\n");
     }
 
     static void closeQuietly(Socket socket) {
@@ -127,7 +172,7 @@ public final class TrialServer {
         }
     }
 
-    /** Reassembles lines from a stream; rejects lines over the limit (see protocol section 1). */
+    /** Reassembles lines from a stream; rejects lines over the limit (protocol section 1). */
     static final class LineReader {
         private final InputStream in;
         private final byte[] line = new byte[Protocol.MAX_LINE_BYTES];
@@ -136,38 +181,38 @@ public final class TrialServer {
         private int chunkLen;
         private int length;
         private boolean discarding;
-        private boolean overflowReported;
 
         LineReader(InputStream in) {
             this.in = in;
         }
 
         /**
-         * Return the next line (without newline and one CR), or null on a poll timeout.
+         * Return the next complete line (without newline and one CR), or null when the bytes
+         * received so far hold no complete line (a poll timeout or a partial line): the caller
+         * checks its deadlines after every call, so a trickle cannot hold it.
          *
          * @throws Protocol.BadLineException line_too_long, once per oversized line
          * @throws IOException on end of stream or a socket error
          */
         String next() throws IOException, Protocol.BadLineException {
-            while (true) {
-                if (chunkPos == chunkLen) {
-                    int count;
-                    try {
-                        count = in.read(chunk);
-                    } catch (SocketTimeoutException e) {
-                        return null;
-                    }
-                    if (count < 0) {
-                        throw new IOException("closed by the client");
-                    }
-                    chunkPos = 0;
-                    chunkLen = count;
+            if (chunkPos == chunkLen) {
+                int count;
+                try {
+                    count = in.read(chunk);
+                } catch (SocketTimeoutException e) {
+                    return null;
                 }
+                if (count < 0) {
+                    throw new IOException("closed by the client");
+                }
+                chunkPos = 0;
+                chunkLen = count;
+            }
+            while (chunkPos < chunkLen) {
                 byte b = chunk[chunkPos++];
                 if (b == '\n') {
                     if (discarding) {
                         discarding = false;
-                        overflowReported = false;
                         continue;
                     }
                     int end = length > 0 && line[length - 1] == '\r' ? length - 1 : length;
@@ -184,31 +229,57 @@ public final class TrialServer {
                 if (length + 1 >= Protocol.MAX_LINE_BYTES) {
                     discarding = true;
                     length = 0;
-                    if (!overflowReported) {
-                        overflowReported = true;
-                        throw new Protocol.BadLineException("line_too_long", 0,
-                                "line exceeds " + Protocol.MAX_LINE_BYTES + " bytes");
-                    }
-                    continue;
+                    throw new Protocol.BadLineException("line_too_long", 0,
+                            "line exceeds " + Protocol.MAX_LINE_BYTES + " bytes");
                 }
                 line[length++] = b;
             }
+            return null;
         }
     }
 
-    /** One connected client: reader loop in its own thread, trials in another. */
+    /** One queued output line; {@code written} (optional) is counted down once it is out. */
+    private static final class Outgoing {
+        final byte[] data;
+        final CountDownLatch written;
+
+        Outgoing(byte[] data, CountDownLatch written) {
+            this.data = data;
+            this.written = written;
+        }
+    }
+
+    /** One connected client: reader loop in its own thread, a writer thread, trials apart. */
     private final class Session extends Thread {
         private final Socket socket;
-        private final Object sendLock = new Object();
-        private OutputStream out;
-        private volatile boolean closed;
-        private volatile long trialRequestId;
-        private volatile TrialExecutor.AbortFlag abort;
+        private final ArrayBlockingQueue<Outgoing> queue =
+                new ArrayBlockingQueue<Outgoing>(SEND_QUEUE_LINES);
+        private final AtomicBoolean closed = new AtomicBoolean(false);
+        private final Thread writer;
+        /** Start of the socket write in progress (ms), 0 while the writer is not writing. */
+        private volatile long writeStartedMs;
+        /** The trial this session started, if any (aborted when the session ends). */
+        private volatile Trial trial;
 
         Session(Socket socket) {
             super("pegimp-session");
             setDaemon(true);
             this.socket = socket;
+            this.writer = new Thread("pegimp-writer") {
+                @Override
+                public void run() {
+                    writeLoop();
+                }
+            };
+            writer.setDaemon(true);
+        }
+
+        void begin() {
+            start();
+        }
+
+        boolean isClosed() {
+            return closed.get();
         }
 
         @Override
@@ -216,188 +287,252 @@ public final class TrialServer {
             String reason = "closed by the client";
             try {
                 socket.setTcpNoDelay(true);
+                socket.setSendBufferSize(SEND_BUFFER_BYTES);
                 socket.setSoTimeout(POLL_MS);
-                out = socket.getOutputStream();
+                writer.start();
                 LineReader reader = new LineReader(socket.getInputStream());
-                if (!handshake(reader)) {
+                String refused = handshake(reader);
+                if (refused != null) {
+                    reason = refused;
+                    flushQuietly();
                     return;
                 }
-                long lastRx = System.currentTimeMillis();
-                while (!closed && !stopped) {
+                long lastValid = System.currentTimeMillis();
+                while (!closed.get() && !stopped) {
                     String line;
+                    boolean valid;
                     try {
                         line = reader.next();
+                        valid = line != null && handle(line);
                     } catch (Protocol.BadLineException e) {
                         send(Protocol.error(0, e.code, e.getMessage()));
-                        lastRx = System.currentTimeMillis();
-                        continue;
+                        line = null;
+                        valid = false;
                     }
                     long now = System.currentTimeMillis();
-                    if (line == null) {
-                        if (now - lastRx > clientTimeoutMs) {
-                            reason = "client silent for " + clientTimeoutMs + " ms";
-                            break;
-                        }
-                        continue;
+                    if (valid) {
+                        lastValid = now;
+                    } else if (now - lastValid > config.clientTimeoutMs) {
+                        reason = "no valid line from the client for " + config.clientTimeoutMs
+                                + " ms";
+                        break;
                     }
-                    lastRx = now;
-                    handle(line);
+                    String stall = writeStall(now);
+                    if (stall != null) {
+                        reason = stall;
+                        break;
+                    }
                 }
             } catch (IOException e) {
-                reason = e.getMessage();
+                reason = String.valueOf(e.getMessage());
             } finally {
                 close(reason);
             }
         }
 
-        private boolean handshake(LineReader reader) throws IOException {
-            long deadline = System.currentTimeMillis() + HANDSHAKE_TIMEOUT_MS;
+        private String writeStall(long now) {
+            long started = writeStartedMs;
+            if (started != 0 && now - started > config.writeTimeoutMs) {
+                return "a send blocked for more than " + config.writeTimeoutMs
+                        + " ms (the client stopped reading)";
+            }
+            return null;
+        }
+
+        /** Wait (bounded) until the queued lines are written, e.g. a handshake error. */
+        private void flushQuietly() {
+            CountDownLatch done = new CountDownLatch(1);
+            if (!closed.get() && queue.offer(new Outgoing(new byte[0], done))) {
+                try {
+                    done.await(config.writeTimeoutMs, TimeUnit.MILLISECONDS);
+                } catch (InterruptedException e) {
+                    Thread.currentThread().interrupt();
+                }
+            }
+        }
+
+        /** Returns null when the client was greeted, else the reason the session ends. */
+        private String handshake(LineReader reader) throws IOException {
+            long deadline = System.currentTimeMillis() + config.handshakeTimeoutMs;
             String line = null;
             while (line == null) {
-                if (System.currentTimeMillis() > deadline || stopped) {
-                    return false;
+                if (stopped) {
+                    return "server stopping";
+                }
+                if (System.currentTimeMillis() > deadline) {
+                    send(Protocol.error(0, "handshake", "no HELLO within "
+                            + config.handshakeTimeoutMs + " ms"));
+                    return "no HELLO within " + config.handshakeTimeoutMs + " ms";
                 }
                 try {
                     line = reader.next();
                 } catch (Protocol.BadLineException e) {
                     send(Protocol.error(0, "handshake", e.getMessage()));
-                    return false;
+                    return "bad first line";
+                }
+            }
+            for (int i = 0; i < line.length(); i++) {
+                char c = line.charAt(i);
+                if (c < 0x20 || c > 0x7e) {
+                    send(Protocol.error(0, "handshake", "control or non-ASCII character"));
+                    return "bad first line";
                 }
             }
             String[] fields = line.split(" ", -1);
-            if (fields.length != 3 || !fields[0].equals("HELLO")) {
-                send(Protocol.error(0, "handshake", "expected HELLO pegimp <version>"));
-                return false;
+            if (!fields[0].equals("HELLO") || fields.length < 3 || fields.length > 4) {
+                send(Protocol.error(0, "handshake", "expected HELLO pegimp <version> <secret>"));
+                return "no HELLO";
             }
             if (!fields[1].equals(Protocol.CLIENT_APP)
                     || !fields[2].equals(Integer.toString(Protocol.VERSION))) {
                 send(Protocol.error(0, "version", "this server speaks " + Protocol.CLIENT_APP
                         + " protocol " + Protocol.VERSION));
+                return "unsupported version";
+            }
+            byte[] offered = fields.length == 4 ? Protocol.asciiBytes(fields[3]) : new byte[0];
+            if (!MessageDigest.isEqual(offered, secret)) {
+                send(Protocol.error(0, "auth", "wrong or missing secret"));
+                log.warn("refused client " + socket.getRemoteSocketAddress()
+                        + ": wrong or missing secret");
+                return "wrong or missing secret";
+            }
+            send("WELCOME " + Protocol.token(config.appName) + " " + Protocol.VERSION);
+            log.info("client connected: " + socket.getRemoteSocketAddress());
+            return null;
+        }
+
+        /** Answer one line; true if it was a valid request (it feeds the watchdog). */
+        private boolean handle(String line) {
+            try {
+                Protocol.Request request = Protocol.parseRequest(line);
+                if (request.verb.equals("PING")) {
+                    send("PONG " + request.requestId);
+                } else if (request.verb.equals("ABORT")) {
+                    send("OK " + request.requestId);
+                    Trial running = trial;
+                    if (running != null && running.spec.requestId == request.runId) {
+                        running.flag.raise();
+                    }
+                } else if (request.verb.equals("RUN")) {
+                    startTrial(request.trial);
+                }
+                return true;
+            } catch (Protocol.BadLineException e) {
+                send(Protocol.error(e.requestId, e.code, e.getMessage()));
+                return e.code.equals("invalid_parameters");
+            }
+        }
+
+        private void startTrial(Protocol.TrialSpec spec) {
+            Trial next = new Trial(spec, this);
+            if (!slot.compareAndSet(null, next)) {
+                Trial owner = slot.get();
+                // A trial whose motion has ended only writes its RESULT and then frees the
+                // slot: wait for that (bounded by the write timeout) instead of answering busy.
+                if (owner != null && owner.finishing) {
+                    owner.awaitRelease(config.writeTimeoutMs + 500);
+                }
+                if (!slot.compareAndSet(null, next)) {
+                    send(Protocol.error(spec.requestId, "busy", "a trial is already running"));
+                    return;
+                }
+            }
+            trial = next;
+            if (closed.get()) {
+                next.flag.raise();  // the session ended meanwhile: the trial stops at once
+            }
+            next.start();
+        }
+
+        /** Queue a line without blocking; false (and the session closes) when it cannot. */
+        boolean send(String line) {
+            return enqueue(new Outgoing(ascii(line), null));
+        }
+
+        /** Queue a line and wait until it is written (at most the write timeout). */
+        boolean sendAndWait(String line) {
+            CountDownLatch done = new CountDownLatch(1);
+            if (!enqueue(new Outgoing(ascii(line), done))) {
                 return false;
             }
-            send("WELCOME " + appName + " " + Protocol.VERSION);
-            log.info("client connected: " + socket.getRemoteSocketAddress());
+            try {
+                return done.await(config.writeTimeoutMs + 500, TimeUnit.MILLISECONDS)
+                        && !closed.get();
+            } catch (InterruptedException e) {
+                Thread.currentThread().interrupt();
+                return false;
+            }
+        }
+
+        private boolean enqueue(Outgoing item) {
+            if (closed.get()) {
+                return false;
+            }
+            if (!queue.offer(item)) {
+                close("send queue full (the client stopped reading)");
+                return false;
+            }
             return true;
         }
 
-        private void handle(String line) throws IOException {
-            for (int i = 0; i < line.length(); i++) {
-                char c = line.charAt(i);
-                if (c < 0x20 || c > 0x7e) {
-                    send(Protocol.error(0, "bad_request", "control or non-ASCII character"));
-                    return;
-                }
-            }
-            String[] fields = line.split(" ", -1);
-            String verb = fields[0];
-            long rid = 0;
+        private void writeLoop() {
+            List<Outgoing> batch = new ArrayList<Outgoing>();
             try {
-                if (verb.equals("RUN")) {
-                    startTrial(Protocol.parseRun(fields));
-                    return;
-                }
-                if (verb.equals("PING") || verb.equals("PONG") || verb.equals("ABORT")) {
-                    int expected = verb.equals("ABORT") ? 3 : 2;
-                    if (fields.length != expected) {
-                        throw new Protocol.BadLineException("bad_request", 0,
-                                verb + " needs " + (expected - 1) + " fields");
+                OutputStream out = socket.getOutputStream();
+                byte[] buffer = new byte[WRITE_BATCH_BYTES + Protocol.MAX_LINE_BYTES];
+                while (!closed.get()) {
+                    Outgoing first = queue.poll(POLL_MS, TimeUnit.MILLISECONDS);
+                    if (first == null) {
+                        continue;
                     }
-                    rid = Protocol.parseId(fields[1], "request_id", 1, Protocol.MAX_REQUEST_ID, 0);
-                    if (verb.equals("PING")) {
-                        send("PONG " + rid);
-                    } else if (verb.equals("ABORT")) {
-                        long runId = Protocol.parseId(fields[2], "run_id", 1,
-                                Protocol.MAX_REQUEST_ID, rid);
-                        send("OK " + rid);
-                        TrialExecutor.AbortFlag flag = abort;
-                        if (flag != null && runId == trialRequestId) {
-                            flag.raise();
+                    batch.clear();
+                    batch.add(first);
+                    int size = first.data.length;
+                    System.arraycopy(first.data, 0, buffer, 0, size);
+                    Outgoing more;
+                    while (size < WRITE_BATCH_BYTES && (more = queue.poll()) != null) {
+                        System.arraycopy(more.data, 0, buffer, size, more.data.length);
+                        size += more.data.length;
+                        batch.add(more);
+                    }
+                    writeStartedMs = System.currentTimeMillis();
+                    out.write(buffer, 0, size);
+                    out.flush();
+                    writeStartedMs = 0;
+                    for (Outgoing item : batch) {
+                        if (item.written != null) {
+                            item.written.countDown();
                         }
                     }
-                    return;
                 }
-                throw new Protocol.BadLineException("bad_request", 0,
-                        "unknown verb '" + Protocol.token(verb) + "'");
-            } catch (Protocol.BadLineException e) {
-                send(Protocol.error(e.requestId, e.code, e.getMessage()));
-            }
-        }
-
-        private void startTrial(final Protocol.TrialSpec spec) throws IOException {
-            // The flag, not the thread's liveness, says whether a trial runs: it is cleared
-            // before RESULT goes out, so a RUN sent right after reading RESULT is accepted.
-            if (!trialActive.compareAndSet(false, true)) {
-                send(Protocol.error(spec.requestId, "busy", "a trial is already running"));
-                return;
-            }
-            final TrialExecutor.AbortFlag flag = new TrialExecutor.AbortFlag();
-            abort = flag;
-            trialRequestId = spec.requestId;
-            trial = new Thread("pegimp-trial-" + spec.trialId) {
-                @Override
-                public void run() {
-                    runTrial(spec, flag);
-                }
-            };
-            trial.setDaemon(true);
-            trial.start();
-        }
-
-        private void runTrial(final Protocol.TrialSpec spec, TrialExecutor.AbortFlag flag) {
-            final long[] count = {0};
-            TrialExecutor.SampleSink sink = new TrialExecutor.SampleSink() {
-                @Override
-                public void sample(double tS, double fx, double fy, double fz, double tx,
-                                   double ty, double tz, double zM) {
-                    try {
-                        send(Protocol.sample(spec.requestId, tS, fx, fy, fz, tx, ty, tz, zM));
-                        count[0]++;
-                    } catch (IOException e) {
-                        close("send failed: " + e.getMessage());
+            } catch (IOException e) {
+                close("send failed: " + e.getMessage());
+            } catch (InterruptedException e) {
+                close("writer interrupted");
+            } finally {
+                writeStartedMs = 0;
+                for (Outgoing item : batch) {
+                    if (item.written != null) {
+                        item.written.countDown();
                     }
                 }
-            };
-            try {
-                send("ACCEPTED " + spec.requestId + " " + spec.trialId);
-                TrialExecutor.Outcome result = executor.execute(spec, sink, flag);
-                trialActive.set(false);
-                send("RESULT " + spec.requestId + " " + result.outcome + " "
-                        + Protocol.meas(result.depthM) + " " + Protocol.meas(result.finalZM) + " "
-                        + Protocol.num(result.durationS) + " " + count[0] + " "
-                        + executor.rotDampingMode() + " " + Protocol.token(result.breakCondition)
-                        + (result.detail.length() > 0 ? " " + Protocol.text(result.detail) : ""));
-            } catch (Exception e) {
-                log.warn("trial " + spec.trialId + " failed: " + e);
-                trialActive.set(false);
-                try {
-                    send(Protocol.error(spec.requestId, "internal", String.valueOf(e)));
-                } catch (IOException ignored) {
-                    close("send failed");
+                Outgoing left;
+                while ((left = queue.poll()) != null) {
+                    if (left.written != null) {
+                        left.written.countDown();
+                    }
                 }
-            } finally {
-                trialActive.set(false);
             }
         }
 
-        void send(String line) throws IOException {
-            if (closed) {
-                throw new IOException("session closed");
-            }
-            byte[] data = ascii(line);
-            synchronized (sendLock) {
-                out.write(data);
-                out.flush();
-            }
-        }
-
+        /** End the session once: abort its trial, close the socket (unblocks both threads). */
         void close(String reason) {
-            if (closed) {
+            if (!closed.compareAndSet(false, true)) {
                 return;
             }
-            closed = true;
-            TrialExecutor.AbortFlag flag = abort;
-            if (flag != null) {
-                flag.raise();
+            Trial running = trial;
+            if (running != null) {
+                running.flag.raise();
             }
             closeQuietly(socket);
             log.info("client session ended: " + reason);
@@ -406,10 +541,79 @@ public final class TrialServer {
         void joinQuietly(long millis) {
             try {
                 join(millis);
-                Thread running = trial;
-                if (running != null) {
-                    running.join(millis);
+                writer.join(millis);
+            } catch (InterruptedException e) {
+                Thread.currentThread().interrupt();
+            }
+        }
+    }
+
+    /** One accepted trial; owns the slot from acceptance until its RESULT was written. */
+    private final class Trial extends Thread {
+        final Protocol.TrialSpec spec;
+        final TrialExecutor.AbortFlag flag = new TrialExecutor.AbortFlag();
+        private final Session owner;
+        /** Set once the executor returned: only the RESULT remains to be written. */
+        volatile boolean finishing;
+        private final CountDownLatch released = new CountDownLatch(1);
+
+        Trial(Protocol.TrialSpec spec, Session owner) {
+            super("pegimp-trial-" + spec.trialId);
+            setDaemon(true);
+            this.spec = spec;
+            this.owner = owner;
+        }
+
+        @Override
+        public void run() {
+            final long[] count = {0};
+            TrialExecutor.SampleSink sink = new TrialExecutor.SampleSink() {
+                @Override
+                public void sample(double tS, double fx, double fy, double fz, double tx,
+                                   double ty, double tz, double zM) {
+                    if (owner.send(Protocol.sample(spec.requestId, tS, fx, fy, fz, tx, ty, tz,
+                            zM))) {
+                        count[0]++;
+                    }
                 }
+            };
+            try {
+                owner.send("ACCEPTED " + spec.requestId + " " + spec.trialId);
+                TrialExecutor.Outcome result;
+                try {
+                    result = executor.execute(spec, sink, flag);
+                } catch (Exception e) {
+                    log.warn("trial " + spec.trialId + " failed: " + e);
+                    finishing = true;
+                    owner.sendAndWait(Protocol.error(spec.requestId, "internal",
+                            String.valueOf(e)));
+                    return;
+                }
+                finishing = true;
+                owner.sendAndWait("RESULT " + spec.requestId + " " + result.outcome + " "
+                        + Protocol.meas(result.depthM) + " " + Protocol.meas(result.finalZM)
+                        + " " + Protocol.num(result.durationS) + " " + count[0] + " "
+                        + executor.rotDampingMode() + " " + Protocol.token(result.breakCondition)
+                        + (result.detail.length() > 0 ? " " + Protocol.text(result.detail) : ""));
+            } finally {
+                finishing = true;
+                // The only place the slot is freed, and only by its owner.
+                slot.compareAndSet(this, null);
+                released.countDown();
+            }
+        }
+
+        void awaitRelease(long millis) {
+            try {
+                released.await(millis, TimeUnit.MILLISECONDS);
+            } catch (InterruptedException e) {
+                Thread.currentThread().interrupt();
+            }
+        }
+
+        void joinQuietly(long millis) {
+            try {
+                join(millis);
             } catch (InterruptedException e) {
                 Thread.currentThread().interrupt();
             }

@@ -4,4 +4,5 @@ import com.kuka.roboticsAPI.geometricModel.ObjectFrame;
 
 public interface IApplicationData {
     ObjectFrame getFrame(String path);
+    ProcessData getProcessData(String id);
 }

@@ -5,4 +5,5 @@ public abstract class RoboticsAPIApplication {
     public abstract void run() throws Exception;
     public void dispose() { }
     public IApplicationData getApplicationData() { throw new UnsupportedOperationException("compile-only stub"); }
+    public IApplicationControl getApplicationControl() { throw new UnsupportedOperationException("compile-only stub"); }
 }

@@ -1,9 +1,10 @@
 package com.kuka.roboticsAPI.motionModel;
 
-import com.kuka.roboticsAPI.conditionModel.IFiredConditionInfo;
+import com.kuka.roboticsAPI.executionModel.IFiredConditionInfo;
 
 public interface IMotionContainer {
     boolean isFinished();
     void cancel();
     IFiredConditionInfo getFiredBreakConditionInfo();
+    String getErrorMessage();
 }

@@ -1,5 +1,0 @@
-package com.kuka.roboticsAPI.conditionModel;
-
-public interface IFiredConditionInfo {
-    ICondition getFiredCondition();
-}

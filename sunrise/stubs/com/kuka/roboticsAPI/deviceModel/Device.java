@@ -1,0 +1,4 @@
+package com.kuka.roboticsAPI.deviceModel;
+
+public abstract class Device {
+}

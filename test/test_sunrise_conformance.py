@@ -8,13 +8,22 @@ connections, identical answers to a 2,000-line fuzz and a server killed mid-tria
 
 from __future__ import annotations
 
+import threading
+import time
 from pathlib import Path
 from typing import Iterator
 
 import pytest
 
+from pegimp_ros.core.impedance import ImpedanceParameters
+from pegimp_ros.robot.base import Outcome, TrialRequest
+from pegimp_ros.robot.errors import RobotConnectionError
+from pegimp_ros.robot.sunrise import protocol as p
+from pegimp_ros.robot.sunrise.backend import SunriseBackend
 from sunrise_servers import (
     HAVE_JAVA,
+    TEST_SECRET,
+    VALID_VALUES,
     LineClient,
     Server,
     ServerOptions,
@@ -22,6 +31,8 @@ from sunrise_servers import (
     run_line,
     start_server,
 )
+
+PARAMS = ImpedanceParameters(350.0, 350.0, 500.0, 20.0, 35.0, 35.0, 0.7, 0.7)
 
 KINDS = [pytest.param("java", marks=pytest.mark.skipif(not HAVE_JAVA, reason="no JDK")), "fake"]
 
@@ -92,3 +103,207 @@ def test_hammering_run_right_after_result_never_runs_two_trials(server: Server) 
     assert concurrent == 0 and foreign_samples == 0, (concurrent, foreign_samples)
     # Both paths ran: trials were accepted and the second RUN of a pair was refused busy.
     assert accepted >= HAMMER_TRIES and busy > 0, (accepted, busy)
+
+
+# --- handshake and secret -----------------------------------------------------------------------
+@pytest.mark.parametrize("hello, code", [
+    (f"HELLO pegimp {p.PROTOCOL_VERSION} wrong-secret-0123456789", "auth"),
+    (f"HELLO pegimp {p.PROTOCOL_VERSION}", "auth"),
+    (f"HELLO pegimp {p.PROTOCOL_VERSION} {TEST_SECRET[:-1]}", "auth"),
+    (f"HELLO pegimp 1 {TEST_SECRET}", "version"),
+    (f"HELLO other {p.PROTOCOL_VERSION} {TEST_SECRET}", "version"),
+    (f"RUN 1 1 square 60.0 {VALID_VALUES}", "handshake"),
+    (f"HELLO pegimp {p.PROTOCOL_VERSION} {TEST_SECRET} extra", "handshake"),
+    (f"HELLO pegimp {p.PROTOCOL_VERSION} {TEST_SECRET}\x01", "handshake"),
+])
+def test_a_refused_handshake_gets_one_error_line_and_nothing_runs(
+        server: Server, hello: str, code: str) -> None:
+    with LineClient(server.port) as client:
+        # The RUN behind the refused HELLO must never start a trial.
+        client.send(hello.encode() + b"\n" + run_line(1))
+        assert (client.line() or "").startswith(f"ERROR 0 {code}")
+        assert client.line() is None, "closed after exactly one line"
+    with LineClient(server.port) as client:
+        assert client.hello().startswith("WELCOME ")
+        client.send(run_line(2))
+        assert client.line() == "ACCEPTED 2 1", "the slot was free: nothing ran before"
+
+
+def test_pc_side_with_a_wrong_secret_fails_without_showing_it(
+        server: Server, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    wrong = "not-the-secret-0123456789"
+    monkeypatch.setenv("PEGIMP_SUNRISE_SECRET", wrong)
+    with SunriseBackend(port=server.port, connect_timeout_s=5.0,
+                        reconnect_backoff_s=(5.0, 5.0)) as backend:
+        with pytest.raises(RobotConnectionError, match="refused the handshake: auth") as info:
+            backend.connect(timeout_s=5.0)
+        assert wrong not in str(info.value) and TEST_SECRET not in str(info.value)
+    assert wrong not in caplog.text and TEST_SECRET not in caplog.text
+
+
+# --- concurrent connections, connect-and-hang ---------------------------------------------------
+def test_concurrent_connections_get_one_session_and_busy_for_the_rest(server: Server) -> None:
+    clients = [LineClient(server.port) for _ in range(8)]
+    try:
+        answers = []
+        for client in clients:
+            client.send(f"HELLO pegimp {p.PROTOCOL_VERSION} {TEST_SECRET}\n".encode())
+        for client in clients:
+            answers.append(client.line() or "")
+        welcomed = [a for a in answers if a.startswith("WELCOME ")]
+        busy = [a for a in answers if a.startswith("ERROR 0 busy")]
+        assert len(welcomed) == 1 and len(busy) == 7, answers
+    finally:
+        for client in clients:
+            client.close()
+
+
+def test_connect_and_hang_is_closed_after_the_handshake_timeout(
+        kind: str, classes: Path | None) -> None:
+    running = serve(kind, classes, handshake_timeout_s=1.5)
+    try:
+        with LineClient(running.port) as client:
+            started = time.monotonic()
+            assert (client.line(timeout_s=10.0) or "").startswith("ERROR 0 handshake")
+            assert client.line() is None
+            waited = time.monotonic() - started
+        assert 1.4 < waited < 1.5 + SLACK_S, waited
+        with LineClient(running.port) as client:  # the next client is served
+            assert client.hello().startswith("WELCOME ")
+    finally:
+        running.stop()
+
+
+# --- watchdog: a trickle is silence ---------------------------------------------------------------
+SLACK_S = 1.5
+
+
+def _trickle(client: LineClient, stop: threading.Event) -> None:
+    while not stop.is_set():
+        try:
+            client.send(b"P")
+        except OSError:
+            return
+        stop.wait(0.05)
+
+
+def test_a_trickle_before_hello_does_not_hold_the_server(kind: str, classes: Path | None) -> None:
+    running = serve(kind, classes, handshake_timeout_s=2.0)
+    stop = threading.Event()
+    try:
+        with LineClient(running.port) as client:
+            started = time.monotonic()
+            feeder = threading.Thread(target=_trickle, args=(client, stop), daemon=True)
+            feeder.start()
+            assert (client.line(timeout_s=15.0) or "").startswith("ERROR 0 handshake")
+            client.wait_closed(5.0)
+            closed_after = time.monotonic() - started
+            print(f"\n[{kind}] trickle before HELLO: closed after {closed_after:.2f} s "
+                  f"(handshake timeout 2 s)")
+            assert closed_after < 2.0 + SLACK_S
+    finally:
+        stop.set()
+        running.stop()
+
+
+def _slot_free_after(port: int, started: float, limit_s: float) -> float:
+    """Poll with new clients until a RUN is accepted; return the seconds since ``started``."""
+    deadline = time.monotonic() + limit_s
+    while time.monotonic() < deadline:
+        with LineClient(port) as probe:
+            if probe.hello().startswith("WELCOME "):
+                probe.send(run_line(99))
+                if probe.line() == "ACCEPTED 99 1":
+                    elapsed = time.monotonic() - started
+                    probe.send(b"ABORT 100 99\n")
+                    return elapsed
+        time.sleep(0.1)
+    raise AssertionError(f"slot still busy after {limit_s} s")
+
+
+LONG_TRIAL = dict(duration_s=60.0, time_scale=1.0, wrench_rate_hz=200.0)
+
+
+def test_a_trickle_during_a_trial_aborts_it_within_the_client_timeout(
+        kind: str, classes: Path | None) -> None:
+    running = serve(kind, classes, client_timeout_s=2.0, **LONG_TRIAL)
+    stop = threading.Event()
+    try:
+        with LineClient(running.port) as client:
+            assert client.hello().startswith("WELCOME ")
+            client.send(run_line(1))
+            assert client.line() == "ACCEPTED 1 1"
+            started = time.monotonic()
+            feeder = threading.Thread(target=_trickle, args=(client, stop), daemon=True)
+            feeder.start()
+            client.wait_closed(15.0)
+            closed = time.monotonic() - started
+            lines = []
+            while (line := client.reader.next_line()) is not None:
+                lines.append(line)
+            assert not any(line.startswith("RESULT") for line in lines), "no RESULT: aborted"
+        free = _slot_free_after(running.port, started, 15.0)
+        print(f"\n[{kind}] trickle during a trial: connection closed after {closed:.2f} s, "
+              f"slot free after {free:.2f} s (client timeout 2 s)")
+        assert closed < 2.0 + SLACK_S and free < 2.0 + SLACK_S + 1.0
+    finally:
+        stop.set()
+        running.stop()
+
+
+# --- bounded sends: a PC that keeps pinging but stops reading -------------------------------------
+def test_a_pc_that_stops_reading_gets_its_trial_aborted_and_the_slot_freed(
+        kind: str, classes: Path | None) -> None:
+    running = serve(kind, classes, write_timeout_s=2.0, **LONG_TRIAL)
+    stop = threading.Event()
+    try:
+        client = LineClient(running.port, rcvbuf=4096)
+        assert client.hello().startswith("WELCOME ")
+        client.send(run_line(1))
+        assert client.line() == "ACCEPTED 1 1"
+        started = time.monotonic()  # from here on nothing is read
+
+        def keep_pinging() -> None:
+            rid = 10
+            while not stop.is_set():
+                try:
+                    client.send(f"PING {rid}\n".encode())
+                except OSError:
+                    return
+                rid += 1
+                stop.wait(0.3)
+
+        threading.Thread(target=keep_pinging, daemon=True).start()
+        free = _slot_free_after(running.port, started, 40.0)
+        print(f"\n[{kind}] PC stopped reading: slot free after {free:.2f} s "
+              f"(buffers fill at the stream rate, then the 2 s write timeout)")
+        assert free < 10.0
+        stop.set()
+        client.close()
+    finally:
+        stop.set()
+        running.stop()
+
+
+# --- a server killed mid-trial: the PC never reports success ------------------------------------
+def test_server_killed_mid_trial_is_reported_aborted(kind: str, classes: Path | None) -> None:
+    options = ServerOptions(duration_s=60.0, time_scale=1.0, wrench_rate_hz=100.0)
+    running = start_server(kind, classes, options, process=True)
+    try:
+        with SunriseBackend(port=running.port, connect_timeout_s=5.0, read_timeout_s=1.0,
+                            heartbeat_period_s=0.25, reconnect_backoff_s=(5.0, 5.0)) as backend:
+            first = threading.Event()
+            box: list = []
+            thread = threading.Thread(target=lambda: box.append(backend.run_trial(
+                TrialRequest(1, "square", PARAMS), lambda sample: first.set())), daemon=True)
+            thread.start()
+            assert first.wait(20.0)
+            running.kill()
+            killed = time.monotonic()
+            thread.join(20.0)
+            assert box and box[0].outcome is Outcome.ABORTED, box
+            assert "lost" in box[0].detail, box[0].detail
+            assert time.monotonic() - killed < 1.0 + SLACK_S
+    finally:
+        if running.process is not None and running.process.poll() is None:
+            running.stop()

@@ -30,7 +30,7 @@ _LOG = logging.getLogger(__name__)
 _POLL_S: Final = 0.05
 _FLUSH_SAMPLES: Final = 64
 _SEND_QUEUE_ITEMS: Final = 4096
-_SEND_BUFFER_BYTES: Final = 32768
+_SEND_BUFFER_BYTES: Final = 16384
 #: Garbage lines the server sends when ``garbage_every`` is set (malformed, not oversized).
 GARBAGE_LINES: Final = (b"GARBAGE !!\n", b"W 1 not numbers at all\n", b"\xff\xfe\x00binary\n",
                         b"RESULT 1 maybe\n", b"\n")
@@ -207,7 +207,7 @@ class FakeSunriseServer:
             except OSError:
                 continue
             current = self._session
-            if current is not None and not current.closed:
+            if current is not None and not (current.closed or current.ending):
                 self._reject_second_client(incoming)
                 continue
             self._session = _Session(self, incoming)
@@ -364,6 +364,8 @@ class _Session:
         self.server = server
         self.sock = sock
         self.closed = False
+        #: Set before a handshake refusal is written: the server takes the next client at once.
+        self.ending = False
         self._close_lock = threading.Lock()
         self._queue: queue.Queue[tuple[bytes, threading.Event | None]] = queue.Queue(
             _SEND_QUEUE_ITEMS)
@@ -468,16 +470,16 @@ class _Session:
         try:
             self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SEND_BUFFER_BYTES)
-            self.sock.settimeout(_POLL_S)
+            # The timeout bounds every sendall of the writer; reads wait in select instead.
+            self.sock.settimeout(server.write_timeout_s)
             started = time.monotonic()
             greeted = False
             last_valid = started
             while not self.closed and not server._stop.is_set():
                 try:
-                    data = self.sock.recv(65536)
-                except socket.timeout:
-                    data = None
-                except OSError as error:
+                    ready = select.select([self.sock], [], [], _POLL_S)[0]
+                    data = self.sock.recv(65536) if ready else None
+                except (OSError, ValueError) as error:
                     reason = f"receive failed: {error}"
                     break
                 if data == b"":
@@ -489,6 +491,7 @@ class _Session:
                         try:
                             line = reader.next_line()
                         except p.MalformedLineError as error:
+                            self.ending = True
                             self.send(p.encode(p.Error(0, "handshake", str(error))),
                                       wait_s=server.write_timeout_s)
                             server.refused_handshakes += 1
@@ -500,6 +503,7 @@ class _Session:
                             continue
                         refusal = server._check_hello(line)
                         if refusal is not None:
+                            self.ending = True
                             self.send(p.encode(refusal), wait_s=server.write_timeout_s)
                             server.refused_handshakes += 1
                             reason = f"handshake refused: {refusal.code}"
@@ -525,6 +529,7 @@ class _Session:
                         last_valid = time.monotonic()
                 now = time.monotonic()
                 if not greeted and now - started > server.handshake_timeout_s:
+                    self.ending = True
                     self.send(p.encode(p.Error(
                         0, "handshake", f"no HELLO within {server.handshake_timeout_s:g} s")),
                         wait_s=server.write_timeout_s)

@@ -53,7 +53,7 @@ public final class TrialServer {
 
     private static final int POLL_MS = 50;
     private static final int SEND_QUEUE_LINES = 4096;
-    private static final int SEND_BUFFER_BYTES = 32768;
+    private static final int SEND_BUFFER_BYTES = 16384;
     private static final int WRITE_BATCH_BYTES = 8192;
 
     private final Config config;
@@ -255,6 +255,8 @@ public final class TrialServer {
         private final ArrayBlockingQueue<Outgoing> queue =
                 new ArrayBlockingQueue<Outgoing>(SEND_QUEUE_LINES);
         private final AtomicBoolean closed = new AtomicBoolean(false);
+        /** Set before a refusal is written: the server may take the next client at once. */
+        private volatile boolean ending;
         private final Thread writer;
         /** Start of the socket write in progress (ms), 0 while the writer is not writing. */
         private volatile long writeStartedMs;
@@ -279,7 +281,7 @@ public final class TrialServer {
         }
 
         boolean isClosed() {
-            return closed.get();
+            return ending || closed.get();
         }
 
         @Override
@@ -293,6 +295,7 @@ public final class TrialServer {
                 LineReader reader = new LineReader(socket.getInputStream());
                 String refused = handshake(reader);
                 if (refused != null) {
+                    ending = true;
                     reason = refused;
                     flushQuietly();
                     return;
@@ -351,6 +354,12 @@ public final class TrialServer {
             }
         }
 
+        /** Queue a handshake refusal; the session ends (and frees the server) right after. */
+        private void refuse(String code, String message) {
+            ending = true;
+            send(Protocol.error(0, code, message));
+        }
+
         /** Returns null when the client was greeted, else the reason the session ends. */
         private String handshake(LineReader reader) throws IOException {
             long deadline = System.currentTimeMillis() + config.handshakeTimeoutMs;
@@ -360,38 +369,38 @@ public final class TrialServer {
                     return "server stopping";
                 }
                 if (System.currentTimeMillis() > deadline) {
-                    send(Protocol.error(0, "handshake", "no HELLO within "
-                            + config.handshakeTimeoutMs + " ms"));
+                    refuse("handshake", "no HELLO within "
+                            + config.handshakeTimeoutMs + " ms");
                     return "no HELLO within " + config.handshakeTimeoutMs + " ms";
                 }
                 try {
                     line = reader.next();
                 } catch (Protocol.BadLineException e) {
-                    send(Protocol.error(0, "handshake", e.getMessage()));
+                    refuse("handshake", e.getMessage());
                     return "bad first line";
                 }
             }
             for (int i = 0; i < line.length(); i++) {
                 char c = line.charAt(i);
                 if (c < 0x20 || c > 0x7e) {
-                    send(Protocol.error(0, "handshake", "control or non-ASCII character"));
+                    refuse("handshake", "control or non-ASCII character");
                     return "bad first line";
                 }
             }
             String[] fields = line.split(" ", -1);
             if (!fields[0].equals("HELLO") || fields.length < 3 || fields.length > 4) {
-                send(Protocol.error(0, "handshake", "expected HELLO pegimp <version> <secret>"));
+                refuse("handshake", "expected HELLO pegimp <version> <secret>");
                 return "no HELLO";
             }
             if (!fields[1].equals(Protocol.CLIENT_APP)
                     || !fields[2].equals(Integer.toString(Protocol.VERSION))) {
-                send(Protocol.error(0, "version", "this server speaks " + Protocol.CLIENT_APP
-                        + " protocol " + Protocol.VERSION));
+                refuse("version", "this server speaks " + Protocol.CLIENT_APP
+                        + " protocol " + Protocol.VERSION);
                 return "unsupported version";
             }
             byte[] offered = fields.length == 4 ? Protocol.asciiBytes(fields[3]) : new byte[0];
             if (!MessageDigest.isEqual(offered, secret)) {
-                send(Protocol.error(0, "auth", "wrong or missing secret"));
+                refuse("auth", "wrong or missing secret");
                 log.warn("refused client " + socket.getRemoteSocketAddress()
                         + ": wrong or missing secret");
                 return "wrong or missing secret";

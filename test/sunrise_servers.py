@@ -266,6 +266,21 @@ class LineClient:
         self.close()
 
 
+def greeted(port: int, within_s: float = 3.0) -> LineClient:
+    """A client past the handshake; retries while the previous session is still closing (the
+    server answers ``busy`` until it has seen the old client go)."""
+    deadline = time.monotonic() + within_s
+    while True:
+        client = LineClient(port)
+        answer = client.hello()
+        if answer.startswith("WELCOME "):
+            return client
+        client.close()
+        if not answer.startswith("ERROR 0 busy") or time.monotonic() > deadline:
+            raise AssertionError(f"not greeted: {answer}")
+        time.sleep(0.02)
+
+
 def run_line(rid: int, trial: int = 1, values: str = VALID_VALUES, timeout_s: str = "60.0",
              peg: str = "square") -> bytes:
     return f"RUN {rid} {trial} {peg} {timeout_s} {values}\n".encode()

@@ -8,6 +8,7 @@ connections, identical answers to a 2,000-line fuzz and a server killed mid-tria
 
 from __future__ import annotations
 
+import random
 import threading
 import time
 from pathlib import Path
@@ -27,7 +28,9 @@ from sunrise_servers import (
     LineClient,
     Server,
     ServerOptions,
+    answer_key,
     compile_java,
+    greeted,
     run_line,
     start_server,
 )
@@ -123,8 +126,7 @@ def test_a_refused_handshake_gets_one_error_line_and_nothing_runs(
         client.send(hello.encode() + b"\n" + run_line(1))
         assert (client.line() or "").startswith(f"ERROR 0 {code}")
         assert client.line() is None, "closed after exactly one line"
-    with LineClient(server.port) as client:
-        assert client.hello().startswith("WELCOME ")
+    with greeted(server.port) as client:
         client.send(run_line(2))
         assert client.line() == "ACCEPTED 2 1", "the slot was free: nothing ran before"
 
@@ -168,8 +170,8 @@ def test_connect_and_hang_is_closed_after_the_handshake_timeout(
             assert client.line() is None
             waited = time.monotonic() - started
         assert 1.4 < waited < 1.5 + SLACK_S, waited
-        with LineClient(running.port) as client:  # the next client is served
-            assert client.hello().startswith("WELCOME ")
+        with greeted(running.port):  # the next client is served
+            pass
     finally:
         running.stop()
 
@@ -178,13 +180,16 @@ def test_connect_and_hang_is_closed_after_the_handshake_timeout(
 SLACK_S = 1.5
 
 
-def _trickle(client: LineClient, stop: threading.Event) -> None:
+def _trickle(client: LineClient, stop: threading.Event, data: bytes = b"P",
+             period_s: float = 0.05) -> None:
+    """Send ``data`` every ``period_s`` (one byte and no newline: a trickle)."""
     while not stop.is_set():
         try:
-            client.send(b"P")
+            if data:
+                client.send(data)
         except OSError:
             return
-        stop.wait(0.05)
+        stop.wait(period_s)
 
 
 def test_a_trickle_before_hello_does_not_hold_the_server(kind: str, classes: Path | None) -> None:
@@ -224,8 +229,11 @@ def _slot_free_after(port: int, started: float, limit_s: float) -> float:
 LONG_TRIAL = dict(duration_s=60.0, time_scale=1.0, wrench_rate_hz=200.0)
 
 
-def test_a_trickle_during_a_trial_aborts_it_within_the_client_timeout(
-        kind: str, classes: Path | None) -> None:
+@pytest.mark.parametrize("pc_sends", ["trickle", "nothing", "garbage"])
+def test_a_pc_without_valid_lines_during_a_trial_is_dropped_within_the_client_timeout(
+        kind: str, classes: Path | None, pc_sends: str) -> None:
+    """One byte per 50 ms, silence, or complete but malformed lines: all count as silence."""
+    data = {"trickle": b"P", "nothing": b"", "garbage": b"PING x\n"}[pc_sends]
     running = serve(kind, classes, client_timeout_s=2.0, **LONG_TRIAL)
     stop = threading.Event()
     try:
@@ -234,7 +242,7 @@ def test_a_trickle_during_a_trial_aborts_it_within_the_client_timeout(
             client.send(run_line(1))
             assert client.line() == "ACCEPTED 1 1"
             started = time.monotonic()
-            feeder = threading.Thread(target=_trickle, args=(client, stop), daemon=True)
+            feeder = threading.Thread(target=_trickle, args=(client, stop, data), daemon=True)
             feeder.start()
             client.wait_closed(15.0)
             closed = time.monotonic() - started
@@ -243,7 +251,8 @@ def test_a_trickle_during_a_trial_aborts_it_within_the_client_timeout(
                 lines.append(line)
             assert not any(line.startswith("RESULT") for line in lines), "no RESULT: aborted"
         free = _slot_free_after(running.port, started, 15.0)
-        print(f"\n[{kind}] trickle during a trial: connection closed after {closed:.2f} s, "
+        print(f"\n[{kind}] PC sends {pc_sends} during a trial: connection closed after "
+              f"{closed:.2f} s, "
               f"slot free after {free:.2f} s (client timeout 2 s)")
         assert closed < 2.0 + SLACK_S and free < 2.0 + SLACK_S + 1.0
     finally:
@@ -307,3 +316,175 @@ def test_server_killed_mid_trial_is_reported_aborted(kind: str, classes: Path | 
     finally:
         if running.process is not None and running.process.poll() is None:
             running.stop()
+
+
+# --- the same answer to every line: a 2,000-line fuzz against both servers ----------------------
+FUZZ_LINES = 2000
+SPECIAL_NUMBERS = ("NaN", "nan", "inf", "-inf", "Infinity", "1e308", "1e309", "-1e308", "1e-320",
+                   "0", "-0.0", "-350", "-0.5", "0x1p3", "1,5", "350.", ".5", "+350", "3.5e2",
+                   "1000.0000000001", "1000.000001", "0.9000000001", "49.99999999995", "4.9",
+                   "200", "0.1", "0.9", "1000", "50", "5", "00350", "3600", "3600.0001", "0.0")
+VERBS = ("RUN", "PING", "PONG", "ABORT", "HELLO", "WELCOME", "W", "RESULT", "ERROR", "OK",
+         "ACCEPTED", "run", "Ping", "STOP", "", "RUN\t", "QUIT")
+
+
+def _valid_run_fields(rng: random.Random) -> list[str]:
+    values = [f"{rng.uniform(50, 1000):.6g}" for _ in range(3)]
+    values += [f"{rng.uniform(5, 200):.6g}" for _ in range(3)]
+    values += [f"{rng.uniform(0.1, 0.9):.4g}" for _ in range(2)]
+    return ["RUN", str(rng.randint(1, 2**31 - 1)), str(rng.randint(0, 10**6)),
+            rng.choice(("triangle", "square", "hexagon", "cylinder")),
+            f"{rng.uniform(1, 3600):.4g}", *values]
+
+
+def _fuzz_line(rng: random.Random) -> tuple[str, bytes]:
+    kind = rng.choice(("valid", "mutated", "mutated", "special", "special", "negative", "count",
+                       "verb", "bytes", "long", "short"))
+    fields = _valid_run_fields(rng)
+    if kind == "valid":
+        return kind, " ".join(fields).encode() + b"\n"
+    if kind == "mutated":
+        i = rng.randrange(len(fields))
+        op = rng.choice(("drop", "dup", "swap", "char", "space", "case"))
+        if op == "drop":
+            del fields[i]
+        elif op == "dup":
+            fields.insert(i, fields[i])
+        elif op == "swap":
+            j = rng.randrange(len(fields))
+            fields[i], fields[j] = fields[j], fields[i]
+        elif op == "char":
+            text = list(fields[i] or "x")
+            text[rng.randrange(len(text))] = chr(rng.randrange(0x20, 0x7f))
+            fields[i] = "".join(text)
+        elif op == "space":
+            fields[i] = fields[i] + rng.choice(("", " ", "  "))
+        else:
+            fields[i] = fields[i].swapcase()
+        return kind, " ".join(fields).encode() + b"\n"
+    if kind == "special":
+        for _ in range(rng.randint(1, 3)):
+            fields[rng.randrange(4, 13)] = rng.choice(SPECIAL_NUMBERS)
+        return kind, " ".join(fields).encode() + b"\n"
+    if kind == "negative":
+        fields[rng.randrange(1, 13)] = "-" + fields[rng.randrange(1, 13)].lstrip("-+")
+        return kind, " ".join(fields).encode() + b"\n"
+    if kind == "count":
+        verb = rng.choice(("RUN", "PING", "PONG", "ABORT"))
+        count = rng.randint(0, 15)
+        parts = [verb] + [str(rng.randint(0, 99)) for _ in range(count)]
+        return kind, " ".join(parts).encode() + b"\n"
+    if kind == "verb":
+        parts = [rng.choice(VERBS)] + [str(rng.randint(0, 2**31)) for _ in range(rng.randint(0, 3))]
+        return kind, " ".join(parts).encode() + rng.choice((b"\n", b"\r\n", b"\r\r\n"))
+    if kind == "bytes":
+        data = bytes(rng.randrange(256) for _ in range(rng.randint(0, 60)))
+        return kind, data.replace(b"\n", b"") + b"\n"
+    if kind == "long":
+        size = rng.choice((1022, 1023, 1024, 1025, rng.randint(1000, 5000)))
+        head = f"PING {rng.randint(1, 99)} ".encode()
+        return kind, (head + b"9" * size)[:size] + b"\n"
+    return kind, rng.choice((b"PING 1\n", b"PING 0\n", b"PING 2147483647\n", b"PING 2147483648\n",
+                             b"ABORT 4 7\n", b"ABORT 4 0\n", b"PONG 3\n", b"PING 007\n",
+                             b"PING 99999999999999999999\n", b"\n", b" \n", b"PING  1\n"))
+
+
+def _is_valid_run(line: bytes) -> bool:
+    """An independent check of a RUN line: grammar, peg, timeout and parameter ranges."""
+    import re as _re
+
+    from pegimp_ros.core.impedance import PARAMETER_NAMES, RENDERABLE_LIMITS
+
+    try:
+        text = line.decode("ascii").rstrip("\n")
+    except UnicodeDecodeError:
+        return False
+    if text.endswith("\r"):
+        text = text[:-1]
+    fields = text.split(" ")
+    number = _re.compile(r"[-+]?[0-9]+(\.[0-9]+)?([eE][-+]?[0-9]+)?\Z")
+    integer = _re.compile(r"(0|[1-9][0-9]*)\Z")
+    if len(fields) != 13 or fields[0] != "RUN" or not integer.match(fields[1]) \
+            or not integer.match(fields[2]):
+        return False
+    if not 1 <= int(fields[1]) <= 2**31 - 1 or int(fields[2]) > 2**63 - 1:
+        return False
+    if fields[3] not in ("triangle", "square", "hexagon", "cylinder"):
+        return False
+    if not all(number.match(f) for f in fields[4:]):
+        return False
+    if not 0.0 < float(fields[4]) <= 3600.0:
+        return False
+    for name, token in zip(PARAMETER_NAMES, fields[5:]):
+        limits = RENDERABLE_LIMITS[name]
+        tolerance = 1e-9 * max(1.0, limits.high)
+        if not limits.low - tolerance <= float(token) <= limits.high + tolerance:
+            return False
+    return True
+
+
+def _answers(client: LineClient, data: bytes, sentinel: int) -> list[tuple[str, ...]]:
+    """Send one fuzz line and a sentinel PING; return the answer keys (W lines left out)."""
+    client.send(data + f"PING {sentinel}\n".encode())
+    keys: list[tuple[str, ...]] = []
+    open_trials: set[str] = set()
+    seen_sentinel = False
+    while not seen_sentinel or open_trials:
+        line = client.line()
+        assert line is not None, f"server closed after {data[:80]!r}"
+        fields = line.split(" ")
+        if fields[0] == "PONG" and fields[1] == str(sentinel):
+            seen_sentinel = True
+            continue
+        if fields[0] == "W":
+            continue
+        if fields[0] == "ACCEPTED":
+            open_trials.add(fields[1])
+        if fields[0] == "RESULT":
+            open_trials.discard(fields[1])
+        keys.append(answer_key(line))
+    return keys
+
+
+@pytest.mark.skipif(not HAVE_JAVA, reason="no JDK: the fuzz compares the Java and fake servers")
+def test_both_servers_answer_a_2000_line_fuzz_identically_and_run_no_invalid_set(
+        classes: Path | None) -> None:
+    rng = random.Random(20261216)
+    lines = [_fuzz_line(rng) for _ in range(FUZZ_LINES)]
+    servers = [serve("java", classes, duration_s=0.05), serve("fake", classes)]
+    results: dict[str, list[list[tuple[str, ...]]]] = {}
+    try:
+        for running in servers:
+            with LineClient(running.port) as client:
+                assert client.hello().startswith("WELCOME ")
+                results[running.kind] = [_answers(client, data, 2_000_000_000 + i)
+                                         for i, (_, data) in enumerate(lines)]
+        # Partial lines, then close: nothing runs, the next client is served.
+        for running in servers:
+            for i in range(20):
+                with greeted(running.port) as client:
+                    client.send(lines[i][1][:-1][:rng.randint(0, 40)])
+            with greeted(running.port) as client:
+                client.send(run_line(5))
+                assert client.line() == "ACCEPTED 5 1"
+    finally:
+        for running in servers:
+            running.stop()
+    java, fake = results["java"], results["fake"]
+    differing = [(lines[i][1][:100], java[i], fake[i]) for i in range(FUZZ_LINES)
+                 if java[i] != fake[i]]
+    ran_invalid = [lines[i][1] for i in range(FUZZ_LINES)
+                   if any(key[0] == "ACCEPTED" for key in java[i] + fake[i])
+                   and not _is_valid_run(lines[i][1])]
+    accepted = sum(1 for i in range(FUZZ_LINES) if any(k[0] == "ACCEPTED" for k in java[i]))
+    refused = sum(1 for i in range(FUZZ_LINES) if lines[i][1].startswith(b"RUN ")
+                  and any(k[0] == "ERROR" for k in java[i]))
+    codes = {key[2] for answer in java for key in answer if key[0] == "ERROR"}
+    print(f"\nfuzz: {FUZZ_LINES} lines, {FUZZ_LINES - len(differing)} identical answers, "
+          f"{accepted} trials run (all valid: {not ran_invalid}), {refused} RUN lines refused, "
+          f"error codes {sorted(codes)}")
+    assert not differing, differing[:5]
+    assert not ran_invalid, ran_invalid[:5]
+    # Both the valid and the invalid paths were taken, with every kind of refusal.
+    assert accepted > 50 and refused > 500, (accepted, refused)
+    assert {"bad_request", "invalid_parameters", "line_too_long"} <= codes, codes

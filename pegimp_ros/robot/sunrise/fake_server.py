@@ -275,7 +275,6 @@ class FakeSunriseServer:
     def _run_trial_body(self, trial: "_Trial") -> None:
         session, run = trial.session, trial.run
         rid = run.request_id
-        session.send(p.encode(p.Accepted(rid, run.trial_id)))
         pending: list[bytes] = []
         state = {"sent": 0, "pending": 0, "broken": False}
 
@@ -583,6 +582,8 @@ class _Session:
                 return True
             server.received_trials += 1
             self.trial = trial
+            # Answered here, in request order: nothing of a later line overtakes ACCEPTED.
+            self.send(p.encode(p.Accepted(message.request_id, message.trial_id)))
             if self.closed:
                 trial.abort.set()
             trial.thread.start()

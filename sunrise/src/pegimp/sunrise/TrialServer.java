@@ -447,6 +447,8 @@ public final class TrialServer {
                 }
             }
             trial = next;
+            // Answered here, in request order: nothing of a later line overtakes ACCEPTED.
+            send("ACCEPTED " + spec.requestId + " " + spec.trialId);
             if (closed.get()) {
                 next.flag.raise();  // the session ended meanwhile: the trial stops at once
             }
@@ -587,7 +589,6 @@ public final class TrialServer {
                 }
             };
             try {
-                owner.send("ACCEPTED " + spec.requestId + " " + spec.trialId);
                 TrialExecutor.Outcome result;
                 try {
                     result = executor.execute(spec, sink, flag);

@@ -11,6 +11,9 @@
     port: 30001
     connect_timeout_s: 5.0
     read_timeout_s: 2.0
+    # shared secret of the Sunrise channel: a file whose first line is the secret; empty reads
+    # $PEGIMP_SUNRISE_SECRET_FILE, else $PEGIMP_SUNRISE_SECRET (never put the secret itself here)
+    secret_file: ""
     # sim: the simulated stand-in (docs/sim.md)
     seed: 0
     time_scale: 1.0         # 1 = real time (~22 s per trial), 0 = as fast as possible

@@ -299,22 +299,22 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         public TrialSequence.Motion start(TrialSequence.Step step, Protocol.TrialSpec spec,
                                           double liftMm) throws Exception {
             IMotion motion;
-            ObjectFrame root = World.Current.getRootFrame();
             switch (step) {
                 case PTP:
-                    double[] q0 = new double[7];
-                    for (int i = 0; i < 7; i++) {
-                        q0[i] = Math.toRadians(TrialSequence.Q0_DEG[i]);
-                    }
-                    motion = ptp(new JointPosition(q0)).setJointVelocityRel(VEL_FAST);
+                    double[] q = TrialSequence.Q0_DEG;
+                    // Seven values, as public applications construct it (rad).
+                    motion = ptp(new JointPosition(Math.toRadians(q[0]), Math.toRadians(q[1]),
+                            Math.toRadians(q[2]), Math.toRadians(q[3]), Math.toRadians(q[4]),
+                            Math.toRadians(q[5]), Math.toRadians(q[6])))
+                            .setJointVelocityRel(VEL_FAST);
                     break;
                 case APPROACH:
-                    motion = linRel(0.0, 0.0, -TrialSequence.APPROACH_MM, root)
+                    motion = linRel(0.0, 0.0, -TrialSequence.APPROACH_MM, World.Current.getRootFrame())
                             .setJointVelocityRel(VEL_VERY_SLOW);
                     break;
                 case CONTACT:
                     motion = linRel(TrialSequence.SLIDE_MM[0], TrialSequence.SLIDE_MM[1],
-                            TrialSequence.SLIDE_MM[2], root).setJointVelocityRel(VEL_VERY_SLOW)
+                            TrialSequence.SLIDE_MM[2], World.Current.getRootFrame()).setJointVelocityRel(VEL_VERY_SLOW)
                             .breakWhen(contactForce);
                     break;
                 case ALIGN:
@@ -322,7 +322,7 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
                             .setMode(alignMode);
                     break;
                 case INSERT:
-                    motion = linRel(0.0, 0.0, -TrialSequence.INSERT_MM, root)
+                    motion = linRel(0.0, 0.0, -TrialSequence.INSERT_MM, World.Current.getRootFrame())
                             .setJointVelocityRel(VEL_VERY_SLOW).setMode(sineMode)
                             .breakWhen(insertForce);
                     break;
@@ -330,7 +330,7 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
                     motion = positionHold(holdMode, TrialSequence.HOLD_MS, TimeUnit.MILLISECONDS);
                     break;
                 case LIFT:
-                    motion = linRel(0.0, 0.0, Math.min(liftMm, RobotLimits.MAX_LIFT_MM), root)
+                    motion = linRel(0.0, 0.0, Math.min(liftMm, RobotLimits.MAX_LIFT_MM), World.Current.getRootFrame())
                             .setJointVelocityRel(VEL_SLOW).setMode(liftMode);
                     break;
                 default:

@@ -50,3 +50,36 @@ def test_fake_sunrise_command_reports_a_busy_port_without_traceback() -> None:
     assert done.returncode == 2
     assert f"cannot listen on 127.0.0.1:{port}" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_fake_sunrise_takes_the_secret_from_a_file_and_refuses_without_one(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import os
+
+    secret = "file-secret-0123456789abcdef"
+    secret_file = tmp_path / "secret"
+    secret_file.write_text(secret + "\n", encoding="ascii")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PEGIMP_SUNRISE_SECRET", "PEGIMP_SUNRISE_SECRET_FILE")}
+    done = subprocess.run([sys.executable, "-m", "pegimp_ros.cli.main", "fake-sunrise",
+                           "--port", "0"], capture_output=True, text=True, timeout=60, env=env)
+    assert done.returncode == 2 and "no Sunrise secret" in done.stderr
+    assert "Traceback" not in done.stderr
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pegimp_ros.cli.main", "fake-sunrise", "--port", "0",
+         "--time-scale", "0", "--secret-file", str(secret_file)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert process.stdout is not None
+        match = re.search(r"127\.0\.0\.1:(\d+)", process.stdout.readline())
+        assert match
+        with SunriseBackend(port=int(match.group(1)), secret_file=str(secret_file)) as backend:
+            report = backend.run_trial(TrialRequest(1, "square", ImpedanceParameters(
+                350.0, 350.0, 500.0, 20.0, 35.0, 35.0, 0.7, 0.7)))
+            assert report.outcome in (Outcome.SUCCESS, Outcome.PARTIAL, Outcome.FAILURE)
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=20)
+        assert secret not in err
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate(timeout=10)

@@ -50,7 +50,8 @@ def parameter_sets(draw: st.DrawFn) -> ImpedanceParameters:
 
 
 messages = st.one_of(
-    st.builds(p.Hello, tokens, st.integers(1, p.MAX_REQUEST_ID)),
+    st.builds(p.Hello, tokens, st.integers(1, p.MAX_REQUEST_ID),
+              st.from_regex(r"[A-Za-z0-9_.:=/+-]{16,64}", fullmatch=True)),
     st.builds(p.Welcome, tokens, st.integers(1, p.MAX_REQUEST_ID)),
     st.builds(p.RunTrial, request_ids, st.integers(0, p.MAX_TRIAL_ID), st.sampled_from(PEGS),
               st.floats(1e-3, p.MAX_TRIAL_TIMEOUT_S), parameter_sets()),
@@ -253,3 +254,63 @@ def test_text_fields_are_sanitised_for_the_wire() -> None:
     assert p.sanitize_token("") == "none"
     with pytest.raises(ValueError, match="printable"):
         p.encode(p.Error(1, "internal", "a\nb"))
+
+
+# --- the shared secret --------------------------------------------------------------------------
+SECRET = "a-Secret_of.length:24/+="
+
+
+def test_hello_carries_the_secret_but_never_shows_it() -> None:
+    hello = p.Hello(secret=SECRET)
+    assert p.encode(hello) == f"HELLO pegimp {p.PROTOCOL_VERSION} {SECRET}\n".encode()
+    assert p.decode(p.encode(hello)[:-1]) == hello
+    assert SECRET not in repr(hello) and SECRET not in str(hello)
+    with pytest.raises(p.SecretError) as info:
+        p.encode(p.Hello(secret="short"))
+    assert "short" not in str(info.value)
+
+
+def test_secret_comes_from_a_file_then_the_environment(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    secret_file = tmp_path / "secret"
+    secret_file.write_text(f"  {SECRET}  \nsecond line ignored\n", encoding="ascii")
+    other = "other-secret-0123456789"
+    assert p.load_secret(secret_file, environ={}) == SECRET
+    assert p.load_secret(None, environ={p.SECRET_FILE_ENV: str(secret_file),
+                                        p.SECRET_ENV: other}) == SECRET
+    assert p.load_secret("", environ={p.SECRET_ENV: other}) == other
+
+
+@pytest.mark.parametrize("environ, match", [
+    ({}, "no Sunrise secret: set PEGIMP_SUNRISE_SECRET_FILE"),
+    ({"PEGIMP_SUNRISE_SECRET": "   "}, "no Sunrise secret"),
+    ({"PEGIMP_SUNRISE_SECRET": "tooshort"}, r"16 to 64 characters.*\(got 8 characters\)"),
+    ({"PEGIMP_SUNRISE_SECRET": "has a space in it 0123"}, "16 to 64 characters"),
+    ({"PEGIMP_SUNRISE_SECRET_FILE": "/nonexistent/secret"}, "cannot read the Sunrise secret file"),
+])
+def test_unusable_secret_fails_with_one_line_that_never_shows_the_value(
+        environ: dict[str, str], match: str) -> None:
+    with pytest.raises(p.SecretError, match=match) as info:
+        p.load_secret(None, environ=environ)
+    for value in environ.values():
+        if value.strip() and not value.startswith("/"):
+            assert value not in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_backend_without_a_secret_refuses_to_start(monkeypatch: pytest.MonkeyPatch) -> None:
+    from pegimp_ros.robot.sunrise.backend import SunriseBackend
+
+    monkeypatch.delenv(p.SECRET_ENV, raising=False)
+    monkeypatch.delenv(p.SECRET_FILE_ENV, raising=False)
+    with pytest.raises(p.SecretError, match="no Sunrise secret"):
+        SunriseBackend(port=1)
+
+
+def test_client_requests_are_the_only_lines_a_server_accepts() -> None:
+    assert p.decode_request("PING 5") == p.Ping(5)
+    for line, rid in (("W 1 0.0 0 0 0 0 0 0 0", 0), ("HELLO pegimp 2", 0), ("OK 3", 0),
+                      ("PING 5\r", 0), ("RUN 7 1 square 60.0 1 2", 7), ("PING 5 6", 5)):
+        with pytest.raises(p.MalformedLineError) as info:
+            p.decode_request(line)
+        assert not isinstance(info.value, p.InvalidParametersError)
+        assert info.value.request_id == rid, line

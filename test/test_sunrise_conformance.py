@@ -23,6 +23,7 @@ from pegimp_ros.robot.sunrise import protocol as p
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
 from sunrise_servers import (
     HAVE_JAVA,
+    FakeServer,
     TEST_SECRET,
     VALID_VALUES,
     LineClient,
@@ -103,7 +104,11 @@ def test_hammering_run_right_after_result_never_runs_two_trials(server: Server) 
             client.send(run_line(rid + 1) + run_line(rid + 2))
             pending = {rid + 1, rid + 2}
             rid += 2
+    print(f"\n[{server.kind}] hammering: {HAMMER_TRIES} tries, {accepted} trials accepted, "
+          f"{busy} busy, {concurrent} concurrent, {foreign_samples} foreign samples")
     assert concurrent == 0 and foreign_samples == 0, (concurrent, foreign_samples)
+    if isinstance(server, FakeServer):  # seen from inside as well: never two trial threads
+        assert server.server.max_concurrent_trials == 1
     # Both paths ran: trials were accepted and the second RUN of a pair was refused busy.
     assert accepted >= HAMMER_TRIES and busy > 0, (accepted, busy)
 

@@ -467,10 +467,14 @@ class _Session:
         reason = "closed by the client"
         reader = p.LineReader()
         try:
-            self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SEND_BUFFER_BYTES)
-            # The timeout bounds every sendall of the writer; reads wait in select instead.
-            self.sock.settimeout(server.write_timeout_s)
+            try:
+                self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SEND_BUFFER_BYTES)
+                # The timeout bounds every sendall of the writer; reads wait in select instead.
+                self.sock.settimeout(server.write_timeout_s)
+            except OSError as error:  # closed meanwhile (server stopping)
+                reason = f"socket setup failed: {error}"
+                return
             started = time.monotonic()
             greeted = False
             last_valid = started

@@ -281,3 +281,36 @@ def test_back_to_back_trials_are_never_refused_as_busy() -> None:
                     for i in range(300)]
     assert Outcome.REJECTED not in outcomes and Outcome.ABORTED not in outcomes
     assert server.received_trials == server.completed_trials == 300
+
+
+def test_robot_side_trickling_bytes_counts_as_silent_on_the_pc() -> None:
+    """A robot side that sends one byte every 50 ms and never a complete line is a lost link."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = int(listener.getsockname()[1])
+    stop = threading.Event()
+
+    def serve() -> None:
+        client, _ = listener.accept()
+        with client:
+            client.recv(1024)
+            client.sendall(f"WELCOME Trickle {p.PROTOCOL_VERSION}\n".encode())
+            while not stop.wait(0.05):
+                try:
+                    client.sendall(b"W")
+                except OSError:
+                    return
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        with backend_for(port, read_timeout_s=0.6, heartbeat_period_s=0.2,
+                         reconnect_backoff_s=(5.0, 5.0)) as backend:
+            started = time.monotonic()
+            report = backend.run_trial(TrialRequest(1, "square", PARAMS))
+            assert report.outcome is Outcome.ABORTED
+            assert "no data for 0.6 s" in report.detail, report.detail
+            assert time.monotonic() - started < 0.6 + 1.0
+    finally:
+        stop.set()
+        listener.close()
+        thread.join(5.0)

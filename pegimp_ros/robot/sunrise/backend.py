@@ -441,7 +441,7 @@ class SunriseBackend(RobotBackend):
                     return str(error)
                 next_ping = now + self.heartbeat_period_s
             if now - last_rx > self.read_timeout_s:
-                return f"no data for {self.read_timeout_s:g} s"
+                return f"no data for {self.read_timeout_s:g} s (no complete valid line)"
             timeout = max(0.0, min(_POLL_S, next_ping - now, last_rx + self.read_timeout_s - now))
             try:
                 readable = select.select([sock], [], [], timeout)[0]
@@ -452,12 +452,15 @@ class SunriseBackend(RobotBackend):
                 return f"receive failed: {error}"
             if not data:
                 return "closed by the robot side"
-            last_rx = time.monotonic()
             reader.feed(data)
-            self._drain_lines(reader)
+            if self._drain_lines(reader):
+                # Only complete, valid lines count as a live robot side (a trickle does not).
+                last_rx = time.monotonic()
         return "backend closed"
 
-    def _drain_lines(self, reader: p.LineReader) -> None:
+    def _drain_lines(self, reader: p.LineReader) -> int:
+        """Dispatch every complete line; return how many were valid."""
+        valid = 0
         while True:
             try:
                 line = reader.next_line()
@@ -465,12 +468,13 @@ class SunriseBackend(RobotBackend):
                 self._protocol_error(error)
                 continue
             if line is None:
-                return
+                return valid
             try:
                 message = p.decode(line)
             except p.MalformedLineError as error:
                 self._protocol_error(error, line)
                 continue
+            valid += 1
             self._dispatch(message)
 
     def _protocol_error(self, error: p.MalformedLineError, line: str = "") -> None:

@@ -8,7 +8,10 @@ connections, identical answers to a 2,000-line fuzz and a server killed mid-tria
 
 from __future__ import annotations
 
+import os
 import random
+import socket
+import subprocess
 import threading
 import time
 from pathlib import Path
@@ -493,3 +496,40 @@ def test_both_servers_answer_a_2000_line_fuzz_identically_and_run_no_invalid_set
     # Both the valid and the invalid paths were taken, with every kind of refusal.
     assert accepted > 50 and refused > 500, (accepted, refused)
     assert {"bad_request", "invalid_parameters", "line_too_long"} <= codes, codes
+
+
+# --- the configured address only ------------------------------------------------------------------
+def test_server_listens_only_on_its_configured_address(server: Server) -> None:
+    """Bound to 127.0.0.1, the server is not reachable on another address of the host
+    (127.0.0.2 is another loopback address on Linux)."""
+    with socket.create_connection(("127.0.0.1", server.port), timeout=5.0):
+        pass
+    with pytest.raises(ConnectionRefusedError):
+        socket.create_connection(("127.0.0.2", server.port), timeout=5.0).close()
+
+
+@pytest.mark.skipif(not HAVE_JAVA, reason="no JDK")
+@pytest.mark.parametrize("address", ["0.0.0.0", "::", " "])
+def test_java_server_refuses_a_wildcard_bind_address(classes: Path | None, address: str) -> None:
+    done = subprocess.run(["java", "-cp", str(classes), "pegimp.sunrise.DryRunExecutor",
+                           "--port", "0", "--bind", address],
+                          capture_output=True, text=True, timeout=60,
+                          env=dict(os.environ, PEGIMP_SUNRISE_SECRET=TEST_SECRET))
+    assert done.returncode != 0
+    assert "bind address must be the controller's own interface address" in done.stderr
+    assert "listening" not in done.stdout
+
+
+@pytest.mark.skipif(not HAVE_JAVA, reason="no JDK")
+@pytest.mark.parametrize("secret", [None, "short"])
+def test_java_server_does_not_start_without_a_usable_secret(
+        classes: Path | None, secret: str | None) -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PEGIMP_SUNRISE_SECRET")}
+    if secret is not None:
+        env["PEGIMP_SUNRISE_SECRET"] = secret
+    done = subprocess.run(["java", "-cp", str(classes), "pegimp.sunrise.DryRunExecutor",
+                           "--port", "0"], capture_output=True, text=True, timeout=60, env=env)
+    assert done.returncode != 0 and "pegimp secret:" in done.stderr
+    assert "listening" not in done.stdout
+    if secret:
+        assert secret not in done.stderr

@@ -19,7 +19,14 @@ from pegimp_ros.campaign.designs import (
 )
 from pegimp_ros.campaign.plan import build_plan
 from pegimp_ros.campaign.scheduler import CampaignRun, TrialOutcomeReport
-from pegimp_ros.campaign.store import RESULTS_FILE, CampaignStore, read_results
+from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
+from pegimp_ros.campaign.store import (
+    ATTEMPTS_FILE,
+    RESULTS_FILE,
+    CampaignStore,
+    read_attempt_rows,
+    read_results,
+)
 from pegimp_ros.core.impedance import (
     CATEGORY_BINS,
     PARAMETER_NAMES,
@@ -180,18 +187,160 @@ def test_directory_of_another_config_is_refused_not_overwritten(tmp_path):
 
 
 # --- state machine ------------------------------------------------------------------------------
-def test_aborted_trials_are_retried_then_given_up(tmp_path):
+def test_aborted_attempts_are_not_outcomes_and_trial_is_set_aside(tmp_path):
+    now = [0.0]
     cfg = config(tmp_path, count=2)
     with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
-        run = CampaignRun(store, ("",), 10.0, max_retries=1)
+        run = CampaignRun(store, ("",), 10.0, max_retries=1, clock=lambda: now[0])
         assert finish(run, "", Outcome.ABORTED) == 0
+        assert run.next_dispatches_for(("",)) == []  # the cell backs off after an abort
+        now[0] += 1.01
         (retry,) = run.next_dispatches_for(("",))
         assert retry.trial.trial_id == 0 and retry.attempt == 2
         run.on_result("", TrialOutcomeReport(0, 2, Outcome.ABORTED, detail="connection lost"))
-        assert store.finished[0].outcome == "ABORTED" and store.finished[0].attempts == 2
+        assert 0 not in store.finished  # aborted twice: set aside, never an outcome
+        now[0] += 2.01
         assert finish(run, "", Outcome.SUCCESS) == 1
-        assert run.finished and run.complete
-        assert run.progress.by_outcome["SUCCESS"] == 1 and run.progress.done == 2
+        assert run.finished and not run.complete and run.not_run() == [0]
+        assert run.progress.aborted_attempts == 2 and run.progress.not_run == 1
+    attempts = read_attempt_rows(Path(cfg.output_dir) / ATTEMPTS_FILE)
+    assert [(a.trial_id, a.attempt, a.outcome) for a in attempts] == [
+        (0, 1, "ABORTED"), (0, 2, "ABORTED"), (1, 1, "SUCCESS")]
+    assert set(read_results(Path(cfg.output_dir) / RESULTS_FILE)) == {1}
+    # A resumed run tries the set-aside trial again, with attempt numbers going on.
+    with CampaignStore.open(cfg, lambda: pytest.fail("plan is read back")) as store:
+        run = CampaignRun(store, ("",), 10.0, max_retries=1)
+        (dispatch,) = run.next_dispatches_for(("",))
+        assert (dispatch.trial.trial_id, dispatch.attempt) == (0, 3)
+        run.on_result("", TrialOutcomeReport(0, 3, Outcome.PARTIAL))
+        assert run.finished and run.complete and store.finished[0].attempts == 3
+
+
+def test_unreachable_cell_backs_off_without_using_up_retries(tmp_path):
+    now = [0.0]
+    cfg = config(tmp_path, count=3)
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("/a", "/b"), 10.0, max_retries=0, clock=lambda: now[0],
+                          max_outage_s=100.0, wall_clock=lambda: 1e9 + now[0])
+        waits = []
+        for _ in range(7):  # /a's robot is unreachable: the trial never starts there
+            (dispatch,) = run.next_dispatches_for(("/a",))
+            run.on_result("/a", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+                                                   Outcome.ABORTED, "robot unreachable",
+                                                   started=False))
+            (waiting,) = run.waiting()
+            waits.append(round(waiting.retry_in_s))
+            assert waiting.cell == "/a" and "unreachable" in waiting.reason
+            now[0] += waiting.retry_in_s + 0.01
+        assert waits == [1, 2, 4, 8, 16, 30, 30]
+        assert any("next try at" in n and "in 30 s" in n for n in run.notices)
+        assert not store.finished and run.progress.not_run == 0  # not the trial's fault
+        # /b works meanwhile; /a comes back and carries on.
+        (dispatch,) = run.next_dispatches_for(("/b",))
+        run.on_result("/b", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+                                               Outcome.SUCCESS))
+        (dispatch,) = run.next_dispatches_for(("/a",))
+        run.on_result("/a", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+                                               Outcome.FAILURE))
+        assert run.waiting() == [] and any("/a is back" in n for n in run.notices)
+        assert len(store.finished) == 2
+
+
+def test_max_outage_ends_the_run_with_trials_left(tmp_path):
+    now = [0.0]
+    cfg = config(tmp_path, count=4)
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("",), 10.0, max_retries=2, clock=lambda: now[0],
+                          max_outage_s=20.0)
+        while not run.finished:
+            for dispatch in run.next_dispatches_for(("",)):
+                run.on_result("", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+                                                     Outcome.ABORTED, "unreachable",
+                                                     started=False))
+            now[0] += 0.5
+            assert now[0] < 100.0, "the run did not stop"
+        assert run.stopped_by_outage and 20.0 < now[0] < 40.0
+        assert not store.finished and len(run.not_run()) == 4
+
+
+def test_busy_rejection_retries_and_invalid_rejection_is_an_outcome(tmp_path):
+    now = [0.0]
+    cfg = config(tmp_path, count=2)
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("",), 10.0, max_retries=0, clock=lambda: now[0])
+        (dispatch,) = run.next_dispatches_for(("",))
+        run.on_result("", TrialOutcomeReport(0, dispatch.attempt, Outcome.REJECTED, "busy",
+                                             started=False))
+        assert run.next_dispatches_for(("",)) == [] and 0 not in store.finished
+        now[0] += 0.51
+        (dispatch,) = run.next_dispatches_for(("",))
+        assert (dispatch.trial.trial_id, dispatch.attempt) == (0, 2)
+        run.on_result("", TrialOutcomeReport(0, 2, Outcome.REJECTED, "invalid_parameters",
+                                             started=False, invalid=True))
+        assert store.finished[0].outcome == "REJECTED"
+        assert finish(run, "", Outcome.FAILURE) == 1 and run.complete
+
+
+def test_sample_counts_are_recorded_and_read_back(tmp_path):
+    cfg = config(tmp_path, count=2)
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("",), 10.0, 2)
+        for received in (50, 47):
+            (dispatch,) = run.next_dispatches_for(("",))
+            run.on_result("", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+                                                 Outcome.SUCCESS, wrench_samples=received,
+                                                 wrench_samples_expected=50))
+    rows = read_results(Path(cfg.output_dir) / RESULTS_FILE)
+    assert rows[0].samples_complete and not rows[1].samples_complete
+    assert (rows[1].wrench_samples, rows[1].wrench_samples_expected) == (47, 50)
+
+
+def test_duplicate_ledger_row_keeps_the_first_and_warns(tmp_path, caplog):
+    cfg = config(tmp_path, count=3)
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("",), 10.0, 2)
+        finish(run, "", Outcome.SUCCESS)
+        finish(run, "", Outcome.FAILURE)
+    path = Path(cfg.output_dir) / RESULTS_FILE
+    lines = path.read_text().splitlines(keepends=True)
+    second = lines[1].replace("SUCCESS", "FAILURE")
+    path.write_text("".join(lines) + second)  # trial 0 again, with another outcome
+    with caplog.at_level("WARNING"):
+        with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+            assert store.finished[0].outcome == "SUCCESS" and sorted(store.finished) == [0, 1]
+            run = CampaignRun(store, ("",), 10.0, 2)
+            assert finish(run, "") == 2 and run.complete
+    assert "trial 0 appears again" in caplog.text
+
+
+def test_one_writer_per_campaign_directory(tmp_path):
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    directory = tmp_path / "campaign"
+    directory.mkdir()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\n"
+         "from pegimp_ros.campaign.lock import CampaignLock\n"
+         f"lock = CampaignLock.acquire({str(directory)!r})\n"
+         "print('locked', flush=True)\ntime.sleep(60)"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(CampaignLockedError) as refused:
+            CampaignLock.acquire(directory)
+        message = str(refused.value)
+        assert f"pid {holder.pid}" in message and socket.gethostname() in message
+        assert "\n" not in message
+        holder.kill()  # SIGKILL: the OS releases the lock with the process
+        holder.wait(timeout=5)
+        with CampaignLock.acquire(directory, wait_s=2.0) as lock:
+            assert f"pid {os.getpid()}" in (directory / ".lock").read_text()
+            assert lock.fd >= 0
+    finally:
+        holder.kill()
+        holder.wait(timeout=5)
 
 
 def test_lost_result_times_out_and_retries_on_any_cell(tmp_path):
@@ -204,12 +353,15 @@ def test_lost_result_times_out_and_retries_on_any_cell(tmp_path):
         run.on_result("/b", TrialOutcomeReport(1, 1, Outcome.FAILURE))
         now[0] = 100.0  # /a never answers
         assert run.on_tick() == []
+        again = run.next_dispatches_for(("/a", "/b"))  # /a backs off after the lost result
+        assert [(d.cell, d.trial.trial_id, d.attempt) for d in again] == [("/b", 0, 2)]
+        now[0] += 1.01
         again = run.next_dispatches_for(("/a", "/b"))
-        assert [(d.trial.trial_id, d.attempt) for d in again] == [(0, 2), (2, 1)]
+        assert [(d.cell, d.trial.trial_id, d.attempt) for d in again] == [("/a", 2, 1)]
         # The late answer of the first attempt still counts, once; the retry's is ignored.
         assert run.on_result("/a", TrialOutcomeReport(0, 1, Outcome.SUCCESS)) is not None
-        assert run.on_result("/a", TrialOutcomeReport(0, 2, Outcome.FAILURE)) is None
-        run.on_result("/b", TrialOutcomeReport(2, 1, Outcome.FAILURE))
+        assert run.on_result("/b", TrialOutcomeReport(0, 2, Outcome.FAILURE)) is None
+        run.on_result("/a", TrialOutcomeReport(2, 1, Outcome.FAILURE))
         assert run.finished and sorted(store.finished) == [0, 1, 2]
         assert store.finished[0].outcome == "SUCCESS"
 

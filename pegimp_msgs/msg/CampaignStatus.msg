@@ -18,3 +18,11 @@ float64 elapsed_s
 float64 eta_s
 # True when every trial has a final result.
 bool finished
+# Planned trials without an outcome that this run has set aside (they kept aborting, or the
+# campaign stopped at --max-outage); a resumed run tries them again.
+uint32 trials_not_run
+# Cells the scheduler is not sending to right now (robot unreachable or aborting), with the
+# reason and the seconds until the next try (same order).
+string[] waiting_cells
+string[] waiting_reasons
+float64[] waiting_retry_in_s

@@ -1,7 +1,14 @@
 """The campaign state machine: one trial in flight per cell, retries, exactly-once results.
 
 ROS-free: the ``trial_scheduler`` node feeds it results and clock ticks and sends the commands
-it returns. Every finished trial is written to the :class:`CampaignStore` before it counts.
+it returns. Every trial with an outcome is written to the :class:`CampaignStore` before it
+counts; every attempt goes to the attempts log.
+
+An ABORTED attempt is not an outcome: the trial is tried again, and after ``max_retries + 1``
+aborts that reached the robot it is set aside for this run (a resumed run tries it again). A
+cell whose attempts fail in a row (unreachable robot, aborts, busy) gets no command until its
+back-off passes (1 s, doubling up to :data:`MAX_CELL_BACKOFF_S`). With ``max_outage_s``, the run
+ends once every cell has failed without a break for that long.
 """
 
 from __future__ import annotations
@@ -10,15 +17,18 @@ import collections
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Callable, Final
 
-from pegimp_ros.campaign.store import CampaignStore, PlannedTrial, ResultRow
+from pegimp_ros.campaign.store import AttemptRow, CampaignStore, PlannedTrial, ResultRow
 from pegimp_ros.robot.base import Outcome
 
 #: Outcomes that end a trial at the first attempt.
 FINAL_OUTCOMES: Final = frozenset({Outcome.SUCCESS, Outcome.PARTIAL, Outcome.FAILURE})
 #: Wait before a cell that answered "busy" (REJECTED) gets its next command.
 BUSY_BACKOFF_S: Final = 0.5
+#: First wait after an aborted attempt on a cell; doubles with every failure in a row.
+CELL_BACKOFF_S: Final = 1.0
+MAX_CELL_BACKOFF_S: Final = 30.0
 
 
 @dataclass(frozen=True)
@@ -43,6 +53,12 @@ class TrialOutcomeReport:
     insertion_depth_m: float = math.nan
     final_z_m: float = math.nan
     backend: str = ""
+    #: False when the attempt never reached the robot (it does not use up the trial's retries).
+    started: bool = True
+    #: REJECTED because the command can never run: recorded as the trial's outcome.
+    invalid: bool = False
+    wrench_samples: int = -1
+    wrench_samples_expected: int = -1
 
 
 @dataclass
@@ -50,6 +66,25 @@ class _InFlight:
     trial: PlannedTrial
     attempt: int
     sent_at: float
+
+
+@dataclass
+class CellHealth:
+    """Failures in a row of one cell and when it may get its next command."""
+
+    failures: int = 0
+    failing_since: float = 0.0
+    not_before: float = 0.0
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class WaitingCell:
+    """A cell that gets no command now: why, and in how many seconds it is tried again."""
+
+    cell: str
+    reason: str
+    retry_in_s: float
 
 
 @dataclass
@@ -61,6 +96,10 @@ class CampaignProgress:
     by_outcome: dict[str, int] = field(default_factory=lambda: {o.name: 0 for o in Outcome})
     done_this_run: int = 0
     elapsed_s: float = 0.0
+    #: Aborted attempts in this run (not outcomes).
+    aborted_attempts: int = 0
+    #: Trials without an outcome that this run set aside.
+    not_run: int = 0
 
     @property
     def success_rate(self) -> float:
@@ -76,27 +115,37 @@ class CampaignProgress:
         eta = "?" if self.eta_s < 0 else f"{self.eta_s:.0f} s"
         return (f"{self.done}/{self.total} trials, {self.by_outcome['SUCCESS']} succeeded "
                 f"({100 * self.success_rate:.2f}%), {self.by_outcome['PARTIAL']} partial, "
-                f"{self.by_outcome['ABORTED']} aborted, ETA {eta}")
+                f"{self.aborted_attempts} aborted attempts"
+                + (f", {self.not_run} set aside" if self.not_run else "") + f", ETA {eta}")
 
 
 class CampaignRun:
-    """Decides what each cell runs next and records results exactly once."""
+    """Decides what each cell runs next and records outcomes exactly once."""
 
     def __init__(self, store: CampaignStore, cells: tuple[str, ...], trial_timeout_s: float,
-                 max_retries: int, limit: int = 0, clock=time.monotonic) -> None:
+                 max_retries: int, limit: int = 0, clock: Callable[[], float] = time.monotonic,
+                 max_outage_s: float = 0.0,
+                 wall_clock: Callable[[], float] = time.time) -> None:
         self.store = store
         self.cells = cells
         self.trial_timeout_s = trial_timeout_s
         self.max_retries = max_retries
         self.limit = limit
+        self.max_outage_s = max_outage_s
         self._clock = clock
+        self._wall_clock = wall_clock
         self._started = clock()
         self._pending: collections.deque[PlannedTrial] = collections.deque(
             trial for trial in store.plan if trial.trial_id not in store.finished)
         self._by_id = {trial.trial_id: trial for trial in store.plan}
-        self._attempts: dict[int, int] = collections.defaultdict(int)
+        self._attempts: dict[int, int] = collections.defaultdict(int, store.last_attempt)
+        self._aborts: dict[int, int] = collections.defaultdict(int)
+        self._set_aside: dict[int, PlannedTrial] = {}
         self._in_flight: dict[str, _InFlight] = {}
-        self._not_before: dict[str, float] = {}
+        self._health: dict[str, CellHealth] = {cell: CellHealth() for cell in cells}
+        self._outage_stop = False
+        #: Lines for the operator (back-off, recovery); the node logs and clears them.
+        self.notices: list[str] = []
         self.progress = CampaignProgress(total=len(store.plan))
         for row in store.finished.values():
             self._count(row.outcome)
@@ -105,12 +154,30 @@ class CampaignRun:
     @property
     def finished(self) -> bool:
         """True when no more commands will be sent and none is in flight."""
-        return not self._in_flight and (not self._pending or self._limit_reached())
+        if self._in_flight:
+            return False
+        return not self._pending or self._limit_reached() or self._outage_stop
 
     @property
     def complete(self) -> bool:
-        """True when every planned trial has a recorded result."""
+        """True when every planned trial has a recorded outcome."""
         return len(self.store.finished) == len(self.store.plan)
+
+    @property
+    def stopped_by_outage(self) -> bool:
+        """True when the run ended because every cell was out longer than ``max_outage_s``."""
+        return self._outage_stop
+
+    def not_run(self) -> list[int]:
+        """Trial ids of the plan without an outcome (after :attr:`finished`: left for later)."""
+        return [t.trial_id for t in self.store.plan if t.trial_id not in self.store.finished]
+
+    def waiting(self) -> list[WaitingCell]:
+        """Cells in back-off right now."""
+        now = self._clock()
+        return [WaitingCell(cell, health.reason, health.not_before - now)
+                for cell, health in self._health.items()
+                if health.failures and health.not_before > now]
 
     def _limit_reached(self) -> bool:
         return self.limit > 0 and self.progress.done_this_run + len(self._in_flight) >= self.limit
@@ -119,9 +186,12 @@ class CampaignRun:
     def next_dispatches_for(self, ready_cells: tuple[str, ...] | None = None) -> list[Dispatch]:
         """Commands to send now: one for every idle (and ready) cell while trials remain."""
         now = self._clock()
-        dispatches = []
+        self._check_outage(now)
+        dispatches: list[Dispatch] = []
+        if self._outage_stop:
+            return dispatches
         for cell in self.cells if ready_cells is None else ready_cells:
-            if cell in self._in_flight or self._not_before.get(cell, 0.0) > now:
+            if cell in self._in_flight or self._health[cell].not_before > now:
                 continue
             if not self._pending or self._limit_reached():
                 break
@@ -133,44 +203,92 @@ class CampaignRun:
         return dispatches
 
     def on_result(self, cell: str, report: TrialOutcomeReport) -> ResultRow | None:
-        """Take a bridge's report; returns the row written when the trial finished."""
+        """Take a bridge's report; returns the row written when the trial got its outcome."""
         flight = self._in_flight.get(cell)
-        if flight is not None and flight.trial.trial_id == report.trial_id:
+        current = (flight is not None and flight.trial.trial_id == report.trial_id
+                   and flight.attempt == report.attempt)
+        if current:
             del self._in_flight[cell]
         trial = self._by_id.get(report.trial_id)
-        if trial is None or report.trial_id in self.store.finished:
-            return None  # not ours, or a late duplicate of a recorded trial
-        if report.outcome in FINAL_OUTCOMES:
+        if trial is None:
+            return None  # not ours
+        self._log_attempt(trial, report, cell)
+        if report.outcome in FINAL_OUTCOMES or (report.outcome is Outcome.REJECTED
+                                                and report.invalid):
+            if current or report.outcome in FINAL_OUTCOMES:
+                self._cell_ok(cell)
+            if report.trial_id in self.store.finished:
+                return None  # a late duplicate of a recorded trial
             self._forget_pending(report.trial_id)
+            self._set_aside.pop(report.trial_id, None)
             return self._record(trial, report.outcome.name, report, cell)
-        if flight is None or flight.trial.trial_id != report.trial_id:
-            return None  # a late ABORTED/REJECTED of an attempt already given up on
-        if report.outcome is Outcome.REJECTED:
-            self._not_before[cell] = self._clock() + BUSY_BACKOFF_S
-        return self._retry_or_give_up(trial, report, cell)
+        if not current:
+            return None  # a late ABORTED/REJECTED of an attempt already dealt with
+        if report.outcome is Outcome.ABORTED:
+            self.progress.aborted_attempts += 1
+        self._cell_failed(cell, report)
+        if report.trial_id not in self.store.finished:
+            self._retry_or_set_aside(trial, report)
+        return None
 
     def on_tick(self) -> list[ResultRow]:
-        """Handle trials whose attempt timed out (the command or its result was lost)."""
+        """Handle attempts whose result did not come in time (the command or result was lost)."""
         now = self._clock()
-        rows = []
         for cell, flight in list(self._in_flight.items()):
             if now - flight.sent_at > flight_timeout(self.trial_timeout_s):
-                del self._in_flight[cell]
                 report = TrialOutcomeReport(
                     flight.trial.trial_id, flight.attempt, Outcome.ABORTED,
                     detail=f"no result within {flight_timeout(self.trial_timeout_s):.1f} s "
                            f"from cell {cell or '/'}")
-                row = self._retry_or_give_up(flight.trial, report, cell)
-                if row is not None:
-                    rows.append(row)
-        return rows
+                self.on_result(cell, report)
+        self._check_outage(now)
+        return []
 
-    def _retry_or_give_up(self, trial: PlannedTrial, report: TrialOutcomeReport,
-                          cell: str) -> ResultRow | None:
-        if self._attempts[trial.trial_id] <= self.max_retries:
-            self._pending.appendleft(trial)
-            return None
-        return self._record(trial, report.outcome.name, report, cell)
+    def _retry_or_set_aside(self, trial: PlannedTrial, report: TrialOutcomeReport) -> None:
+        if report.outcome is Outcome.ABORTED and report.started:
+            self._aborts[trial.trial_id] += 1
+        if self._aborts[trial.trial_id] > self.max_retries:
+            self._set_aside[trial.trial_id] = trial
+            self.progress.not_run = len(self._set_aside)
+            self.notices.append(
+                f"trial {trial.trial_id} aborted {self._aborts[trial.trial_id]} times "
+                f"({report.detail}); set aside for this run (--resume tries it again)")
+            return
+        self._pending.appendleft(trial)
+
+    def _cell_failed(self, cell: str, report: TrialOutcomeReport) -> None:
+        health = self._health[cell]
+        now = self._clock()
+        if health.failures == 0:
+            health.failing_since = now
+        health.failures += 1
+        if report.outcome is Outcome.REJECTED and health.failures == 1:
+            wait = BUSY_BACKOFF_S
+        else:
+            wait = min(CELL_BACKOFF_S * 2.0 ** (health.failures - 1), MAX_CELL_BACKOFF_S)
+        health.not_before = now + wait
+        health.reason = f"{report.outcome.name.lower()}: {report.detail}"
+        if health.failures >= 2:
+            retry_at = time.strftime("%H:%M:%S", time.localtime(self._wall_clock() + wait))
+            self.notices.append(
+                f"cell {cell or '/'}: {health.failures} failed attempts in a row (last: "
+                f"{health.reason}); next try at {retry_at} (in {wait:.0f} s)")
+
+    def _cell_ok(self, cell: str) -> None:
+        health = self._health[cell]
+        if health.failures >= 2:
+            self.notices.append(f"cell {cell or '/'} is back after {health.failures} failed "
+                                f"attempts ({self._clock() - health.failing_since:.0f} s)")
+        self._health[cell] = CellHealth()
+
+    def _check_outage(self, now: float) -> None:
+        if self.max_outage_s <= 0 or self._outage_stop or not (self._pending or self._set_aside):
+            return
+        if all(h.failures and now - h.failing_since > self.max_outage_s
+               for h in self._health.values()):
+            self._outage_stop = True
+            self.notices.append(f"every cell has failed for more than {self.max_outage_s:g} s "
+                                "(--max-outage); stopping")
 
     def _forget_pending(self, trial_id: int) -> None:
         for index, trial in enumerate(self._pending):
@@ -178,14 +296,21 @@ class CampaignRun:
                 del self._pending[index]
                 return
 
+    def _log_attempt(self, trial: PlannedTrial, report: TrialOutcomeReport, cell: str) -> None:
+        self.store.log_attempt(AttemptRow(trial.trial_id, report.attempt, cell or "/",
+                                          report.outcome.name, report.started, report.detail,
+                                          self._wall_clock()))
+
     def _record(self, trial: PlannedTrial, outcome: str, report: TrialOutcomeReport,
                 cell: str) -> ResultRow:
         row = ResultRow(
             trial_id=trial.trial_id, peg=trial.peg, parameters=trial.parameters,
-            outcome=outcome, attempts=max(self._attempts[trial.trial_id], 1),
+            outcome=outcome, attempts=max(report.attempt, 1),
             duration_s=report.duration_s, insertion_depth_m=report.insertion_depth_m,
             final_z_m=report.final_z_m, backend=report.backend, cell=cell or "/",
-            detail=report.detail, finished_at=time.time())
+            detail=report.detail, finished_at=self._wall_clock(),
+            wrench_samples=report.wrench_samples,
+            wrench_samples_expected=report.wrench_samples_expected)
         self.store.append(row)
         self._count(outcome)
         self.progress.done_this_run += 1

@@ -1,9 +1,12 @@
-"""The campaign directory: ``campaign.yaml``, ``trials.csv`` (the plan), ``results.csv``.
+"""The campaign directory: ``campaign.yaml``, ``trials.csv`` (the plan), ``results.csv``,
+``attempts.csv``.
 
-``results.csv`` gets one row per finished trial, appended, flushed and fsync'ed per trial, so a
-crash loses at most the trial in flight. Re-opening a directory resumes it: finished trial ids
-are read back, a torn last line is dropped, and a directory written by another configuration
-is refused instead of overwritten.
+``results.csv`` gets one row per trial with an outcome (SUCCESS, PARTIAL, FAILURE, or REJECTED
+when the robot side refused the set as invalid), appended, flushed and fsync'ed per trial, so a
+crash loses at most the trial in flight. ``attempts.csv`` logs every attempt (aborted ones
+included: they are not outcomes). Re-opening a directory resumes it: finished trial ids are read
+back, a torn last line is dropped, a duplicated row keeps the first (with a warning), and a
+directory written by another configuration is refused instead of overwritten.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
+import logging
 import os
 import time
 from dataclasses import dataclass
@@ -26,12 +30,18 @@ from pegimp_ros.core.impedance import PARAMETER_NAMES, ImpedanceParameters
 CAMPAIGN_FILE: Final = "campaign.yaml"
 TRIALS_FILE: Final = "trials.csv"
 RESULTS_FILE: Final = "results.csv"
+ATTEMPTS_FILE: Final = "attempts.csv"
 PLAN_COLUMNS: Final = ("trial_id", "peg", *PARAMETER_NAMES)
 RESULT_COLUMNS: Final = (
     "trial_id", "peg", *PARAMETER_NAMES, "outcome", "attempts", "duration_s",
     "insertion_depth_m", "final_z_m", "backend", "cell", "detail", "finished_at",
+    "wrench_samples", "wrench_samples_expected",
 )
+ATTEMPT_COLUMNS: Final = ("trial_id", "attempt", "cell", "outcome", "started", "detail", "at")
+#: Outcomes that belong in results.csv (REJECTED only when the command was invalid).
+RECORDED_OUTCOMES: Final = frozenset({"SUCCESS", "PARTIAL", "FAILURE", "REJECTED"})
 FORMAT_VERSION: Final = 1
+_LOG = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -59,12 +69,38 @@ class ResultRow:
     cell: str
     detail: str
     finished_at: float
+    #: Wrench samples received, and how many the robot side reported (-1: not known).
+    wrench_samples: int = -1
+    wrench_samples_expected: int = -1
+
+    @property
+    def samples_complete(self) -> bool:
+        """False when the robot streamed samples that were not received."""
+        return self.wrench_samples == self.wrench_samples_expected
 
     def as_csv_row(self) -> list[str]:
         return [str(self.trial_id), self.peg, *(repr(v) for v in self.parameters.as_tuple()),
                 self.outcome, str(self.attempts), repr(self.duration_s),
                 repr(self.insertion_depth_m), repr(self.final_z_m), self.backend, self.cell,
-                self.detail, f"{self.finished_at:.3f}"]
+                self.detail, f"{self.finished_at:.3f}", str(self.wrench_samples),
+                str(self.wrench_samples_expected)]
+
+
+@dataclass(frozen=True)
+class AttemptRow:
+    """One attempt of a trial as written to attempts.csv (every outcome, aborted included)."""
+
+    trial_id: int
+    attempt: int
+    cell: str
+    outcome: str
+    started: bool
+    detail: str
+    at: float
+
+    def as_csv_row(self) -> list[str]:
+        return [str(self.trial_id), str(self.attempt), self.cell, self.outcome,
+                "1" if self.started else "0", self.detail, f"{self.at:.3f}"]
 
 
 def plan_digest(plan: Iterable[PlannedTrial]) -> str:
@@ -86,6 +122,7 @@ class CampaignStore:
     """Owns one campaign directory. Use :meth:`open`; close with :meth:`close` or ``with``."""
 
     _handle: TextIO | None = None
+    _attempts_handle: TextIO | None = None
 
     def __init__(self, directory: Path, config: CampaignConfig, plan: list[PlannedTrial],
                  finished: dict[int, ResultRow]) -> None:
@@ -93,9 +130,15 @@ class CampaignStore:
         self.config = config
         self.plan = plan
         self.finished = finished
+        #: Highest attempt number logged per trial id (attempt numbers go on across runs).
+        self.last_attempt = read_attempts(directory / ATTEMPTS_FILE, repair=True)
         self._handle = open(directory / RESULTS_FILE, "a", encoding="utf-8", newline="")
         if self._handle.tell() == 0:
             _fsync_append(self._handle, ",".join(RESULT_COLUMNS) + "\n")
+        self._attempts_handle = open(directory / ATTEMPTS_FILE, "a", encoding="utf-8",
+                                     newline="")
+        if self._attempts_handle.tell() == 0:
+            _fsync_append(self._attempts_handle, ",".join(ATTEMPT_COLUMNS) + "\n")
 
     # --- opening --------------------------------------------------------------------------------
     @classmethod
@@ -144,16 +187,29 @@ class CampaignStore:
             raise ValueError("campaign store is closed")
         if row.trial_id in self.finished:
             raise ValueError(f"trial {row.trial_id} is already recorded")
+        if row.outcome not in RECORDED_OUTCOMES:
+            raise ValueError(f"trial {row.trial_id}: {row.outcome} is not a trial outcome")
         buffer = io.StringIO()
         csv.writer(buffer, lineterminator="\n").writerow(row.as_csv_row())
         _fsync_append(self._handle, buffer.getvalue())
         self.finished[row.trial_id] = row
 
+    def log_attempt(self, row: AttemptRow) -> None:
+        """Append one attempt to attempts.csv (flushed to disk before returning)."""
+        if self._attempts_handle is None:
+            raise ValueError("campaign store is closed")
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerow(row.as_csv_row())
+        _fsync_append(self._attempts_handle, buffer.getvalue())
+        self.last_attempt[row.trial_id] = max(row.attempt, self.last_attempt.get(row.trial_id, 0))
+
     def close(self) -> None:
-        """Close the results file; safe to call twice."""
-        handle, self._handle = self._handle, None
-        if handle is not None:
-            handle.close()
+        """Close the results and attempts files; safe to call twice."""
+        for name in ("_handle", "_attempts_handle"):
+            handle = getattr(self, name)
+            setattr(self, name, None)
+            if handle is not None:
+                handle.close()
 
     def __enter__(self) -> "CampaignStore":
         return self
@@ -211,10 +267,7 @@ def read_plan(path: Path) -> list[PlannedTrial]:
         raise CampaignConfigError(f"cannot read the plan {path}: {error}") from None
 
 
-def read_results(path: Path, repair: bool = False) -> dict[int, ResultRow]:
-    """Read ``results.csv``; with ``repair`` a torn last line (crash mid-write) is cut off."""
-    if not path.exists():
-        return {}
+def _read_complete_lines(path: Path, repair: bool) -> str:
     data = path.read_bytes()
     if data and not data.endswith(b"\n"):
         cut = data.rfind(b"\n") + 1
@@ -222,8 +275,23 @@ def read_results(path: Path, repair: bool = False) -> dict[int, ResultRow]:
             with open(path, "r+b") as handle:
                 handle.truncate(cut)
         data = data[:cut]
+    return data.decode("utf-8", errors="replace")
+
+
+def _int_or(line: dict, key: str, default: int) -> int:
+    text = line.get(key)
+    return default if text in (None, "") else int(text)
+
+
+def read_results(path: Path, repair: bool = False) -> dict[int, ResultRow]:
+    """Read ``results.csv``; with ``repair`` a torn last line (crash mid-write) is cut off.
+
+    A trial that appears twice keeps its first row; the later ones are logged as a warning.
+    """
+    if not path.exists():
+        return {}
     rows: dict[int, ResultRow] = {}
-    reader = csv.DictReader(io.StringIO(data.decode("utf-8")))
+    reader = csv.DictReader(io.StringIO(_read_complete_lines(path, repair)))
     for line in reader:
         try:
             row = ResultRow(
@@ -232,14 +300,43 @@ def read_results(path: Path, repair: bool = False) -> dict[int, ResultRow]:
                 attempts=int(line["attempts"]), duration_s=float(line["duration_s"]),
                 insertion_depth_m=float(line["insertion_depth_m"]),
                 final_z_m=float(line["final_z_m"]), backend=line["backend"], cell=line["cell"],
-                detail=line["detail"], finished_at=float(line["finished_at"]))
+                detail=line["detail"], finished_at=float(line["finished_at"]),
+                wrench_samples=_int_or(line, "wrench_samples", -1),
+                wrench_samples_expected=_int_or(line, "wrench_samples_expected", -1))
         except (KeyError, ValueError, TypeError) as error:
             raise CampaignConfigError(f"{path}: unreadable row {reader.line_num}: {error}") \
                 from None
         if row.trial_id in rows:
-            raise CampaignConfigError(f"{path}: trial {row.trial_id} appears twice")
+            _LOG.warning("%s: trial %d appears again in row %d; keeping its first row",
+                         path, row.trial_id, reader.line_num)
+            continue
         rows[row.trial_id] = row
     return rows
+
+
+def read_attempt_rows(path: Path, repair: bool = False) -> list[AttemptRow]:
+    """Read every row of ``attempts.csv`` (empty when there is none)."""
+    if not path.exists():
+        return []
+    rows = []
+    reader = csv.DictReader(io.StringIO(_read_complete_lines(path, repair)))
+    for line in reader:
+        try:
+            rows.append(AttemptRow(int(line["trial_id"]), int(line["attempt"]), line["cell"],
+                                   line["outcome"], line["started"] == "1", line["detail"],
+                                   float(line["at"])))
+        except (KeyError, ValueError, TypeError) as error:
+            raise CampaignConfigError(f"{path}: unreadable row {reader.line_num}: {error}") \
+                from None
+    return rows
+
+
+def read_attempts(path: Path, repair: bool = False) -> dict[int, int]:
+    """The highest attempt number per trial id in ``attempts.csv``."""
+    last: dict[int, int] = {}
+    for row in read_attempt_rows(path, repair):
+        last[row.trial_id] = max(row.attempt, last.get(row.trial_id, 0))
+    return last
 
 
 def check_resumable(config: CampaignConfig) -> None:

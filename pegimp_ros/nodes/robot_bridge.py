@@ -4,12 +4,18 @@ Subscribes ``pegimp/trial_command``; publishes ``pegimp/wrench`` (sensor-data Qo
 ``pegimp/trial_result`` (reliable; exactly one result per command, echoing campaign_id, trial_id
 and attempt) and ``/diagnostics``. An invalid parameter set is answered REJECTED and never reaches
 the backend; a command while a trial runs is REJECTED; shutdown aborts a running trial.
+
+Whatever goes wrong, each command gets exactly one result: REJECTED when it cannot run (invalid
+set, peg or time limit, busy, shutting down), ABORTED when the backend failed while running it.
+The trial worker never dies; ``/diagnostics`` goes ERROR while the bridge cannot work.
 """
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
+import traceback
 from dataclasses import dataclass
 from typing import Any, Final, Sequence
 
@@ -40,7 +46,7 @@ from pegimp_ros.nodes.convert import (
     wrench_to_msg,
 )
 from pegimp_ros.robot.base import ConnectionState, Outcome, RobotBackend, TrialRequest, WrenchSample
-from pegimp_ros.robot.errors import RobotBusyError, RobotError
+from pegimp_ros.robot.errors import InvalidRequestError, RobotBusyError, RobotError
 from pegimp_ros.robot.registry import BACKENDS, open_backend
 
 BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
@@ -115,6 +121,8 @@ class RobotBridge(Node):
         self._trials_run = 0
         self._trials_rejected = 0
         self._last_outcome = ""
+        self._last_error = ""
+        self._failing = False
         self._work: "queue.Queue[TrialCommand]" = queue.Queue(maxsize=1)
         self._stopping = threading.Event()
 
@@ -138,10 +146,16 @@ class RobotBridge(Node):
     # --- callbacks ------------------------------------------------------------------------------
     def _on_command(self, command: TrialCommand) -> None:
         try:
-            parameters_from_msg(command.parameters)
-            validate_peg(command.peg)
-        except ImpedanceError as error:
-            self._reject(command, f"invalid trial command: {error}")
+            self._accept_or_reject(command)
+        except Exception as error:  # noqa: BLE001 - every command gets its one result
+            self._note_internal_error(error)
+            self._reject(command, f"bridge could not take the command: "
+                                  f"{type(error).__name__}: {error}")
+
+    def _accept_or_reject(self, command: TrialCommand) -> None:
+        reason = self._command_problem(command)
+        if reason:
+            self._reject(command, f"invalid trial command: {reason}")
             return
         with self._state_lock:
             busy = self._in_flight
@@ -151,16 +165,41 @@ class RobotBridge(Node):
             self._reject(command, "bridge is shutting down")
         elif busy is not None:
             self._reject(command, f"busy: trial {busy.campaign_id}/{busy.trial_id} is running")
+        elif not self._worker.is_alive():
+            with self._state_lock:
+                self._in_flight = None
+            self._reject(command, "bridge cannot run trials: its trial worker has stopped")
         else:
             self._work.put_nowait(command)
+
+    @staticmethod
+    def _command_problem(command: TrialCommand) -> str:
+        """Why ``command`` can never run, or ''."""
+        try:
+            parameters_from_msg(command.parameters)
+            validate_peg(command.peg)
+        except ImpedanceError as error:
+            return str(error)
+        timeout = command.timeout_s
+        if math.isnan(timeout) or math.isinf(timeout) or timeout < 0.0:
+            return f"timeout_s must be finite and >= 0 (0 = default), got {timeout}"
+        return ""
+
+    def _note_internal_error(self, error: BaseException) -> None:
+        with self._state_lock:
+            self._last_error = f"{type(error).__name__}: {error}"
+            self._failing = True
+        self.get_logger().error("internal error: " + "".join(
+            traceback.format_exception(type(error), error, error.__traceback__)).rstrip())
 
     def _reject(self, command: TrialCommand, reason: str) -> None:
         with self._state_lock:
             self._trials_rejected += 1
         self.get_logger().warning(f"trial {command.campaign_id}/{command.trial_id} "
                                   f"rejected: {reason}")
-        self._publish_result(result_for_command(command, Outcome.REJECTED, reason,
-                                                self.config.backend))
+        result = result_for_command(command, Outcome.REJECTED, reason, self.config.backend)
+        result.command_invalid = reason.startswith("invalid trial command")
+        self._publish_result(result)
 
     def _publish_result(self, result: TrialResult) -> None:
         if not result.header.stamp.sec and not result.header.stamp.nanosec:
@@ -176,6 +215,11 @@ class RobotBridge(Node):
                 continue
             try:
                 result = self._run(command)
+            except Exception as error:  # noqa: BLE001 - the worker must never die
+                self._note_internal_error(error)
+                result = result_for_command(command, Outcome.ABORTED,
+                                            f"bridge error: {type(error).__name__}: {error}",
+                                            self.config.backend)
             finally:
                 with self._state_lock:
                     self._in_flight = None
@@ -212,20 +256,37 @@ class RobotBridge(Node):
 
         try:
             report = self._backend.run_trial(request, on_wrench=on_wrench)
+        except (ImpedanceError, InvalidRequestError) as error:
+            result = result_for_command(command, Outcome.REJECTED,
+                                        f"invalid trial command: {error}", self.config.backend)
+            result.command_invalid = True
+            return result
         except RobotBusyError as error:
             return result_for_command(command, Outcome.REJECTED, f"busy: {error}",
                                       self.config.backend)
         except RobotError as error:
+            with self._state_lock:
+                self._last_error = str(error)
+                self._failing = self._backend.closed
             return result_for_command(command, Outcome.ABORTED, f"robot error: {error}",
                                       self.config.backend)
         with self._state_lock:
             self._trials_run += 1
             self._last_outcome = report.outcome.name
+            self._failing = False
         stamp = _stamp_after(start_ns, max(report.duration_s, 0.0))
         if report.outcome is Outcome.ABORTED:
             self.get_logger().warning(f"trial {command.campaign_id}/{command.trial_id} "
                                       f"aborted: {report.detail}")
-        return result_from_report(command, report, stamp)
+        result = result_from_report(command, report, stamp)
+        result.wrench_samples_expected = int(report.expected_samples)
+        result.trial_started = bool(report.started)
+        result.command_invalid = bool(report.invalid)
+        if not report.samples_complete:
+            self.get_logger().warning(
+                f"trial {command.campaign_id}/{command.trial_id}: wrench samples incomplete, "
+                f"{report.wrench_samples} of {report.expected_samples} received")
+        return result
 
     # --- diagnostics ----------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -238,14 +299,21 @@ class RobotBridge(Node):
                 "trials_run": str(self._trials_run),
                 "trials_rejected": str(self._trials_rejected),
                 "last_outcome": self._last_outcome,
+                "last_error": self._last_error,
                 "running_trial": "" if running is None else
                 f"{running.campaign_id}/{running.trial_id}",
             }
+            failing = self._failing
         level = {ConnectionState.CONNECTED: DiagnosticStatus.OK,
                  ConnectionState.CONNECTING: DiagnosticStatus.WARN}.get(state, DiagnosticStatus.ERROR)
+        message = state.value
+        if not self._worker.is_alive() and not self._stopping.is_set():
+            level, message = DiagnosticStatus.ERROR, "trial worker stopped; no trial can run"
+        elif failing:
+            level, message = DiagnosticStatus.ERROR, f"bridge error: {values['last_error']}"
         status = DiagnosticStatus(
             level=level, name=f"{self.get_fully_qualified_name()}: robot connection",
-            message=state.value, hardware_id=self.config.backend,
+            message=message, hardware_id=self.config.backend,
             values=[KeyValue(key=k, value=v) for k, v in values.items()])
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()

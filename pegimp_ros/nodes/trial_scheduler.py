@@ -2,8 +2,12 @@
 
 For each cell namespace (``''`` = this node's namespace) it publishes
 ``<cell>/pegimp/trial_command`` and listens to ``<cell>/pegimp/trial_result``. Finished trials go
-to ``<output_dir>/results.csv`` before they count; restarting with the same directory resumes.
-Publishes ``pegimp/campaign_status`` (transient-local) and logs progress with success rate and ETA.
+to ``<output_dir>/results.csv`` before they count, every attempt to ``attempts.csv``;
+restarting with the same directory resumes. One scheduler per directory (an OS lock). A cell
+gets commands only while its bridge and every expected recorder subscribe to its command and
+result topics. Publishes ``pegimp/campaign_status`` (transient-local) and logs progress with
+success rate and ETA. Exits 0 when the campaign is complete (or stopped at its limit), 3 when
+trials were left without an outcome (continue with a resumed run).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from pegimp_msgs.srv import SuggestImpedance
 from rclpy.node import Node
 
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
+from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
 from pegimp_ros.campaign.plan import build_plan
 from pegimp_ros.campaign.scheduler import CampaignRun, Dispatch, TrialOutcomeReport
 from pegimp_ros.campaign.store import CampaignStore
@@ -62,7 +67,17 @@ SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
                   0.0, 600.0),
     ParameterSpec("service_timeout_s", 10.0, "wait for the predictor's suggest service",
                   0.1, 600.0),
+    ParameterSpec("result_subscribers", 1,
+                  "subscribers each cell's result topic needs before the cell gets commands "
+                  "(this scheduler, plus a recorder when one records)", 1, 100),
+    ParameterSpec("max_outage_s", 0.0,
+                  "end the run when every cell has failed for this long (0 = wait forever)",
+                  0.0, 10.0**7),
+    ParameterSpec("cell_addresses", [""],
+                  "robot address of each cell (host:port), for log lines; '' = unknown"),
 )
+#: Exit code when trials were left without an outcome (resume to run them).
+EXIT_NOT_RUN: Final = 3
 _TICK_S: Final = 0.05
 _LOG_PERIOD_S: Final = 5.0
 
@@ -81,18 +96,30 @@ class TrialScheduler(Node):
         self._service_timeout_s = values.pop("service_timeout_s")
         self._discovery_deadline = time.monotonic() + values.pop("discovery_timeout_s")
         self._command_subscribers = values.pop("command_subscribers")
+        self._result_subscribers = values.pop("result_subscribers")
+        max_outage_s = values.pop("max_outage_s")
+        addresses = [a for a in values.pop("cell_addresses")]
         self._started_dispatching = False
         values["pegs"] = tuple(values["pegs"])
         values["cells"] = tuple(values["cells"]) or ("",)
+        self._lock: CampaignLock | None = None
         try:
             self.config = CampaignConfig(**values)
+            self.config.directory.mkdir(parents=True, exist_ok=True)
+            self._lock = CampaignLock.acquire(self.config.directory)
             self.store = CampaignStore.open(
                 self.config, lambda: build_plan(self.config, self._suggest))
-        except CampaignConfigError as error:
+        except (CampaignConfigError, CampaignLockedError, OSError) as error:
+            if self._lock is not None:
+                self._lock.release()
             raise NodeParameterError(str(error)) from error
+        self._addresses = {cell: (addresses[i] if i < len(addresses) else "")
+                           for i, cell in enumerate(self.config.cells)}
         self.run = CampaignRun(self.store, self.config.cells, self.config.trial_timeout_s,
-                               self.config.max_retries, self.config.limit)
+                               self.config.max_retries, self.config.limit,
+                               max_outage_s=max_outage_s)
         self.done = False
+        self.exit_code = 0
         self._command_pubs = {
             cell: self.create_publisher(TrialCommand, _topic(cell, TRIAL_COMMAND_TOPIC),
                                         RELIABLE_QOS) for cell in self.config.cells}
@@ -150,9 +177,11 @@ class TrialScheduler(Node):
 
     # --- the campaign loop ----------------------------------------------------------------------
     def _cell_ready(self, cell: str) -> bool:
-        return (self._command_pubs[cell].get_subscription_count() > 0
-                and self.count_publishers(
-                    self.resolve_topic_name(_topic(cell, TRIAL_RESULT_TOPIC))) > 0)
+        """The cell's bridge is there, and every recorder listens to its commands and results."""
+        result_topic = self.resolve_topic_name(_topic(cell, TRIAL_RESULT_TOPIC))
+        return (self._command_pubs[cell].get_subscription_count() >= self._command_subscribers
+                and self.count_subscribers(result_topic) >= self._result_subscribers
+                and self.count_publishers(result_topic) > 0)
 
     def _dispatch(self) -> None:
         if self.done:
@@ -167,9 +196,7 @@ class TrialScheduler(Node):
         if not self._started_dispatching:
             # Start when every cell is there, so that the work spreads over all of them.
             waiting = time.monotonic() < self._discovery_deadline
-            everyone = all(self._command_pubs[cell].get_subscription_count()
-                           >= self._command_subscribers for cell in ready)
-            if waiting and (len(ready) < len(self.config.cells) or not everyone):
+            if waiting and len(ready) < len(self.config.cells):
                 ready = ()
             elif ready:
                 self._started_dispatching = True
@@ -179,11 +206,25 @@ class TrialScheduler(Node):
                         f"starting without cell(s) {', '.join(missing)}: no bridge found; they "
                         "join when their bridge appears")
         if not ready and not self._waiting_logged:
-            self.get_logger().info("waiting for robot bridges on "
+            self.get_logger().info("waiting for robot bridges (and the recorder) on "
                                    + ", ".join(self.resolve_topic_name(
                                        _topic(c, TRIAL_COMMAND_TOPIC)) for c in self.config.cells))
             self._waiting_logged = True
         return ready
+
+    def _cell_name(self, cell: str) -> str:
+        address = self._addresses.get(cell, "")
+        return (cell or "/") + (f" ({address})" if address else "")
+
+    def _log_notices(self) -> None:
+        for notice in self.run.notices:
+            for cell in self.config.cells:
+                prefix = f"cell {cell or '/'}"
+                if notice.startswith(prefix + ":") or notice.startswith(prefix + " "):
+                    notice = f"cell {self._cell_name(cell)}" + notice[len(prefix):]
+                    break
+            self.get_logger().warning(notice)
+        self.run.notices.clear()
 
     def _send(self, dispatch: Dispatch) -> None:
         command = TrialCommand()
@@ -206,16 +247,22 @@ class TrialScheduler(Node):
             return
         row = self.run.on_result(cell, TrialOutcomeReport(
             msg.trial_id, msg.attempt, outcome, msg.detail, msg.duration_s,
-            msg.insertion_depth_m, msg.final_z_m, msg.backend))
+            msg.insertion_depth_m, msg.final_z_m, msg.backend, started=msg.trial_started,
+            invalid=msg.command_invalid, wrench_samples=msg.wrench_samples,
+            wrench_samples_expected=msg.wrench_samples_expected))
         if row is None and outcome in (Outcome.ABORTED, Outcome.REJECTED):
             self.get_logger().warning(f"trial {msg.trial_id} attempt {msg.attempt} on "
-                                      f"{cell or '/'}: {outcome.name} ({msg.detail}); retrying")
+                                      f"{self._cell_name(cell)}: {outcome.name} ({msg.detail})")
+        elif row is not None and not row.samples_complete:
+            self.get_logger().warning(
+                f"trial {row.trial_id}: {row.outcome} with incomplete wrench data "
+                f"({row.wrench_samples} of {row.wrench_samples_expected} samples)")
+        self._log_notices()
         self._dispatch()
 
     def _on_tick(self) -> None:
-        for row in self.run.on_tick():
-            self.get_logger().error(f"trial {row.trial_id} gave up after {row.attempts} "
-                                    f"attempts: {row.detail}")
+        self.run.on_tick()
+        self._log_notices()
         self._dispatch()
         now = time.monotonic()
         if now - self._last_log >= _LOG_PERIOD_S and self.run.progress.done_this_run:
@@ -224,11 +271,26 @@ class TrialScheduler(Node):
 
     def _finish(self) -> None:
         self.done = True
-        self._publish_status()
+        self._log_notices()
         progress = self.run.progress
-        state = "complete" if self.run.complete else f"stopped at the limit of {self.config.limit}"
+        not_run = self.run.not_run()
+        if self.run.complete:
+            state = "complete"
+        elif self.config.limit and not self.run.stopped_by_outage and \
+                progress.done_this_run >= self.config.limit:
+            state = f"stopped at the limit of {self.config.limit}"
+        else:
+            state = "stopped"
+            self.exit_code = EXIT_NOT_RUN
+        progress.not_run = len(not_run) if self.exit_code else progress.not_run
+        self._publish_status()
         self.get_logger().info(f"campaign {self.config.campaign_id} {state}: {progress.line()}; "
                                f"results in {self.store.directory / 'results.csv'}")
+        if self.exit_code:
+            reason = ("every cell was out longer than --max-outage"
+                      if self.run.stopped_by_outage else "they kept aborting")
+            self.get_logger().error(f"{len(not_run)} trials not run ({reason}); continue with "
+                                    "--resume")
 
     def _publish_status(self) -> None:
         progress = self.run.update_elapsed()
@@ -242,12 +304,17 @@ class TrialScheduler(Node):
         status.succeeded = counts["SUCCESS"]
         status.partial = counts["PARTIAL"]
         status.failed = counts["FAILURE"]
-        status.aborted = counts["ABORTED"]
         status.rejected = counts["REJECTED"]
         status.success_rate = progress.success_rate
         status.elapsed_s = progress.elapsed_s
         status.eta_s = progress.eta_s
         status.finished = self.done
+        status.aborted = progress.aborted_attempts
+        status.trials_not_run = progress.not_run
+        for waiting in self.run.waiting():
+            status.waiting_cells.append(waiting.cell or "/")
+            status.waiting_reasons.append(f"{self._cell_name(waiting.cell)}: {waiting.reason}")
+            status.waiting_retry_in_s.append(max(0.0, waiting.retry_in_s))
         self._status_pub.publish(status)
 
     def destroy_node(self) -> None:
@@ -255,6 +322,9 @@ class TrialScheduler(Node):
         store = getattr(self, "store", None)
         if store is not None:
             store.close()
+        lock = getattr(self, "_lock", None)
+        if lock is not None:
+            lock.release()
         super().destroy_node()
 
 
@@ -266,7 +336,10 @@ def main(args: Sequence[str] | None = None) -> int:
         holder.append(TrialScheduler())
         return holder[0]
 
-    return run_node(make, args, until=lambda: bool(holder) and holder[0].done)
+    code = run_node(make, args, until=lambda: bool(holder) and holder[0].done)
+    if code == 0 and holder and holder[0].done:
+        return holder[0].exit_code
+    return code
 
 
 if __name__ == "__main__":

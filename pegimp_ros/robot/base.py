@@ -21,9 +21,11 @@ from typing import Callable, ClassVar
 from pegimp_ros.core.impedance import ImpedanceParameters, validate_peg
 from pegimp_ros.robot.errors import (
     BackendClosedError,
+    InvalidRequestError,
     RobotBusyError,
     RobotConnectionError,
     RobotTimeoutError,
+    RobotUnreachableError,
 )
 
 _LOG = logging.getLogger(__name__)
@@ -77,6 +79,12 @@ class TrialEnd:
     duration_s: float
     insertion_depth_m: float
     final_z_m: float
+    #: Wrench samples the robot side says it streamed (None: not reported; sim: all received).
+    expected_samples: int | None = None
+    #: False when the trial never reached the robot (no connection, or refused before start).
+    started: bool = True
+    #: True when REJECTED because the request itself can never run (robot-side range check).
+    invalid: bool = False
 
 
 @dataclass(frozen=True)
@@ -95,6 +103,17 @@ class TrialReport:
     peak_torque: tuple[float, float, float]
     wrench_samples: int
     backend: str
+    #: Samples the robot side reported streaming; equals ``wrench_samples`` when none was lost.
+    expected_samples: int = 0
+    #: False when the trial never reached the robot (see :class:`TrialEnd`).
+    started: bool = True
+    #: True when the robot side refused the request as invalid (see :class:`TrialEnd`).
+    invalid: bool = False
+
+    @property
+    def samples_complete(self) -> bool:
+        """True when every wrench sample the robot streamed was received."""
+        return self.wrench_samples == self.expected_samples
 
 
 WrenchCallback = Callable[[WrenchSample], None]
@@ -138,13 +157,15 @@ class RobotBackend(ABC):
         backend hook. A lost connection or a timeout ends the trial as ABORTED.
 
         :raises pegimp_ros.core.impedance.ImpedanceError: invalid parameters or peg.
+        :raises InvalidRequestError: a time limit that is not positive and finite.
         :raises RobotBusyError: a trial is already running.
         :raises BackendClosedError: the backend was closed.
         """
         parameters = ImpedanceParameters.from_sequence(request.parameters.as_tuple())
         peg = validate_peg(request.peg)
-        if not (request.timeout_s > 0.0 and math.isfinite(request.timeout_s)):
-            raise ValueError(f"timeout_s must be positive and finite, got {request.timeout_s}")
+        if not (isinstance(request.timeout_s, (int, float)) and request.timeout_s > 0.0
+                and math.isfinite(request.timeout_s)):
+            raise InvalidRequestError(f"timeout_s must be positive and finite, got {request.timeout_s}")
         with self._lock:
             if self._closed:
                 raise BackendClosedError(f"{self.name} backend is closed")
@@ -164,6 +185,9 @@ class RobotBackend(ABC):
             end = self._run_trial(
                 TrialRequest(request.trial_id, peg, parameters, request.timeout_s),
                 emit, self._abort_event, started + request.timeout_s)
+        except RobotUnreachableError as error:
+            end = TrialEnd(Outcome.ABORTED, f"robot unreachable: {error}",
+                           time.monotonic() - started, math.nan, math.nan, started=False)
         except RobotConnectionError as error:
             end = TrialEnd(Outcome.ABORTED, f"connection lost: {error}",
                            time.monotonic() - started, math.nan, math.nan)
@@ -175,14 +199,17 @@ class RobotBackend(ABC):
                 self._busy = False
         if self._abort_event.is_set() and end.outcome is not Outcome.ABORTED:
             end = TrialEnd(Outcome.ABORTED, "aborted", end.duration_s,
-                           end.insertion_depth_m, end.final_z_m)
+                           end.insertion_depth_m, end.final_z_m, end.expected_samples,
+                           end.started, end.invalid)
+        expected = peaks.count if end.expected_samples is None else end.expected_samples
         return TrialReport(
             trial_id=request.trial_id, peg=peg, parameters=parameters, outcome=end.outcome,
             detail=end.detail, duration_s=end.duration_s,
             insertion_depth_m=end.insertion_depth_m, final_z_m=end.final_z_m,
             peak_force=(peaks.force[0], peaks.force[1], peaks.force[2]),
             peak_torque=(peaks.torque[0], peaks.torque[1], peaks.torque[2]),
-            wrench_samples=peaks.count, backend=self.name)
+            wrench_samples=peaks.count, backend=self.name, expected_samples=expected,
+            started=end.started, invalid=end.invalid)
 
     def abort(self) -> None:
         """Ask the running trial (if any) to stop; it then reports ABORTED. Safe from any thread."""

@@ -29,3 +29,11 @@ class RobotBusyError(RobotError):
 
 class BackendClosedError(RobotError):
     """The backend was closed."""
+
+
+class InvalidRequestError(RobotError, ValueError):
+    """A trial request that can never run (e.g. a non-finite or negative time limit)."""
+
+
+class RobotUnreachableError(RobotConnectionError):
+    """No connection to the robot side: the trial never reached the robot."""

@@ -28,7 +28,12 @@ from pegimp_ros.robot.base import (
     TrialRequest,
     WrenchCallback,
 )
-from pegimp_ros.robot.errors import RobotConnectionError, RobotError, RobotTimeoutError
+from pegimp_ros.robot.errors import (
+    RobotConnectionError,
+    RobotError,
+    RobotTimeoutError,
+    RobotUnreachableError,
+)
 from pegimp_ros.robot.sunrise import protocol as p
 
 _LOG = logging.getLogger(__name__)
@@ -175,6 +180,7 @@ class SunriseBackend(RobotBackend):
     def _await_result(self, request: TrialRequest, rid: int, emit: WrenchCallback,
                       abort_event: threading.Event, deadline: float, started: float) -> TrialEnd:
         samples = 0
+        accepted = False
         abort_until: float | None = None
         try:
             while True:
@@ -186,7 +192,7 @@ class SunriseBackend(RobotBackend):
                     return TrialEnd(Outcome.ABORTED,
                                     f"aborted; no RESULT from {self.address} within "
                                     f"{self.read_timeout_s:g} s", now - started, math.nan,
-                                    math.nan)
+                                    math.nan, started=accepted)
                 if now >= deadline:
                     raise RobotTimeoutError(
                         f"trial {request.trial_id}: no RESULT from the Sunrise app at "
@@ -196,7 +202,9 @@ class SunriseBackend(RobotBackend):
                     item = self._inbox.get(timeout=max(0.0, min(limit - now, 0.25)))
                 except queue.Empty:
                     continue
-                if isinstance(item, p.Wrench):
+                if isinstance(item, p.Accepted):
+                    accepted = True
+                elif isinstance(item, p.Wrench):
                     samples += 1
                     emit(item.sample)
                 elif isinstance(item, p.Result):
@@ -206,11 +214,9 @@ class SunriseBackend(RobotBackend):
                         f"connection to the Sunrise app at {self.address} lost during trial "
                         f"{request.trial_id}: {item.reason}")
                 elif isinstance(item, p.Error):
-                    return TrialEnd(Outcome.REJECTED,
-                                    f"robot refused trial {request.trial_id}: {item.code}: "
-                                    f"{item.text}", time.monotonic() - started, math.nan,
-                                    math.nan)
-                # Accepted and abort wake-ups need no action here.
+                    return self._error_end(request, item, accepted, samples,
+                                           time.monotonic() - started)
+                # Abort wake-ups need no action here.
         except RobotConnectionError:
             raise
         except BaseException:
@@ -219,16 +225,18 @@ class SunriseBackend(RobotBackend):
                 self._send_abort(rid)
             raise
 
-    def _trial_end(self, result: p.Result, samples: int) -> TrialEnd:
-        detail = (f"{result.outcome}; break={result.break_condition}; "
-                  f"rot_damping={result.rot_damping}")
-        if result.detail:
-            detail += f"; {result.detail}"
-        if result.samples != samples:
-            _LOG.warning("robot reported %d wrench samples, %d received", result.samples, samples)
-            detail += f"; {result.samples - samples} wrench samples missing"
-        return TrialEnd(Outcome[result.outcome.upper()], detail, result.duration_s,
-                        result.insertion_depth_m, result.final_z_m)
+    def _error_end(self, request: TrialRequest, error: p.Error, accepted: bool, samples: int,
+                   duration_s: float) -> TrialEnd:
+        """An ``ERROR`` for the running request: before ``ACCEPTED`` it never started."""
+        reason = f"{error.code}: {error.text}"
+        if not accepted and samples == 0:
+            return TrialEnd(Outcome.REJECTED,
+                            f"robot refused trial {request.trial_id}: {reason}", duration_s,
+                            math.nan, math.nan, started=False,
+                            invalid=error.code in ("invalid_parameters", "bad_request"))
+        # It ran (the robot accepted it): a motion failure or internal error mid-trial.
+        return TrialEnd(Outcome.ABORTED, f"robot error during trial {request.trial_id}: "
+                                         f"{reason}", duration_s, math.nan, math.nan)
 
     def _send_abort(self, rid: int) -> None:
         try:
@@ -250,6 +258,10 @@ class SunriseBackend(RobotBackend):
 
     # --- connection -----------------------------------------------------------------------------
     def _ensure_connected(self, deadline: float) -> None:
+        """Return once connected; the trial has not reached the robot if this raises.
+
+        :raises RobotUnreachableError: no connection in time, or the attempt failed.
+        """
         limit = min(deadline, time.monotonic() + self.connect_timeout_s + 1.0)
         with self._cond:
             if self._state is ConnectionState.CONNECTED:
@@ -259,16 +271,16 @@ class SunriseBackend(RobotBackend):
             while self._attempts == attempts and not self._stop.is_set():
                 remaining = limit - time.monotonic()
                 if remaining <= 0.0:
-                    raise RobotTimeoutError(
+                    raise RobotUnreachableError(
                         f"no connection to the Sunrise app at {self.address} in time")
                 self._cond.wait(remaining)
             if self._state is ConnectionState.CONNECTED:
                 return
             if self._stop.is_set():
-                raise RobotConnectionError(f"sunrise backend for {self.address} is closing")
+                raise RobotUnreachableError(f"sunrise backend for {self.address} is closing")
             error = self._last_error
-        assert error is not None
-        raise type(error)(str(error))
+        raise RobotUnreachableError(str(error) if error is not None else
+                                    f"cannot reach the Sunrise app at {self.address}")
 
     def _send_bytes(self, data: bytes) -> None:
         with self._cond:

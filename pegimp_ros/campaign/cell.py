@@ -4,10 +4,15 @@ Each node runs as ``python -m pegimp_ros.cli.main run <node> --ros-args --params
 same way ``ros2 run pegimp_ros <node>`` starts it, with its parameters in
 ``<campaign>/params/<node>.yaml`` (``ros__parameters`` format) and its log in
 ``<campaign>/logs/<node>.log``.
+
+No node outlives the command that started it: each child gets SIGTERM from the kernel when its
+parent dies (Linux ``PR_SET_PDEATHSIG``) and, as a second line, watches the parent PID given in
+``$PEGIMP_PARENT_PID`` (see :func:`pegimp_ros.nodes.common.run_node`).
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -20,6 +25,22 @@ from typing import Any, Final, Mapping, TextIO
 import yaml
 
 _STOP_TIMEOUT_S: Final = 15.0
+#: How long a node may take to end after SIGINT before it counts as not stopping in time.
+STOP_GOAL_S: Final = 2.0
+#: Environment variable naming the PID whose death ends a node.
+PARENT_PID_ENV: Final = "PEGIMP_PARENT_PID"
+_PR_SET_PDEATHSIG: Final = 1
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """In the child before exec: SIGTERM when the parent dies (and now, if it already did)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # not Linux: the node's parent watch still ends it
+    if os.getppid() != parent_pid:
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 class CellProcessError(RuntimeError):
@@ -37,6 +58,13 @@ class NodeProcess:
     params_file: Path
     log_file: Path
     process: subprocess.Popen[bytes] | None = None
+    #: Descriptors the child inherits (the campaign lock for the scheduler) and extra env.
+    pass_fds: tuple[int, ...] = ()
+    extra_env: Mapping[str, str] = field(default_factory=dict)
+    #: Seconds from SIGINT to exit at the last stop (None: not stopped that way).
+    stop_seconds: float | None = None
+    #: True when the last stop needed SIGKILL.
+    killed: bool = False
     _log: TextIO | None = field(default=None, repr=False)
 
     def start(self, env: Mapping[str, str]) -> None:
@@ -50,9 +78,13 @@ class NodeProcess:
         if self.namespace:
             command += ["-r", f"__ns:={self.namespace}"]
         self._log = open(self.log_file, "ab")  # noqa: SIM115 - closed in wait()/stop()
+        parent = os.getpid()
+        child_env = {**env, **self.extra_env, PARENT_PID_ENV: str(parent)}
+        self.stop_seconds, self.killed = None, False
         self.process = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL, env=dict(env),
-                                        start_new_session=True)
+                                        stdin=subprocess.DEVNULL, env=child_env,
+                                        start_new_session=True, pass_fds=self.pass_fds,
+                                        preexec_fn=lambda: _die_with_parent(parent))
 
     @property
     def running(self) -> bool:
@@ -80,15 +112,23 @@ class NodeProcess:
         self._close_log()
         return code
 
-    def stop(self, timeout_s: float = _STOP_TIMEOUT_S) -> int | None:
-        """SIGINT, then SIGKILL after ``timeout_s``. Safe to call twice."""
+    def stop(self, timeout_s: float = _STOP_TIMEOUT_S,
+             signalled_at: float | None = None) -> int | None:
+        """SIGINT (unless sent at ``signalled_at``), then SIGKILL after ``timeout_s``.
+
+        Records :attr:`stop_seconds` and :attr:`killed`. Safe to call twice.
+        """
         if self.process is None:
             return None
         if self.running:
-            self.signal(signal.SIGINT)
+            if signalled_at is None:
+                signalled_at = time.monotonic()
+                self.signal(signal.SIGINT)
             if self.wait(timeout_s) is None:
+                self.killed = True
                 self.process.kill()
                 self.process.wait(timeout=5.0)
+            self.stop_seconds = time.monotonic() - signalled_at
         self._close_log()
         return self.process.returncode
 
@@ -117,10 +157,12 @@ class LocalCell:
         self._stopped = False
 
     def add(self, label: str, node: str, parameters: Mapping[str, Any],
-            namespace: str = "") -> NodeProcess:
+            namespace: str = "", pass_fds: tuple[int, ...] = (),
+            extra_env: Mapping[str, str] | None = None) -> NodeProcess:
         process = NodeProcess(label, node, namespace, parameters,
                               self.directory / "params" / f"{label}.yaml",
-                              self.directory / "logs" / f"{label}.log")
+                              self.directory / "logs" / f"{label}.log",
+                              pass_fds=pass_fds, extra_env=dict(extra_env or {}))
         self.processes.append(process)
         return process
 
@@ -143,18 +185,39 @@ class LocalCell:
                     f"{process.label} exited with code {code}; its log ({process.log_file}) "
                     f"ends with:\n{process.log_tail()}")
 
-    def stop(self, timeout_s: float = _STOP_TIMEOUT_S) -> dict[str, int | None]:
-        """Stop every process still running (SIGINT to all, then wait); safe to call twice."""
+    def stop(self, timeout_s: float = _STOP_TIMEOUT_S,
+             last: tuple[NodeProcess, ...] = ()) -> dict[str, int | None]:
+        """Stop every process still running (SIGINT to all, then wait); safe to call twice.
+
+        The processes in ``last`` (the recorder) get SIGINT only after the others ended, so
+        that they receive everything the others sent.
+        """
         if self._stopped:
             return {p.label: p.returncode for p in self.processes}
         self._stopped = True
-        for process in self.processes:
-            process.signal(signal.SIGINT)
-        deadline = time.monotonic() + timeout_s
         codes = {}
-        for process in self.processes:
-            codes[process.label] = process.stop(max(0.1, deadline - time.monotonic()))
+        groups = [[p for p in self.processes if p not in last], [p for p in self.processes
+                                                                 if p in last]]
+        for group in groups:
+            signalled = {}
+            for process in group:
+                if process.running:
+                    signalled[process.label] = time.monotonic()
+                    process.signal(signal.SIGINT)
+            deadline = time.monotonic() + timeout_s
+            for process in group:
+                codes[process.label] = process.stop(max(0.1, deadline - time.monotonic()),
+                                                    signalled.get(process.label))
         return codes
+
+    def stop_times(self) -> dict[str, float]:
+        """Seconds each process took to end after SIGINT at the last stop."""
+        return {p.label: p.stop_seconds for p in self.processes if p.stop_seconds is not None}
+
+    def slow_stops(self, goal_s: float = STOP_GOAL_S) -> dict[str, float]:
+        """Processes that took longer than ``goal_s`` to end at the last stop (or were killed)."""
+        return {p.label: (p.stop_seconds or 0.0) for p in self.processes
+                if p.killed or (p.stop_seconds is not None and p.stop_seconds > goal_s)}
 
     def __enter__(self) -> "LocalCell":
         return self

@@ -2,7 +2,11 @@
 
 Starts the nodes as child processes (namespaced ``/cell1 ...`` when ``--cells`` > 1), shows a
 progress bar from ``campaign_status``, stops everything cleanly at the end or on Ctrl-C and
-prints a summary. Results land in ``OUT/results.csv``, the bag in ``OUT/bag/``.
+prints a summary. Results land in ``OUT/results.csv`` (every attempt in ``OUT/attempts.csv``),
+the bag in ``OUT/bag/``. One writer per campaign directory: a second ``pegimp campaign`` on the
+same ``--out`` is refused while the first (or one of its nodes) runs. The nodes end when this
+command dies, however it dies. Exit codes: 0 complete (or stopped at ``--limit``), 1 error,
+3 trials left without an outcome (continue with ``--resume``), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -53,7 +57,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="sim: wrench samples per second of trial time (default 10)")
     parser.add_argument("--trial-timeout", type=float, default=60.0, help="seconds per trial")
     parser.add_argument("--max-retries", type=int, default=2,
-                        help="retries of an aborted or timed-out trial (default 2)")
+                        help="retries of a trial that aborted on the robot (default 2); after "
+                             "that it is left for --resume")
+    parser.add_argument("--max-outage", type=float, default=0.0, metavar="SECONDS",
+                        help="end the campaign when every cell's robot has been unreachable or "
+                             "failing for this long (default 0: wait for it to come back)")
     parser.add_argument("--campaign-id", default="", help="default: the name of --out")
     parser.add_argument("--out", required=True, help="campaign directory")
     parser.add_argument("--resume", action="store_true",
@@ -101,6 +109,8 @@ def run_campaign(args: argparse.Namespace) -> int:
 
     config = _config_from_args(args)
     directory = Path(config.output_dir)
+    if not (args.max_outage >= 0.0):
+        raise CommandError(f"--max-outage must be >= 0 seconds, got {args.max_outage}")
     try:
         if (directory / CAMPAIGN_FILE).exists():
             if not args.resume:
@@ -117,6 +127,42 @@ def run_campaign(args: argparse.Namespace) -> int:
     except CampaignConfigError as error:
         raise CommandError(str(error)) from None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    lock = _lock_directory(directory)
+    try:
+        return _run_locked(args, config, directory, lock)
+    finally:
+        lock.release()
+
+
+def _lock_directory(directory: Path):
+    """Take the campaign directory's lock; a live holder is refused with a one-line error."""
+    from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError, holder_pid
+
+    pid = holder_pid(directory)
+    # A holder that is gone leaves only its nodes, which end within seconds: wait for them.
+    alive = pid is not None and _pid_alive(pid)
+    try:
+        return CampaignLock.acquire(directory, wait_s=0.0 if alive else 15.0,
+                                    use_inherited=False)
+    except CampaignLockedError as error:
+        raise CommandError(str(error)) from None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
+    from pegimp_ros.campaign.lock import LOCK_FD_ENV
+    from pegimp_ros.campaign.store import RESULTS_FILE, read_results
+
+    before = set(read_results(directory / RESULTS_FILE))
 
     from pegimp_ros.campaign.cell import CellProcessError, LocalCell
 
@@ -157,8 +203,14 @@ def run_campaign(args: argparse.Namespace) -> int:
         "output_dir": config.output_dir, "cells": list(config.cells),
         "design_file": config.design_file, "min_probability": config.min_probability,
         "limit": config.limit, "service_timeout_s": 60.0,
-        "command_subscribers": 1 if recorder is None else 2}
-    scheduler = cell.add("trial_scheduler", "trial_scheduler", scheduler_parameters)
+        "command_subscribers": 1 if recorder is None else 2,
+        "result_subscribers": 1 if recorder is None else 2,
+        "max_outage_s": float(args.max_outage),
+        "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else
+                           f"sim {c or '/'}" for i, c in enumerate(config.cells)]}
+    # The scheduler writes the ledger under this command's lock (it inherits the descriptor).
+    scheduler = cell.add("trial_scheduler", "trial_scheduler", scheduler_parameters,
+                         pass_fds=(lock.fd,), extra_env={LOCK_FD_ENV: str(lock.fd)})
 
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
@@ -180,7 +232,7 @@ def run_campaign(args: argparse.Namespace) -> int:
                 cell.start(scheduler)
                 monitor.follow(cell, scheduler, required, bridges, optional, interrupted,
                                progress=not args.no_progress)
-            codes = cell.stop()
+            codes = cell.stop(last=(recorder,) if recorder is not None else ())
     except CellProcessError as error:
         raise CommandError(str(error)) from None
     finally:
@@ -188,11 +240,49 @@ def run_campaign(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, previous_term)
         if monitor is not None:
             monitor.close()
-    return _summarise(config, directory, bag_dir, codes, interrupted.is_set())
+    times = cell.stop_times()
+    if times:
+        slowest = max(times, key=times.get)
+        print(f"nodes stopped: slowest {slowest} {times[slowest]:.2f} s after SIGINT")
+    return _summarise(config, directory, bag_dir, codes, interrupted.is_set(), before,
+                      cell.slow_stops())
+
+
+def bag_vs_results(bag_dir: Path, directory: Path, before: set[int],
+                   campaign_id: str) -> list[str]:
+    """Differences between the outcomes in a run's bag and the rows that run added."""
+    from pegimp_msgs.msg import TrialResult
+    from rclpy.serialization import deserialize_message
+
+    from pegimp_ros.bag.reader import BagReader
+    from pegimp_ros.campaign.store import RESULTS_FILE, read_results
+
+    rows = {k: v for k, v in read_results(directory / RESULTS_FILE).items() if k not in before}
+    outcome_names = {1: "SUCCESS", 2: "PARTIAL", 3: "FAILURE", 4: "ABORTED", 5: "REJECTED"}
+    in_bag: dict[int, set[str]] = collections.defaultdict(set)
+    with BagReader(bag_dir) as reader:
+        topics = [t for t in reader.topics if t.endswith("/pegimp/trial_result")]
+        for message in reader.messages(topics):
+            result = deserialize_message(message.data, TrialResult)
+            if result.campaign_id == campaign_id:
+                in_bag[result.trial_id].add(outcome_names.get(result.outcome, "?"))
+    problems = []
+    missing = sorted(t for t, row in rows.items() if row.outcome not in in_bag.get(t, set()))
+    if missing:
+        problems.append(f"{len(missing)} recorded trials have no such result in the bag "
+                        f"(first: {missing[:5]})")
+    final = {"SUCCESS", "PARTIAL", "FAILURE"}
+    unrecorded = sorted(t for t, names in in_bag.items()
+                        if names & final and t not in rows and t not in before)
+    if unrecorded:
+        problems.append(f"{len(unrecorded)} trials with an outcome in the bag are not in "
+                        f"results.csv (first: {unrecorded[:5]})")
+    return problems
 
 
 def _summarise(config, directory: Path, bag_dir: Path | None, codes: dict[str, int | None],
-               interrupted: bool) -> int:
+               interrupted: bool, before: set[int] = frozenset(),
+               slow: dict[str, float] | None = None) -> int:
     from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 
     rows = read_results(directory / RESULTS_FILE)
@@ -210,18 +300,52 @@ def _summarise(config, directory: Path, bag_dir: Path | None, codes: dict[str, i
     if bag_dir is not None:
         print(f"bag:     {bag_dir}")
     print(f"logs:    {directory / 'logs'}")
+    status = 0
+    incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
+                     and not row.samples_complete)
+    if incomplete:
+        print(f"warning: {incomplete} trials have incomplete wrench data (see the "
+              "wrench_samples columns)", file=sys.stderr)
+    if bag_dir is not None and any(bag_dir.glob("*.mcap")):
+        try:
+            problems = bag_vs_results(bag_dir, directory, set(before), config.campaign_id)
+        except Exception as error:  # noqa: BLE001 - a broken bag is reported, not raised
+            problems = [f"cannot read the bag: {type(error).__name__}: {error}"]
+        if problems:
+            print(f"error: the bag does not match results.csv: {'; '.join(problems)}",
+                  file=sys.stderr)
+            status = 1
+        else:
+            print(f"bag check: every trial of this run is in the bag "
+                  f"({len(set(rows) - set(before))} results)")
+    if slow:
+        print("error: nodes that did not end within 2 s of SIGINT: "
+              + ", ".join(f"{label} ({seconds:.1f} s)" for label, seconds in slow.items()),
+              file=sys.stderr)
+        status = 1
     scheduler_code = codes.get("trial_scheduler")
     if interrupted:
         print("interrupted: continue with --resume")
         return 130
+    if scheduler_code == 3:
+        left = _trials_left(directory, rows)
+        print(f"error: {left} trials not run; continue with --resume", file=sys.stderr)
+        return 3
     if scheduler_code not in (0, None):
         print(f"trial_scheduler exited with code {scheduler_code}; see "
               f"{directory / 'logs' / 'trial_scheduler.log'}", file=sys.stderr)
         return 1
     failed = {label: code for label, code in codes.items() if code not in (0, None, -2, 130)}
     if failed:
-        print(f"warning: processes ended with codes {failed}", file=sys.stderr)
-    return 0
+        print(f"error: processes ended with codes {failed}", file=sys.stderr)
+        return 1
+    return status
+
+
+def _trials_left(directory: Path, rows: dict) -> int:
+    from pegimp_ros.campaign.store import TRIALS_FILE, read_plan
+
+    return sum(1 for trial in read_plan(directory / TRIALS_FILE) if trial.trial_id not in rows)
 
 
 _BRIDGE_RESTARTS = 3
@@ -325,7 +449,7 @@ class _Monitor:
                     bar.n = status.trials_done
                     bar.set_postfix_str(f"success {100 * status.success_rate:.1f}%", refresh=False)
                     bar.refresh()
-            if scheduler.returncode not in (None, 0):
+            if scheduler.returncode not in (None, 0, 3):
                 raise _scheduler_failed(scheduler)
         finally:
             if bar is not None:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Final, Sequence
@@ -107,16 +109,46 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, 
     return values
 
 
+#: Environment variable naming the process whose death ends the node (set by ``pegimp campaign``).
+PARENT_PID_ENV: Final = "PEGIMP_PARENT_PID"
+_PARENT_POLL_S: Final = 0.25
+
+
+def watch_parent(parent_pid: int | None = None) -> threading.Thread | None:
+    """SIGTERM this process when ``parent_pid`` (default ``$PEGIMP_PARENT_PID``) is gone.
+
+    A second line behind the kernel's parent-death signal: it also covers a parent that
+    started the node from a thread that has since ended. Returns the watching thread, if any.
+    """
+    if parent_pid is None:
+        text = os.environ.get(PARENT_PID_ENV, "")
+        if not text.isdigit():
+            return None
+        parent_pid = int(text)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(_PARENT_POLL_S)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    thread = threading.Thread(target=watch, name="parent-watch", daemon=True)
+    thread.start()
+    return thread
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
-             fatal_errors: tuple[type[Exception], ...] = ()) -> int:
+             fatal_errors: tuple[type[Exception], ...] = (), drain_s: float = 0.0) -> int:
     """Run a node with the Jazzy ``main`` shape; SIGINT and SIGTERM finish it cleanly.
 
     With ``until``, spinning ends once it returns True (after ``linger_s`` more, so that last
-    messages reach their subscribers). A :class:`NodeParameterError` or one of ``fatal_errors``
-    (at start-up or while spinning) is printed as one line and gives exit code 2; a clean stop
-    gives 0. ``destroy_node()`` runs in every case, while the context is still valid.
+    messages reach their subscribers). With ``drain_s``, a stop signal is followed by that
+    much more spinning, so that messages already delivered are handled (a recorder writes
+    them). A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while
+    spinning) is printed as one line and gives exit code 2; a clean stop gives 0.
+    ``destroy_node()`` runs in every case, while the context is still valid. When started by
+    ``pegimp campaign``, the node ends when that process dies (:func:`watch_parent`).
     """
     # rclpy's own SIGINT handler would shut the context down before the node can report what
     # it was doing (e.g. an aborted trial); KeyboardInterrupt lets destroy_node() publish first.
@@ -129,21 +161,28 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, on_sigterm)
+    watch_parent()
     try:
         node = make_node()
         spinner = make_executor() if make_executor is not None else SingleThreadedExecutor()
         spinner.add_node(node)
         try:
-            if until is None:
-                spinner.spin()
-            else:
-                while not until():
+            try:
+                # Short waits, never an unbounded spin(): a signal is handled only when the
+                # main thread is back in Python, and a node without timers would never be.
+                while until is None or not until():
                     spinner.spin_once(timeout_sec=0.1)
-                end = time.monotonic() + linger_s
+                if until is not None:
+                    end = time.monotonic() + linger_s
+                    while time.monotonic() < end:
+                        spinner.spin_once(timeout_sec=0.05)
+            except KeyboardInterrupt:
+                end = time.monotonic() + drain_s
                 while time.monotonic() < end:
                     spinner.spin_once(timeout_sec=0.05)
+                raise
         finally:
-            spinner.shutdown(timeout_sec=2.0)
+            spinner.shutdown(timeout_sec=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (NodeParameterError, *fatal_errors) as error:

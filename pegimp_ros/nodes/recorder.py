@@ -352,7 +352,7 @@ class RecorderNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM; the bag is finished either way."""
-    return run_node(RecorderNode, args, fatal_errors=(BagError, RecorderError))
+    return run_node(RecorderNode, args, fatal_errors=(BagError, RecorderError), drain_s=0.5)
 
 
 if __name__ == "__main__":

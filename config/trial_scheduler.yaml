@@ -10,7 +10,7 @@
     count: 0                # paper: random subset of the 6561 rows (0 = all); uniform/suggested: sets per peg
     repeats: 1
     trial_timeout_s: 60.0
-    max_retries: 2          # retries of an ABORTED or timed-out trial
+    max_retries: 2          # retries of a trial that aborted on the robot; then it is left for a resumed run
     output_dir: ""          # required: campaign.yaml, trials.csv, results.csv go here
     cells: [""]             # namespaces of the bridges, e.g. ["/cell1", "/cell2"]; "" = own namespace
     design_file: ""         # CSV, YAML or authors' txt for design: file
@@ -18,5 +18,8 @@
     limit: 0                # stop after this many trials in this run (0 = no limit)
     status_period_s: 1.0
     command_subscribers: 1  # 2 when a recorder should see every command
+    result_subscribers: 1   # this scheduler; 2 when a recorder should see every result
+    max_outage_s: 0.0       # end the run when every cell has failed this long (0 = wait)
+    cell_addresses: [""]    # robot host:port of each cell, for log lines
     discovery_timeout_s: 10.0
     service_timeout_s: 10.0

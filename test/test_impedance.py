@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pegimp_ros.core.impedance import (
@@ -87,14 +87,38 @@ def test_categories_follow_the_paper_bins():
     assert CATEGORY_BINS["k_z"][1].low == 301
 
 
-@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=8, max_size=8))
-def test_array_validation_agrees_with_the_value_object(values):
-    try:
-        ImpedanceParameters.from_sequence(values)
-        valid = True
-    except ImpedanceError:
-        valid = False
-    assert bool(validate_array(np.array([values]))[0]) == valid
+def _valid_rows() -> st.SearchStrategy[list[float]]:
+    return st.tuples(*(st.floats(RENDERABLE_LIMITS[n].low, RENDERABLE_LIMITS[n].high)
+                       for n in PARAMETER_NAMES)).map(list)
+
+
+def _invalid_rows() -> st.SearchStrategy[list[float]]:
+    """A valid row with one or more fields replaced by out-of-range or non-finite values."""
+    bad = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 1e9]),
+                    st.floats(1001.0, 1e6), st.floats(-1e6, 0.09))
+    return st.tuples(_valid_rows(), st.lists(st.tuples(st.integers(0, 7), bad), min_size=1,
+                                             max_size=8)).map(
+        lambda pair: [dict(pair[1]).get(i, v) for i, v in enumerate(pair[0])])
+
+
+def test_array_validation_agrees_with_the_value_object():
+    seen = {True: 0, False: 0}
+
+    @settings(max_examples=200)
+    @given(st.one_of(_valid_rows(), _invalid_rows(),
+                     st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=8,
+                              max_size=8)))
+    def check(values):
+        try:
+            ImpedanceParameters.from_sequence(values)
+            valid = True
+        except ImpedanceError:
+            valid = False
+        seen[valid] += 1
+        assert bool(validate_array(np.array([values]))[0]) == valid
+
+    check()
+    assert seen[True] >= 20 and seen[False] >= 20, seen  # both paths really ran
 
 
 def test_array_validation_rejects_non_finite_values_in_an_otherwise_valid_row():

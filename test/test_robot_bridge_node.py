@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
+import collections
 import math
 
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
 from pegimp_msgs.msg import TrialCommand, TrialResult
 from rclpy.parameter import Parameter
 
-from pegimp_ros.core.impedance import PARAMETER_NAMES, ImpedanceParameters, validate_array
+from pegimp_ros.core.impedance import PARAMETER_NAMES, PEGS, RENDERABLE_LIMITS, ImpedanceParameters
 from pegimp_ros.nodes.common import RELIABLE_QOS, SENSOR_QOS
 from pegimp_ros.nodes.robot_bridge import RobotBridge
 from rosutil import Collector, Spinner, wait_until
@@ -135,31 +136,139 @@ def test_diagnostics_report_connection(bridge_graph):
     assert values["backend"] in ("sim", "sunrise")
 
 
-finite_or_not = st.one_of(
-    st.floats(min_value=-10.0, max_value=1500.0),
-    st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -1.0, 1e9]))
+def _valid_values() -> st.SearchStrategy[dict[str, float]]:
+    return st.fixed_dictionaries({n: st.floats(RENDERABLE_LIMITS[n].low, RENDERABLE_LIMITS[n].high)
+                                  for n in PARAMETER_NAMES})
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(values=st.lists(finite_or_not, min_size=8, max_size=8))
-def test_no_invalid_set_reaches_the_backend(bridge_graph, values):
-    """Random sets, many invalid: only valid ones run; each command gets exactly one result."""
+def _invalid_values() -> st.SearchStrategy[dict[str, float]]:
+    bad = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 1e9]),
+                    st.floats(1001.0, 1e12), st.floats(-1e12, 0.09))
+    return st.tuples(_valid_values(), st.dictionaries(st.sampled_from(PARAMETER_NAMES), bad,
+                                                      min_size=1)).map(lambda p: p[0] | p[1])
+
+
+VALID_PEGS = st.sampled_from(["triangle", "square", "hexagon", "cylinder"])
+INVALID_PEGS = st.one_of(st.sampled_from(["", "octagon", "Square", "square ", "sq\u00e4re"]),
+                         st.text(max_size=30).filter(lambda t: t not in PEGS))
+VALID_TIMEOUTS = st.one_of(st.just(0.0), st.floats(0.5, 1e6))
+INVALID_TIMEOUTS = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, -1e-9]),
+                             st.floats(max_value=-1e-6, allow_infinity=True))
+
+
+@st.composite
+def random_command(draw) -> tuple[dict, bool]:
+    """Every field drawn; the command is invalid in 0..3 of parameters, peg and timeout."""
+    broken = draw(st.sets(st.sampled_from(["parameters", "peg", "timeout"]), max_size=3))
+    fields = {
+        "values": draw(_invalid_values() if "parameters" in broken else _valid_values()),
+        "peg": draw(INVALID_PEGS if "peg" in broken else VALID_PEGS),
+        "timeout_s": draw(INVALID_TIMEOUTS if "timeout" in broken else VALID_TIMEOUTS),
+        "campaign": draw(st.text(max_size=40)),
+        "attempt": draw(st.integers(0, 2**32 - 1)),
+    }
+    return fields, not broken
+
+
+FINAL = (TrialResult.SUCCESS, TrialResult.PARTIAL, TrialResult.FAILURE)
+
+
+def test_random_commands_get_exactly_one_result_and_the_bridge_keeps_working(bridge_graph):
+    """Random commands in random batches: one result each, only valid sets reach the robot.
+
+    After every batch a valid trial still runs (a bad command must not brick the bridge).
+    """
     bridge, publisher, results, _, _ = bridge_graph
-    before = len(results.messages)
-    run_before = bridge.trials_run
-    trial_id = 10_000 + before
-    publisher.publish(make_command(trial_id, dict(zip(PARAMETER_NAMES, values))))
-    assert results.wait_count(before + 1)
-    result = results.messages[before]
-    assert result.trial_id == trial_id
-    valid = bool(validate_array([values])[0])
-    assert bridge.trials_run == run_before + int(valid)
-    server = bridge.fake_server
-    if server is not None:  # the robot side saw only valid sets
-        assert server.received_invalid == 0
-        assert server.received_trials == bridge.trials_run
-    if valid:
-        assert result.outcome != TrialResult.REJECTED
-    else:
-        assert result.outcome == TrialResult.REJECTED
-        assert result.wrench_samples == 0
+    seen = {"valid": 0, "invalid": 0, "ran": 0, "busy": 0}
+    next_id = [100_000]
+
+    @settings(max_examples=40, deadline=None)
+    @given(batch=st.lists(random_command(), min_size=1, max_size=25))
+    def check(batch):
+        sent = {}
+        for fields, valid in batch:
+            next_id[0] += 1
+            command = make_command(next_id[0], fields["values"], peg=fields["peg"],
+                                   campaign=fields["campaign"], timeout_s=fields["timeout_s"])
+            command.attempt = fields["attempt"]
+            sent[next_id[0]] = (command, valid)
+        before = len(results.messages)
+        for command, _ in sent.values():
+            publisher.publish(command)
+        assert results.wait_count(before + len(sent), 20.0), "a command got no result"
+        # A valid probe after the batch must run (the bridge is idle again by then).
+        next_id[0] += 1
+        probe = next_id[0]
+        assert wait_until(lambda: not bridge.backend.busy)
+        publisher.publish(make_command(probe))
+        assert results.wait_for(lambda m: any(r.trial_id == probe for r in m), 20.0)
+        got = [r for r in results.messages[before:] if r.trial_id in sent]
+        assert sorted(r.trial_id for r in got) == sorted(sent), "not exactly one result each"
+        for result in got:
+            command, valid = sent[result.trial_id]
+            assert result.campaign_id == command.campaign_id
+            assert result.attempt == command.attempt
+            if valid:
+                seen["valid"] += 1
+                assert not result.command_invalid
+                if result.outcome == TrialResult.REJECTED:
+                    seen["busy"] += 1
+                    assert "busy" in result.detail
+                else:
+                    seen["ran"] += 1
+                    assert result.outcome in FINAL and result.trial_started
+            else:
+                seen["invalid"] += 1
+                assert result.outcome == TrialResult.REJECTED and result.command_invalid
+                assert result.wrench_samples == 0 and "invalid trial command" in result.detail
+        (last,) = [r for r in results.messages if r.trial_id == probe]
+        assert last.outcome in FINAL, last.detail
+        server = bridge.fake_server
+        if server is not None:  # the robot side never saw an invalid command
+            assert server.received_invalid == 0
+
+    check()
+    print(f"commands: {seen}")
+    assert seen["valid"] >= 20 and seen["invalid"] >= 20 and seen["ran"] >= 5, seen
+
+
+def test_burst_of_commands_each_get_one_result(bridge_graph):
+    """90 commands at once (more than one can run): one result each, then a trial runs."""
+    _, publisher, results, _, _ = bridge_graph
+    for trial_id in range(500, 590):
+        publisher.publish(make_command(trial_id, timeout_s=math.inf if trial_id % 3 == 0
+                                       else 10.0))
+    assert results.wait_count(90, 30.0)
+    by_id = collections.Counter(r.trial_id for r in results.messages)
+    assert sorted(by_id) == list(range(500, 590)) and set(by_id.values()) == {1}
+    infinite = [r for r in results.messages if r.trial_id % 3 == 0]
+    assert all(r.outcome == TrialResult.REJECTED and "timeout_s" in r.detail for r in infinite)
+    publisher.publish(make_command(600))
+    assert results.wait_for(lambda m: any(r.trial_id == 600 and r.outcome in FINAL for r in m))
+
+
+def test_unexpected_backend_exception_aborts_the_trial_and_the_bridge_recovers(bridge_graph):
+    """A bug in the backend (any exception) is one ABORTED result and ERROR diagnostics."""
+    bridge, publisher, results, _, diagnostics = bridge_graph
+    backend = bridge.backend
+    original = backend.run_trial
+
+    def broken(request, on_wrench=None):
+        raise KeyError("simulated bug")
+
+    backend.run_trial = broken
+    try:
+        publisher.publish(make_command(700))
+        assert results.wait_for(lambda m: any(r.trial_id == 700 for r in m))
+        (result,) = [r for r in results.messages if r.trial_id == 700]
+        assert result.outcome == TrialResult.ABORTED and "KeyError" in result.detail
+        assert diagnostics.wait_for(lambda m: any(
+            s.level == DiagnosticStatus.ERROR and "KeyError" in s.message
+            for a in m for s in a.status))
+    finally:
+        backend.run_trial = original
+    publisher.publish(make_command(701))
+    assert results.wait_for(lambda m: any(r.trial_id == 701 and r.outcome in FINAL for r in m))
+    count = len(diagnostics.messages)
+    assert diagnostics.wait_for(lambda m: len(m) > count + 1 and all(
+        s.level == DiagnosticStatus.OK for s in m[-1].status))

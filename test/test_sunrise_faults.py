@@ -163,8 +163,8 @@ def test_server_that_never_answers_the_handshake_times_out() -> None:
             backend.connect(timeout_s=3.0)
         report = backend.run_trial(TrialRequest(1, "square", PARAMS))
         assert report.outcome is Outcome.ABORTED
-        assert report.detail.startswith("timeout") and fake.address in report.detail
-        assert fake.received_trials == 0
+        assert report.detail.startswith("robot unreachable") and fake.address in report.detail
+        assert not report.started and fake.received_trials == 0
 
 
 def test_wrong_answer_to_hello_is_a_connection_error() -> None:

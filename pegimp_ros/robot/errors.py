@@ -37,3 +37,7 @@ class InvalidRequestError(RobotError, ValueError):
 
 class RobotUnreachableError(RobotConnectionError):
     """No connection to the robot side: the trial never reached the robot."""
+
+
+class RobotUnreachableTimeoutError(RobotUnreachableError, RobotTimeoutError):
+    """No connection to the robot side in time: the trial never reached the robot."""

@@ -33,6 +33,7 @@ from pegimp_ros.robot.errors import (
     RobotError,
     RobotTimeoutError,
     RobotUnreachableError,
+    RobotUnreachableTimeoutError,
 )
 from pegimp_ros.robot.sunrise import protocol as p
 
@@ -238,6 +239,18 @@ class SunriseBackend(RobotBackend):
         return TrialEnd(Outcome.ABORTED, f"robot error during trial {request.trial_id}: "
                                          f"{reason}", duration_s, math.nan, math.nan)
 
+    def _trial_end(self, result: p.Result, samples: int) -> TrialEnd:
+        detail = (f"{result.outcome}; break={result.break_condition}; "
+                  f"rot_damping={result.rot_damping}")
+        if result.detail:
+            detail += f"; {result.detail}"
+        if result.samples != samples:
+            _LOG.warning("robot reported %d wrench samples, %d received", result.samples, samples)
+            detail += f"; wrench samples incomplete: {samples} of {result.samples} received"
+        return TrialEnd(Outcome[result.outcome.upper()], detail, result.duration_s,
+                        result.insertion_depth_m, result.final_z_m,
+                        expected_samples=result.samples)
+
     def _send_abort(self, rid: int) -> None:
         try:
             self._send_bytes(p.encode(p.Abort(self._new_id(), rid)))
@@ -271,7 +284,7 @@ class SunriseBackend(RobotBackend):
             while self._attempts == attempts and not self._stop.is_set():
                 remaining = limit - time.monotonic()
                 if remaining <= 0.0:
-                    raise RobotUnreachableError(
+                    raise RobotUnreachableTimeoutError(
                         f"no connection to the Sunrise app at {self.address} in time")
                 self._cond.wait(remaining)
             if self._state is ConnectionState.CONNECTED:
@@ -279,6 +292,8 @@ class SunriseBackend(RobotBackend):
             if self._stop.is_set():
                 raise RobotUnreachableError(f"sunrise backend for {self.address} is closing")
             error = self._last_error
+        if isinstance(error, RobotTimeoutError):
+            raise RobotUnreachableTimeoutError(str(error))
         raise RobotUnreachableError(str(error) if error is not None else
                                     f"cannot reach the Sunrise app at {self.address}")
 

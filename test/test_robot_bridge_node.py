@@ -148,9 +148,11 @@ def _invalid_values() -> st.SearchStrategy[dict[str, float]]:
                                                       min_size=1)).map(lambda p: p[0] | p[1])
 
 
+#: ROS strings end at a NUL character, so drawn text has none.
+NO_NUL = st.characters(blacklist_characters="\x00")
 VALID_PEGS = st.sampled_from(["triangle", "square", "hexagon", "cylinder"])
 INVALID_PEGS = st.one_of(st.sampled_from(["", "octagon", "Square", "square ", "sq\u00e4re"]),
-                         st.text(max_size=30).filter(lambda t: t not in PEGS))
+                         st.text(NO_NUL, max_size=30).filter(lambda t: t not in PEGS))
 VALID_TIMEOUTS = st.one_of(st.just(0.0), st.floats(0.5, 1e6))
 INVALID_TIMEOUTS = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, -1e-9]),
                              st.floats(max_value=-1e-6, allow_infinity=True))
@@ -164,7 +166,7 @@ def random_command(draw) -> tuple[dict, bool]:
         "values": draw(_invalid_values() if "parameters" in broken else _valid_values()),
         "peg": draw(INVALID_PEGS if "peg" in broken else VALID_PEGS),
         "timeout_s": draw(INVALID_TIMEOUTS if "timeout" in broken else VALID_TIMEOUTS),
-        "campaign": draw(st.text(max_size=40)),
+        "campaign": draw(st.text(NO_NUL, max_size=40)),
         "attempt": draw(st.integers(0, 2**32 - 1)),
     }
     return fields, not broken

@@ -112,6 +112,7 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, 
 #: Environment variable naming the process whose death ends the node (set by ``pegimp campaign``).
 PARENT_PID_ENV: Final = "PEGIMP_PARENT_PID"
 _PARENT_POLL_S: Final = 0.25
+_DRAIN_QUIET_S: Final = 0.25
 
 
 def watch_parent(parent_pid: int | None = None) -> threading.Thread | None:
@@ -136,6 +137,24 @@ def watch_parent(parent_pid: int | None = None) -> threading.Thread | None:
     return thread
 
 
+def _drain(spinner: Executor, node: Node, limit_s: float) -> None:
+    """Spin until ``node.drain_progress()`` stops changing for a moment, at most ``limit_s``."""
+    if limit_s <= 0.0:
+        return
+    progress = getattr(node, "drain_progress", None)
+    end = time.monotonic() + limit_s
+    last, quiet_since = None, time.monotonic()
+    while time.monotonic() < end:
+        spinner.spin_once(timeout_sec=0.02)
+        if progress is None:
+            continue
+        value = progress()
+        if value != last:
+            last, quiet_since = value, time.monotonic()
+        elif time.monotonic() - quiet_since > _DRAIN_QUIET_S:
+            return
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
@@ -143,9 +162,9 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     """Run a node with the Jazzy ``main`` shape; SIGINT and SIGTERM finish it cleanly.
 
     With ``until``, spinning ends once it returns True (after ``linger_s`` more, so that last
-    messages reach their subscribers). With ``drain_s``, a stop signal is followed by that
-    much more spinning, so that messages already delivered are handled (a recorder writes
-    them). A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while
+    messages reach their subscribers). With ``drain_s``, a stop signal is followed by up to
+    that much more spinning, so that messages already delivered are handled (a recorder
+    writes them); a node with a ``drain_progress()`` counter stops draining once it is still. A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while
     spinning) is printed as one line and gives exit code 2; a clean stop gives 0.
     ``destroy_node()`` runs in every case, while the context is still valid. When started by
     ``pegimp campaign``, the node ends when that process dies (:func:`watch_parent`).
@@ -177,9 +196,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
                     while time.monotonic() < end:
                         spinner.spin_once(timeout_sec=0.05)
             except KeyboardInterrupt:
-                end = time.monotonic() + drain_s
-                while time.monotonic() < end:
-                    spinner.spin_once(timeout_sec=0.05)
+                _drain(spinner, node, drain_s)
                 raise
         finally:
             spinner.shutdown(timeout_sec=1.0)

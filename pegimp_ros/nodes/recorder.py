@@ -258,6 +258,10 @@ class RecorderNode(Node):
         """Messages per topic that were on disk at the last flush."""
         return dict(self._flushed)
 
+    def drain_progress(self) -> int:
+        """Messages recorded so far (lets a stopping node drain its queues until still)."""
+        return sum(self._counts.values())
+
     @property
     def recorded_topics(self) -> list[str]:
         return sorted(self._recording)
@@ -352,7 +356,7 @@ class RecorderNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM; the bag is finished either way."""
-    return run_node(RecorderNode, args, fatal_errors=(BagError, RecorderError), drain_s=0.5)
+    return run_node(RecorderNode, args, fatal_errors=(BagError, RecorderError), drain_s=1.5)
 
 
 if __name__ == "__main__":

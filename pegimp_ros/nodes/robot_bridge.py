@@ -24,6 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from pegimp_msgs.msg import TrialCommand, TrialResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from pegimp_ros.core.impedance import ImpedanceError, validate_peg
@@ -71,6 +72,7 @@ BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
 )
 
 _JOIN_TIMEOUT_S: Final = 10.0
+_ACK_TIMEOUT_S: Final = 0.7
 
 
 @dataclass(frozen=True)
@@ -331,6 +333,17 @@ class RobotBridge(Node):
             worker.join(timeout=_JOIN_TIMEOUT_S)
             if worker.is_alive():
                 self.get_logger().error("trial worker did not stop in time")
+        publisher = getattr(self, "_result_pub", None)
+        if publisher is not None:
+            # A reliable result still unacknowledged would die with this process: the
+            # scheduler and the recorder must both have it.
+            try:
+                if not publisher.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S)):
+                    self.get_logger().warning(
+                        f"not every subscriber acknowledged the last results within "
+                        f"{_ACK_TIMEOUT_S:g} s")
+            except Exception as error:  # noqa: BLE001 - the context may be shut down already
+                self.get_logger().warning(f"could not wait for result acknowledgements: {error}")
         super().destroy_node()
 
     @property

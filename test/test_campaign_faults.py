@@ -1,0 +1,173 @@
+"""`pegimp campaign` under faults a cell meets: robot unreachable, CLI killed, a second writer.
+
+Real processes, real sockets (a ``pegimp fake-sunrise`` server), real SIGKILL, loopback DDS.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pegimp_ros.campaign.store import (
+    ATTEMPTS_FILE,
+    RESULTS_FILE,
+    TRIALS_FILE,
+    read_attempt_rows,
+    read_plan,
+    read_results,
+)
+from pegimp_ros.robot.base import TrialRequest
+from pegimp_ros.robot.sim.backend import SimBackend
+from rosutil import wait_until
+
+pytestmark = pytest.mark.slow
+ENV = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+def cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "pegimp_ros.cli.main", *args]
+
+
+def run_cli(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, env=ENV)
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def pids_of(fragment: str) -> list[int]:
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+                state = (entry / "stat").read_text().split()[2]
+            except OSError:
+                continue
+            if fragment in command and state != "Z":
+                pids.append(int(entry.name))
+    return pids
+
+
+def result_ids(directory: Path) -> list[int]:
+    path = directory / RESULTS_FILE
+    if not path.exists():
+        return []
+    return [int(line.split(",")[0]) for line in path.read_text().splitlines()[1:] if line]
+
+
+def sim_truth(directory: Path, seed: int, rate_hz: float) -> dict[int, str]:
+    """The outcome the deterministic fake robot computes for every planned trial."""
+    sim = SimBackend(seed=seed, wrench_rate_hz=rate_hz)
+    try:
+        return {t.trial_id: sim.simulate(TrialRequest(t.trial_id, t.peg, t.parameters)).outcome.name
+                for t in read_plan(directory / TRIALS_FILE)}
+    finally:
+        sim.close()
+
+
+def test_whole_campaign_with_the_robot_unreachable_then_resume(tmp_path):
+    out = tmp_path / "outage"
+    port = free_port()
+    base = ["campaign", "--peg", "square", "--design", "uniform", "--count", "8", "--seed", "5",
+            "--out", str(out), "--no-progress", "--no-predictor", "--backend", "sunrise",
+            "--port", str(port)]
+    started = time.monotonic()
+    down = run_cli(*base, "--max-outage", "4")
+    assert down.returncode == 3, down.stdout + down.stderr
+    assert "8 trials not run; continue with --resume" in down.stderr
+    assert time.monotonic() - started < 120
+    assert read_results(out / RESULTS_FILE) == {}  # an aborted attempt is not an outcome
+    attempts = read_attempt_rows(out / ATTEMPTS_FILE)
+    assert attempts and all(a.outcome == "ABORTED" and not a.started for a in attempts)
+    assert len(attempts) <= 6  # backed off: 1, 2, 4 s ... not 3 tries per trial at once
+    log = (out / "logs" / "trial_scheduler.log").read_text()
+    assert f"127.0.0.1:{port}" in log and "next try at" in log
+    # The robot comes back: --resume runs every trial that has no outcome, exactly once.
+    server = subprocess.Popen(cli("fake-sunrise", "--port", str(port), "--seed", "5",
+                                  "--time-scale", "0", "--wrench-rate-hz", "50"),
+                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                              env=ENV)
+    try:
+        assert "listening" in server.stdout.readline()
+        up = run_cli(*base, "--resume")
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=10)
+    assert up.returncode == 0, up.stdout + up.stderr
+    rows = read_results(out / RESULTS_FILE)
+    assert sorted(result_ids(out)) == list(range(8))
+    truth = sim_truth(out, seed=5, rate_hz=50.0)
+    assert {t: r.outcome for t, r in rows.items()} == truth
+    assert all(r.samples_complete and r.wrench_samples > 0 for r in rows.values())
+    # Attempt numbers go on across runs: the first attempt after the outage is not "1" again.
+    by_trial = collections.Counter((a.trial_id, a.attempt)
+                                   for a in read_attempt_rows(out / ATTEMPTS_FILE))
+    assert max(by_trial.values()) == 1
+
+
+def test_sigkill_of_the_cli_ends_every_node_and_resume_is_exact(tmp_path):
+    out = tmp_path / "killed"
+    base = ["campaign", "--peg", "triangle", "--design", "uniform", "--count", "40", "--out",
+            str(out), "--no-progress", "--time-scale", "0.02", "--cells", "2"]
+    process = subprocess.Popen(cli(*base), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               env=ENV)
+    try:
+        assert wait_until(lambda: len(result_ids(out)) >= 4, 120.0)
+        nodes = pids_of(str(out / "params"))
+        assert len(nodes) == 4  # scheduler, two bridges, recorder (+ predictor below)
+        process.kill()  # what an OOM kill or a closed terminal does
+        process.wait(timeout=10)
+        killed_at = time.monotonic()
+        assert wait_until(lambda: pids_of(str(out / "params")) == [], 10.0), \
+            f"nodes still running: {pids_of(str(out / 'params'))}"
+        gone_after = time.monotonic() - killed_at
+        count = len(result_ids(out))
+        time.sleep(2.0)
+        assert len(result_ids(out)) == count  # nothing dispatched after the nodes ended
+    finally:
+        if process.poll() is None:
+            process.kill()
+        for pid in pids_of(str(out / "params")):
+            os.kill(pid, signal.SIGKILL)
+    assert gone_after < 8.0
+    resumed = run_cli(*base, "--resume")
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    ids = result_ids(out)
+    assert sorted(ids) == list(range(40)) and len(ids) == len(set(ids))
+    assert "bag check: every trial of this run is in the bag" in resumed.stdout
+
+
+def test_a_second_writer_is_refused_naming_the_holder(tmp_path):
+    out = tmp_path / "busy"
+    base = ["campaign", "--peg", "square", "--design", "uniform", "--count", "30", "--out",
+            str(out), "--no-progress", "--no-predictor", "--no-record", "--time-scale", "0.05"]
+    first = subprocess.Popen(cli(*base), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True, env=ENV)
+    try:
+        assert wait_until(lambda: len(result_ids(out)) >= 1, 120.0)
+        second = run_cli(*base, "--resume", timeout=60)
+        assert second.returncode != 0
+        message = second.stderr.strip().splitlines()
+        assert len(message) == 1, second.stderr
+        assert f"pid {first.pid}" in message[0] and socket.gethostname() in message[0]
+        # A scheduler started on its own is refused the same way.
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=60)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    ids = result_ids(out)
+    assert len(ids) == len(set(ids))

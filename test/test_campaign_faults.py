@@ -126,7 +126,7 @@ def test_sigkill_of_the_cli_ends_every_node_and_resume_is_exact(tmp_path):
     try:
         assert wait_until(lambda: len(result_ids(out)) >= 4, 120.0)
         nodes = pids_of(str(out / "params"))
-        assert len(nodes) == 4  # scheduler, two bridges, recorder (+ predictor below)
+        assert len(nodes) == 5  # scheduler, two bridges, recorder, predictor
         process.kill()  # what an OOM kill or a closed terminal does
         process.wait(timeout=10)
         killed_at = time.monotonic()
@@ -141,6 +141,7 @@ def test_sigkill_of_the_cli_ends_every_node_and_resume_is_exact(tmp_path):
             process.kill()
         for pid in pids_of(str(out / "params")):
             os.kill(pid, signal.SIGKILL)
+    print(f"nodes gone {gone_after:.2f} s after SIGKILL of the CLI")
     assert gone_after < 8.0
     resumed = run_cli(*base, "--resume")
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
@@ -162,7 +163,6 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path):
         message = second.stderr.strip().splitlines()
         assert len(message) == 1, second.stderr
         assert f"pid {first.pid}" in message[0] and socket.gethostname() in message[0]
-        # A scheduler started on its own is refused the same way.
         first.send_signal(signal.SIGINT)
         first.communicate(timeout=60)
     finally:

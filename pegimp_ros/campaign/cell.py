@@ -65,6 +65,8 @@ class NodeProcess:
     stop_seconds: float | None = None
     #: True when the last stop needed SIGKILL.
     killed: bool = False
+    #: ``time.monotonic()`` of the last start.
+    started_at: float = 0.0
     _log: TextIO | None = field(default=None, repr=False)
 
     def start(self, env: Mapping[str, str]) -> None:
@@ -81,6 +83,7 @@ class NodeProcess:
         parent = os.getpid()
         child_env = {**env, **self.extra_env, PARENT_PID_ENV: str(parent)}
         self.stop_seconds, self.killed = None, False
+        self.started_at = time.monotonic()
         self.process = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
                                         stdin=subprocess.DEVNULL, env=child_env,
                                         start_new_session=True, pass_fds=self.pass_fds,

@@ -216,22 +216,25 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     previous_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
     monitor = None
+    bag_dirs = [] if bag_dir is None else [bag_dir]
     try:
         with cell:
             for process in [p for p in (recorder, predictor) if p is not None] + bridges:
                 cell.start(process)
             # The predictor is needed only by the suggested design; elsewhere it is a service
             # for other nodes, and its failure is reported without stopping the campaign.
-            required = [p for p in (recorder,) if p is not None]
+            required: list = []
             optional = []
             if predictor is not None:
                 (required if config.design == "suggested" else optional).append(predictor)
             monitor = _Monitor(config, recording=recorder is not None)
-            monitor.wait_ready(cell, required + bridges, interrupted, timeout_s=60.0)
+            monitor.wait_ready(cell, required + bridges + ([recorder] if recorder else []),
+                               interrupted, timeout_s=60.0)
             if not interrupted.is_set():
                 cell.start(scheduler)
                 monitor.follow(cell, scheduler, required, bridges, optional, interrupted,
-                               progress=not args.no_progress)
+                               progress=not args.no_progress, recorder=recorder,
+                               bag_dirs=bag_dirs)
             codes = cell.stop(last=(recorder,) if recorder is not None else ())
     except CellProcessError as error:
         raise CommandError(str(error)) from None
@@ -244,28 +247,36 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
     if times:
         slowest = max(times, key=times.get)
         print(f"nodes stopped: slowest {slowest} {times[slowest]:.2f} s after SIGINT")
-    return _summarise(config, directory, bag_dir, codes, interrupted.is_set(), before,
+    return _summarise(config, directory, bag_dirs, codes, interrupted.is_set(), before,
                       cell.slow_stops())
 
 
-def bag_vs_results(bag_dir: Path, directory: Path, before: set[int],
-                   campaign_id: str) -> list[str]:
-    """Differences between the outcomes in a run's bag and the rows that run added."""
+def bag_results(bag_dirs: list[Path], campaign_id: str) -> dict[int, set[str]]:
+    """Outcome names per trial id of every TrialResult of ``campaign_id`` in the bags."""
     from pegimp_msgs.msg import TrialResult
     from rclpy.serialization import deserialize_message
 
     from pegimp_ros.bag.reader import BagReader
+
+    outcome_names = {1: "SUCCESS", 2: "PARTIAL", 3: "FAILURE", 4: "ABORTED", 5: "REJECTED"}
+    in_bag: dict[int, set[str]] = collections.defaultdict(set)
+    for bag_dir in bag_dirs:
+        with BagReader(bag_dir) as reader:
+            topics = [t for t in reader.topics if t.endswith("/pegimp/trial_result")]
+            for message in reader.messages(topics):
+                result = deserialize_message(message.data, TrialResult)
+                if result.campaign_id == campaign_id:
+                    in_bag[result.trial_id].add(outcome_names.get(result.outcome, "?"))
+    return in_bag
+
+
+def bag_vs_results(bag_dirs: list[Path], directory: Path, before: set[int],
+                   campaign_id: str) -> list[str]:
+    """Differences between the outcomes in a run's bags and the rows that run added."""
     from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 
     rows = {k: v for k, v in read_results(directory / RESULTS_FILE).items() if k not in before}
-    outcome_names = {1: "SUCCESS", 2: "PARTIAL", 3: "FAILURE", 4: "ABORTED", 5: "REJECTED"}
-    in_bag: dict[int, set[str]] = collections.defaultdict(set)
-    with BagReader(bag_dir) as reader:
-        topics = [t for t in reader.topics if t.endswith("/pegimp/trial_result")]
-        for message in reader.messages(topics):
-            result = deserialize_message(message.data, TrialResult)
-            if result.campaign_id == campaign_id:
-                in_bag[result.trial_id].add(outcome_names.get(result.outcome, "?"))
+    in_bag = bag_results(bag_dirs, campaign_id)
     problems = []
     missing = sorted(t for t, row in rows.items() if row.outcome not in in_bag.get(t, set()))
     if missing:
@@ -280,7 +291,7 @@ def bag_vs_results(bag_dir: Path, directory: Path, before: set[int],
     return problems
 
 
-def _summarise(config, directory: Path, bag_dir: Path | None, codes: dict[str, int | None],
+def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, int | None],
                interrupted: bool, before: set[int] = frozenset(),
                slow: dict[str, float] | None = None) -> int:
     from pegimp_ros.campaign.store import RESULTS_FILE, read_results
@@ -297,8 +308,8 @@ def _summarise(config, directory: Path, bag_dir: Path | None, codes: dict[str, i
     if len(per_cell) > 1:
         print("per cell: " + ", ".join(f"{c}: {n}" for c, n in sorted(per_cell.items())))
     print(f"results: {directory / RESULTS_FILE}")
-    if bag_dir is not None:
-        print(f"bag:     {bag_dir}")
+    if bag_dirs:
+        print(f"bag:     {', '.join(str(b) for b in bag_dirs)}")
     print(f"logs:    {directory / 'logs'}")
     status = 0
     incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
@@ -306,9 +317,10 @@ def _summarise(config, directory: Path, bag_dir: Path | None, codes: dict[str, i
     if incomplete:
         print(f"warning: {incomplete} trials have incomplete wrench data (see the "
               "wrench_samples columns)", file=sys.stderr)
-    if bag_dir is not None and any(bag_dir.glob("*.mcap")):
+    if bag_dirs and any(any(b.glob("*.mcap")) for b in bag_dirs):
         try:
-            problems = bag_vs_results(bag_dir, directory, set(before), config.campaign_id)
+            problems = bag_vs_results([b for b in bag_dirs if any(b.glob("*.mcap"))],
+                                      directory, set(before), config.campaign_id)
         except Exception as error:  # noqa: BLE001 - a broken bag is reported, not raised
             problems = [f"cannot read the bag: {type(error).__name__}: {error}"]
         if problems:
@@ -348,7 +360,10 @@ def _trials_left(directory: Path, rows: dict) -> int:
     return sum(1 for trial in read_plan(directory / TRIALS_FILE) if trial.trial_id not in rows)
 
 
+#: A node that dies this many times in a row, each within _CRASH_LOOP_S of its start, is not
+#: restarted again (a crash loop); one that ran longer before dying is always restarted.
 _BRIDGE_RESTARTS = 3
+_CRASH_LOOP_S = 10.0
 
 
 class _Monitor:
@@ -408,14 +423,17 @@ class _Monitor:
             self._spin(0.1)
 
     def follow(self, cell, scheduler, required, bridges, optional,
-               interrupted: threading.Event, progress: bool) -> None:
+               interrupted: threading.Event, progress: bool, recorder=None,
+               bag_dirs: list[Path] | None = None) -> None:
         """Show progress until the scheduler exits (or Ctrl-C); restart bridges that die.
 
-        A dead bridge is started again (up to ``_BRIDGE_RESTARTS`` times each); the scheduler
-        retries the trial it was running once that attempt times out.
+        A dead bridge is started again (unless it crash-loops: ``_BRIDGE_RESTARTS`` deaths in
+        a row, each within ``_CRASH_LOOP_S`` of its start); the scheduler retries its trial. A
+        dead recorder's bag is recovered and a new recorder records into the next bag
+        directory (appended to ``bag_dirs``); the scheduler sends nothing until it listens.
         """
         warned: set[str] = set()
-        restarts: dict[str, int] = {}
+        quick_deaths: dict[str, int] = {}
         bar = None
         if progress:
             from tqdm import tqdm
@@ -426,17 +444,20 @@ class _Monitor:
             while not interrupted.is_set() and scheduler.running:
                 self._spin(0.2)
                 cell.check_alive(*required)
-                for bridge in bridges:
-                    if bridge.returncode is None:
+                for process in bridges + ([recorder] if recorder is not None else []):
+                    if process.returncode is None:
                         continue
-                    count = restarts.get(bridge.label, 0)
+                    quick = time.monotonic() - process.started_at < _CRASH_LOOP_S
+                    count = quick_deaths.get(process.label, 0) + 1 if quick else 0
                     if count >= _BRIDGE_RESTARTS:
-                        cell.check_alive(bridge)
-                    restarts[bridge.label] = count + 1
-                    print(f"warning: {bridge.label} exited with code {bridge.returncode}; "
-                          f"restarting it ({count + 1}/{_BRIDGE_RESTARTS}); its trial is retried",
-                          file=sys.stderr)
-                    cell.restart(bridge)
+                        cell.check_alive(process)
+                    quick_deaths[process.label] = count
+                    if process is recorder:
+                        self._restart_recorder(cell, recorder, bag_dirs)
+                        continue
+                    print(f"warning: {process.label} exited with code {process.returncode}; "
+                          f"restarting it; its trial is retried", file=sys.stderr)
+                    cell.restart(process)
                 for process in optional:
                     if process.returncode is not None and process.label not in warned:
                         warned.add(process.label)
@@ -447,13 +468,37 @@ class _Monitor:
                     status = self.status
                     bar.total = status.trials_total
                     bar.n = status.trials_done
-                    bar.set_postfix_str(f"success {100 * status.success_rate:.1f}%", refresh=False)
+                    waiting = (f", waiting: {', '.join(status.waiting_reasons)}"
+                               if status.waiting_cells else "")
+                    bar.set_postfix_str(f"success {100 * status.success_rate:.1f}%{waiting}",
+                                        refresh=False)
                     bar.refresh()
             if scheduler.returncode not in (None, 0, 3):
                 raise _scheduler_failed(scheduler)
         finally:
             if bar is not None:
                 bar.close()
+
+    @staticmethod
+    def _restart_recorder(cell, recorder, bag_dirs: list[Path] | None) -> None:
+        from pegimp_ros.bag.errors import BagError
+        from pegimp_ros.bag.recover import recover_bag
+
+        old = Path(recorder.parameters["output_dir"])
+        note = ""
+        try:
+            if any(old.glob("*.mcap")):
+                report = recover_bag(old)
+                note = f"; its bag {old} recovered ({report.messages} messages)"
+        except BagError as error:
+            note = f"; its bag {old} could not be recovered: {error}"
+        new = _next_bag_dir(cell.directory)
+        recorder.parameters = {**recorder.parameters, "output_dir": str(new)}
+        if bag_dirs is not None:
+            bag_dirs.append(new)
+        print(f"warning: recorder exited with code {recorder.returncode}{note}; recording "
+              f"into {new}", file=sys.stderr)
+        cell.restart(recorder)
 
     def close(self) -> None:
         if self._closed:

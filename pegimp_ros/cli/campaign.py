@@ -251,6 +251,14 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
                       cell.slow_stops())
 
 
+def _has_data(bag_dir: Path) -> bool:
+    """True when the bag directory holds a storage file with any bytes in it.
+
+    A recorder killed before its first flush leaves an empty file: nothing to read or recover.
+    """
+    return any(f.stat().st_size > 0 for f in bag_dir.glob("*.mcap"))
+
+
 def bag_results(bag_dirs: list[Path], campaign_id: str) -> dict[int, set[str]]:
     """Outcome names per trial id of every TrialResult of ``campaign_id`` in the bags."""
     from pegimp_msgs.msg import TrialResult
@@ -261,6 +269,8 @@ def bag_results(bag_dirs: list[Path], campaign_id: str) -> dict[int, set[str]]:
     outcome_names = {1: "SUCCESS", 2: "PARTIAL", 3: "FAILURE", 4: "ABORTED", 5: "REJECTED"}
     in_bag: dict[int, set[str]] = collections.defaultdict(set)
     for bag_dir in bag_dirs:
+        if not _has_data(bag_dir):
+            continue
         with BagReader(bag_dir) as reader:
             topics = [t for t in reader.topics if t.endswith("/pegimp/trial_result")]
             for message in reader.messages(topics):
@@ -317,9 +327,9 @@ def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, i
     if incomplete:
         print(f"warning: {incomplete} trials have incomplete wrench data (see the "
               "wrench_samples columns)", file=sys.stderr)
-    if bag_dirs and any(any(b.glob("*.mcap")) for b in bag_dirs):
+    if any(_has_data(b) for b in bag_dirs):
         try:
-            problems = bag_vs_results([b for b in bag_dirs if any(b.glob("*.mcap"))],
+            problems = bag_vs_results([b for b in bag_dirs if _has_data(b)],
                                       directory, set(before), config.campaign_id)
         except Exception as error:  # noqa: BLE001 - a broken bag is reported, not raised
             problems = [f"cannot read the bag: {type(error).__name__}: {error}"]
@@ -487,7 +497,7 @@ class _Monitor:
         old = Path(recorder.parameters["output_dir"])
         note = ""
         try:
-            if any(old.glob("*.mcap")):
+            if _has_data(old):
                 report = recover_bag(old)
                 note = f"; its bag {old} recovered ({report.messages} messages)"
         except BagError as error:

@@ -156,6 +156,8 @@ def analyse(table: TrialTable, options: AnalysisOptions,
 
     with progress.step("success rates (Table I)"):
         excluded_all = {"aborted": 0, "rejected": 0}
+        if any(c.get("incomplete") for c in table.excluded.values()):
+            excluded_all["incomplete"] = 0  # trials with lost wrench samples (results.csv)
         excluded: dict[str, dict[str, int]] = {}
         rates: dict[str, Any] = {}
         for peg, part in groups:
@@ -166,8 +168,7 @@ def analyse(table: TrialTable, options: AnalysisOptions,
                           "partial_rate": partials / trials if trials else None}
             if peg != "all":
                 counts = table.excluded.get(peg, {"aborted": 0, "rejected": 0})
-                excluded[peg] = {"aborted": counts.get("aborted", 0),
-                                 "rejected": counts.get("rejected", 0)}
+                excluded[peg] = {key: counts.get(key, 0) for key in excluded_all}
                 for key in excluded_all:
                     excluded_all[key] += excluded[peg][key]
         for peg, counts in table.excluded.items():
@@ -318,7 +319,12 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
         lines.append(f"| {peg} | {row['trials']} | {row['successes']} | {row['partials']} | "
                      f"{_fmt(row['rate'], percent=True)} | {excluded['aborted']} | "
                      f"{excluded['rejected']} |")
-    lines += ["", "Aborted and rejected trials are excluded from every statistic.", ""]
+    lines += ["", "Aborted and rejected trials are excluded from every statistic."]
+    incomplete = results["excluded"].get("all", {}).get("incomplete", 0)
+    if incomplete:
+        lines += [f"{incomplete} trials with incomplete wrench data (samples lost on the way) "
+                  "are excluded too."]
+    lines += [""]
     if "success_rates.png" in figure_names:
         lines += ["![success rates](success_rates.png)", ""]
     lines += ["Successes per design category (small/medium/large, the paper's bins):", "",

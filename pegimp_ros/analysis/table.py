@@ -156,10 +156,14 @@ def _outcome_code(text: str, where: str) -> int:
         f"{where}: outcome {text!r} is not one of {', '.join(OUTCOME_CODES)}")
 
 
-def read_campaign_csv(path: str | os.PathLike[str]) -> TrialTable:
+def read_campaign_csv(path: str | os.PathLike[str],
+                      include_incomplete: bool = False) -> TrialTable:
     """Read a campaign's ``results.csv`` (a directory holding one, or the file itself).
 
     A last line without its newline (a row torn by a crash while being appended) is ignored.
+    Trials whose wrench data is incomplete (``wrench_samples`` differs from
+    ``wrench_samples_expected``) are left out and counted as ``incomplete`` in ``excluded``,
+    unless ``include_incomplete``.
 
     :raises AnalysisInputError: for missing columns or unreadable values, naming the line.
     """
@@ -180,15 +184,32 @@ def read_campaign_csv(path: str | os.PathLike[str]) -> TrialTable:
         missing = [c for c in CSV_REQUIRED if c not in (reader.fieldnames or [])]
         if missing:
             raise AnalysisInputError(f"{csv_path}: missing columns {', '.join(missing)}")
+        incomplete: dict[str, int] = {}
         for line, record in enumerate(reader, start=2):
             where = f"{csv_path}:{line}"
+            if not include_incomplete and _incomplete(record):
+                peg = record["peg"].strip()
+                incomplete[peg] = incomplete.get(peg, 0) + 1
+                continue
             pegs.append(_checked_peg(record["peg"].strip(), where))
             try:
                 rows.append([float(record[name]) for name in PARAMETER_NAMES])
             except (TypeError, ValueError) as error:
                 raise AnalysisInputError(f"{where}: {error}") from None
             codes.append(_outcome_code(record["outcome"], where))
-    return TrialTable.from_rows(pegs, rows, codes)
+    table = TrialTable.from_rows(pegs, rows, codes)
+    for peg, count in incomplete.items():
+        table.excluded.setdefault(peg, {"aborted": 0, "rejected": 0})["incomplete"] = count
+    return table
+
+
+def _incomplete(record: dict[str, str]) -> bool:
+    """True when a results.csv row says wrench samples were lost (older files: never)."""
+    received, expected = record.get("wrench_samples"), record.get("wrench_samples_expected")
+    try:
+        return int(expected) >= 0 and int(received) != int(expected)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
 
 
 def read_bag(path: str | os.PathLike[str]) -> TrialTable:

@@ -266,3 +266,46 @@ def test_sigterm_finishes_the_bag(tmp_path: Path) -> None:
     assert "bag written" in err and "Traceback" not in err
     with Reader(bag) as reader:
         assert reader.message_count == sum(1 for _ in reader.messages())
+
+
+def test_late_publisher_with_incompatible_qos_is_recorded_and_reported(
+        ros_context, executor, tmp_path: Path) -> None:
+    """A best-effort (or volatile) publisher joining a reliable (latched) topic is recorded."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    pub = Node("qos_publisher", context=ros_context)
+    executor.add_node(pub)
+    diagnostics: list[Any] = []
+    pub.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    reliable = pub.create_publisher(WrenchStamped, "/pegimp/mixed", QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    recorder = _recorder(ros_context, executor, tmp_path / "bag")
+    _spin_until(executor, lambda: reliable.get_subscription_count() > 0, 10, "first match")
+    first = WrenchStamped()
+    first.wrench.force.x = 1.0
+    reliable.publish(first)
+    _spin_until(executor, lambda: recorder.counts.get("/pegimp/mixed", 0) >= 1, 10, "first")
+    # Without adapting, the reliable, transient-local subscription never matches this one.
+    late = pub.create_publisher(WrenchStamped, "/pegimp/mixed", QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE))
+    _spin_until(executor, lambda: late.get_subscription_count() > 0, 10, "late publisher")
+    for value in (2.0, 3.0, 4.0):
+        message = WrenchStamped()
+        message.wrench.force.x = value
+        late.publish(message)
+        executor.spin_once(timeout_sec=0.01)
+    _spin_until(executor, lambda: recorder.counts.get("/pegimp/mixed", 0) >= 4, 10,
+                f"late messages (have {recorder.counts})")
+    assert "best_effort/volatile" in recorder.qos_adapted["/pegimp/mixed"]
+    _spin_until(executor, lambda: any(
+        s.level == DiagnosticStatus.WARN and "QoS adapted" in s.message
+        for a in diagnostics for s in a.status), 10, "diagnostics warning")
+    executor.remove_node(recorder)
+    recorder.destroy_node()
+    forces = [m.wrench.force.x for m in _read(tmp_path / "bag")["/pegimp/mixed"]]
+    assert sorted(set(forces)) == [1.0, 2.0, 3.0, 4.0]

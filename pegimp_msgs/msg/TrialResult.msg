@@ -28,11 +28,12 @@ string backend
 float64 final_z_m
 # Number of wrench samples streamed during the trial.
 uint32 wrench_samples
-# Wrench samples the robot side reported streaming; differs from wrench_samples when samples
-# were lost on the way (the trial's recorded wrench data is then incomplete).
-uint32 wrench_samples_expected
 # False when the trial never reached the robot (rejected, unreachable, aborted before start).
 bool trial_started
 # True when REJECTED because the command itself can never run (invalid parameter set, peg or
 # time limit); retrying it is pointless. False for every other outcome.
 bool command_invalid
+# Wrench samples the robot side reported streaming; differs from wrench_samples when samples
+# were lost on the way (the trial's recorded wrench data is then incomplete). Last, so that the
+# serialized message ends 4-byte aligned (DDS pads it otherwise and bags would differ by bytes).
+uint32 wrench_samples_expected

@@ -3,157 +3,72 @@
 Serialized (raw) subscriptions: no message is deserialised. Topics matching the ``topics``
 patterns are discovered by polling the graph, so topics that appear later are recorded too.
 Each subscription's QoS is chosen to be compatible with every publisher seen (reliable only if
-all offer reliable, transient-local only if all offer it), and the publishers' offered QoS is
-stored in the bag. The bag is flushed every ``flush_period_s`` (a SIGKILL loses at most that
-much); per-topic counts go to the log and to ``/diagnostics``.
+all offer reliable, transient-local only if all offer it); a publisher that appears later with
+an incompatible QoS (best-effort, volatile) makes the recorder subscribe again with a QoS that
+matches it too, with a warning in the log and on ``/diagnostics`` (adaptive QoS, as rosbag2).
+The publishers' offered QoS is stored in the bag. The bag is flushed every ``flush_period_s``
+(a SIGKILL loses at most that much); per-topic counts go to the log and to ``/diagnostics``.
+The library parts live in :mod:`pegimp_ros.bag.topics`.
 """
 
 from __future__ import annotations
 
-import importlib
-import re
 import sys
 import time
 from dataclasses import dataclass
 from datetime import datetime
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Final, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from pegimp_ros.bag.errors import BagError, DefinitionNotFoundError
-from pegimp_ros.bag.qos import QosProfile
+from pegimp_ros.bag.topics import (  # noqa: F401 - re-exported for existing users
+    SUBSCRIPTION_DEPTH,
+    RecorderError,
+    TopicFilter,
+    compile_pattern,
+    describe_qos,
+    message_class,
+    play_qos,
+    profile_from_qos,
+    qos_compatible,
+    subscription_qos,
+)
 from pegimp_ros.bag.writer import COMPRESSIONS, BagWriter
-from pegimp_ros.nodes.common import run_node
+from pegimp_ros.nodes.common import (
+    NodeParameterError,
+    ParameterSpec,
+    declare_parameters,
+    run_node,
+)
 
 NODE_NAME: Final = "recorder"
 DEFAULT_TOPICS: Final = ("**/pegimp/**", "/diagnostics")
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
-#: Subscription queue depth: room for bursts while the callback writes.
-SUBSCRIPTION_DEPTH: Final = 1000
 
+RECORDER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
+    ParameterSpec("output_dir", "",
+                  "bag directory to create (must not exist); empty: pegimp_<date>_<time> in the "
+                  "working directory"),
+    ParameterSpec("topics", list(DEFAULT_TOPICS),
+                  "topic patterns: ** any characters, * one name segment; default: every topic "
+                  "with a pegimp segment in any namespace, and /diagnostics"),
+    ParameterSpec("compression", "zstd", "MCAP chunk compression", choices=tuple(COMPRESSIONS)),
+    ParameterSpec("split_size_mb", 0.0, "start a new file at this size, MiB (0 = never)",
+                  0.0, 1e6),
+    ParameterSpec("split_duration_s", 0.0, "start a new file after this long, s (0 = never)",
+                  0.0, 1e7),
+    ParameterSpec("flush_period_s", 1.0,
+                  "write buffered messages to disk this often, s (a kill loses at most that)",
+                  0.01, 60.0),
+    ParameterSpec("discovery_period_s", 0.5, "look for new matching topics this often, s",
+                  0.05, 60.0),
+    ParameterSpec("status_period_s", 10.0, "log per-topic counts this often, s", 0.1, 3600.0),
+)
 
-class RecorderError(ValueError):
-    """A recorder configuration that cannot work (bad pattern, bad parameter)."""
-
-
-# -- topic patterns ------------------------------------------------------------------------------
-
-def compile_pattern(pattern: str) -> re.Pattern[str]:
-    """Translate a topic pattern: ``**`` any characters, ``*`` one name segment, ``?`` a char.
-
-    Patterns without a leading ``/`` or ``**`` are absolute (``pegimp/x`` is ``/pegimp/x``).
-
-    :raises RecorderError: an empty pattern.
-    """
-    if not pattern.strip():
-        raise RecorderError("empty topic pattern")
-    pattern = pattern.strip()
-    if not pattern.startswith(("/", "**")):
-        pattern = "/" + pattern
-    out = []
-    index = 0
-    while index < len(pattern):
-        if pattern.startswith("**", index):
-            out.append(".*")
-            index += 2
-        elif pattern[index] == "*":
-            out.append("[^/]*")
-            index += 1
-        elif pattern[index] == "?":
-            out.append("[^/]")
-            index += 1
-        else:
-            out.append(re.escape(pattern[index]))
-            index += 1
-    return re.compile("^" + "".join(out) + "$")
-
-
-class TopicFilter:
-    """Tell whether a topic name matches any of the configured patterns."""
-
-    def __init__(self, patterns: Sequence[str]) -> None:
-        if not patterns:
-            raise RecorderError("no topic patterns given")
-        self.patterns = tuple(patterns)
-        self._compiled = [compile_pattern(p) for p in patterns]
-
-    def __call__(self, topic: str) -> bool:
-        return any(p.match(topic) for p in self._compiled)
-
-
-# -- QoS conversion ------------------------------------------------------------------------------
-
-def _ns(duration: Any) -> int:
-    return int(duration.nanoseconds)
-
-
-def profile_from_qos(qos: QoSProfile) -> QosProfile:
-    """Convert an rclpy QoS profile (e.g. a publisher's offered QoS) to the bag's form."""
-    return QosProfile.from_policies(
-        history=HistoryPolicy(qos.history).name, depth=qos.depth,
-        reliability=ReliabilityPolicy(qos.reliability).name,
-        durability=DurabilityPolicy(qos.durability).name,
-        deadline_ns=_ns(qos.deadline), lifespan_ns=_ns(qos.lifespan),
-        liveliness=LivelinessPolicy(qos.liveliness).name,
-        liveliness_lease_duration_ns=_ns(qos.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
-
-
-def subscription_qos(offered: Sequence[QoSProfile], depth: int = SUBSCRIPTION_DEPTH) -> QoSProfile:
-    """Return a subscription QoS that matches every offered publisher QoS.
-
-    Reliable only when all publishers are reliable (a reliable subscriber does not match a
-    best-effort publisher); transient-local only when all are (to get latched samples).
-    """
-    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE
-                                     for q in offered)
-    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                                    for q in offered)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
-def play_qos(profiles: Sequence[QosProfile]) -> QoSProfile:
-    """Return the publisher QoS for replaying a topic recorded with ``profiles``."""
-    reliable = not profiles or all(p.reliability == "reliable" for p in profiles)
-    latched = bool(profiles) and all(p.durability == "transient_local" for p in profiles)
-    depth = max([10] + [p.depth for p in profiles if p.history == "keep_last"])
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
-@lru_cache(maxsize=None)
-def message_class(type_name: str) -> Any:
-    """Import the Python class of ``pkg/msg/Type``.
-
-    :raises DefinitionNotFoundError: the package or type is not installed.
-    """
-    parts = type_name.split("/")
-    if len(parts) == 2:
-        parts = [parts[0], "msg", parts[1]]
-    if len(parts) != 3 or not all(parts):
-        raise DefinitionNotFoundError(f"message type {type_name!r} is not pkg/msg/Type")
-    try:
-        module = importlib.import_module(f"{parts[0]}.{parts[1]}")
-        return getattr(module, parts[2])
-    except (ImportError, AttributeError):
-        raise DefinitionNotFoundError(
-            f"message type {type_name} is not installed (no Python module {parts[0]}.{parts[1]}"
-            f".{parts[2]}); build and source its package") from None
-
-
-# -- settings ------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class RecorderSettings:
@@ -169,44 +84,16 @@ class RecorderSettings:
     status_period_s: float
 
 
-def _descriptor(description: str, low: float | None = None,
-                high: float | None = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=True)
-    if low is not None and high is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high,
-                                                              step=0.0)]
-    return descriptor
-
-
 def _declare(node: Node) -> RecorderSettings:
-    p = node.declare_parameter
-    output_dir = p("output_dir", "", _descriptor(
-        "bag directory to create (must not exist); empty: pegimp_<date>_<time> in the "
-        "working directory")).value
-    topics = p("topics", list(DEFAULT_TOPICS), _descriptor(
-        "topic patterns: ** any characters, * one name segment; default: every topic with a "
-        "pegimp segment in any namespace, and /diagnostics")).value
-    compression = p("compression", "zstd", _descriptor(
-        f"MCAP chunk compression: {' | '.join(COMPRESSIONS)}")).value
-    split_size_mb = p("split_size_mb", 0.0, _descriptor(
-        "start a new file at this size, MiB (0 = never)", 0.0, 1e6)).value
-    split_duration_s = p("split_duration_s", 0.0, _descriptor(
-        "start a new file after this long, s (0 = never)", 0.0, 1e7)).value
-    flush_period_s = p("flush_period_s", 1.0, _descriptor(
-        "write buffered messages to disk this often, s (a kill loses at most that)",
-        0.01, 60.0)).value
-    discovery_period_s = p("discovery_period_s", 0.5, _descriptor(
-        "look for new matching topics this often, s", 0.05, 60.0)).value
-    status_period_s = p("status_period_s", 10.0, _descriptor(
-        "log per-topic counts this often, s", 0.1, 3600.0)).value
-    if compression not in COMPRESSIONS:
-        raise RecorderError(f"compression {compression!r} is not one of "
-                            f"{', '.join(COMPRESSIONS)}")
-    if not output_dir:
-        output_dir = f"pegimp_{datetime.now():%Y_%m_%d-%H_%M_%S}"
-    return RecorderSettings(Path(output_dir), tuple(topics), compression, float(split_size_mb),
-                            float(split_duration_s), float(flush_period_s),
-                            float(discovery_period_s), float(status_period_s))
+    try:
+        values = declare_parameters(node, RECORDER_PARAMETERS)
+    except NodeParameterError as error:
+        raise RecorderError(str(error)) from error
+    output_dir = values["output_dir"] or f"pegimp_{datetime.now():%Y_%m_%d-%H_%M_%S}"
+    return RecorderSettings(Path(output_dir), tuple(values["topics"]), values["compression"],
+                            float(values["split_size_mb"]), float(values["split_duration_s"]),
+                            float(values["flush_period_s"]), float(values["discovery_period_s"]),
+                            float(values["status_period_s"]))
 
 
 # -- node ----------------------------------------------------------------------------------------
@@ -227,6 +114,10 @@ class RecorderNode(Node):
                                  split_size_mb=self.settings.split_size_mb,
                                  split_duration_s=self.settings.split_duration_s)
         self._recording: dict[str, Any] = {}
+        self._subscription_qos: dict[str, Any] = {}
+        self._types: dict[str, Any] = {}
+        #: Topics whose subscription was changed for a late publisher with another QoS.
+        self.qos_adapted: dict[str, str] = {}
         self._skipped: set[str] = set()
         self._counts: dict[str, int] = {}
         self._flushed: dict[str, int] = {}
@@ -271,12 +162,38 @@ class RecorderNode(Node):
         if self._writer is None:
             return
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._recording or topic in self._skipped or not self._filter(topic):
+            if topic in self._skipped or not self._filter(topic):
                 continue
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
                 continue
-            self._subscribe(topic, types, publishers)
+            if topic in self._recording:
+                self._adapt(topic, publishers)
+            else:
+                self._subscribe(topic, types, publishers)
+
+    def _adapt(self, topic: str, publishers: Sequence[TopicEndpointInfo]) -> None:
+        """Subscribe again when a publisher appeared that the subscription would not match."""
+        current = self._subscription_qos[topic]
+        mismatched = [p for p in publishers if p.topic_type == self._types[topic][0]
+                      and not qos_compatible(current, p.qos_profile)]
+        if not mismatched:
+            return
+        offered = [p.qos_profile for p in publishers if p.topic_type == self._types[topic][0]]
+        qos = subscription_qos(offered)
+        names = ", ".join(sorted({f"{p.node_namespace.rstrip('/')}/{p.node_name}"
+                                  for p in mismatched}))
+        reason = (f"publisher {names} offers {describe_qos(mismatched[0].qos_profile)}; "
+                  f"subscribed again as {describe_qos(qos)} to record it too")
+        self.get_logger().warning(f"{topic}: {reason}")
+        self.qos_adapted[topic] = reason
+        # The new subscription first, then the old one goes: nothing is missed in between.
+        old = self._recording[topic]
+        self._recording[topic] = self.create_subscription(
+            self._types[topic][1], topic, self._make_callback(topic), qos, raw=True)
+        self._subscription_qos[topic] = qos
+        self.destroy_subscription(old)
+        self._publish_diagnostics()
 
     def _subscribe(self, topic: str, types: Sequence[str],
                    publishers: Sequence[TopicEndpointInfo]) -> None:
@@ -296,8 +213,11 @@ class RecorderNode(Node):
             return
         self._counts[topic] = 0
         self._flushed[topic] = 0
+        qos = subscription_qos(offered)
+        self._types[topic] = (type_name, msg_type)
+        self._subscription_qos[topic] = qos
         self._recording[topic] = self.create_subscription(
-            msg_type, topic, self._make_callback(topic), subscription_qos(offered), raw=True)
+            msg_type, topic, self._make_callback(topic), qos, raw=True)
         self.get_logger().info(f"recording {topic} ({type_name})")
 
     def _make_callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
@@ -322,14 +242,19 @@ class RecorderNode(Node):
         self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
+        adapted = dict(self.qos_adapted)
         status = DiagnosticStatus(
-            level=DiagnosticStatus.OK, name=f"{self.get_fully_qualified_name()}: bag",
-            message=f"recording {len(self._recording)} topics",
+            level=DiagnosticStatus.WARN if adapted else DiagnosticStatus.OK,
+            name=f"{self.get_fully_qualified_name()}: bag",
+            message=f"recording {len(self._recording)} topics"
+                    + (f"; QoS adapted for {', '.join(sorted(adapted))}" if adapted else ""),
             hardware_id=str(self.settings.output_dir))
         status.values = [KeyValue(key="output_dir", value=str(self.settings.output_dir)),
                          KeyValue(key="flushed_messages", value=str(sum(self._flushed.values())))]
         status.values += [KeyValue(key=topic, value=str(count))
                           for topic, count in sorted(self._flushed.items())]
+        status.values += [KeyValue(key=f"qos_adapted {topic}", value=reason)
+                          for topic, reason in sorted(adapted.items())]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(array)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import Reader
+from rosbags.rosbag2 import Reader, ReaderError
 
 from pegimp_ros.cli.main import main as pegimp
 
@@ -77,7 +77,7 @@ def test_sigkilled_recorder_is_recovered(ros_context, tmp_path: Path) -> None:
         executor.shutdown(timeout_sec=2)
 
     assert not (bag / "metadata.yaml").exists()
-    with pytest.raises(Exception, match="magic"):
+    with pytest.raises(ReaderError, match="magic"):
         Reader(bag / "killed_0.mcap").open()  # rosbags refuses the torn file
 
     assert pegimp(["bag", "recover", str(bag)]) == 0

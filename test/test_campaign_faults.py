@@ -171,3 +171,20 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path):
             first.wait()
     ids = result_ids(out)
     assert len(ids) == len(set(ids))
+
+
+def test_three_cells_under_load_bag_equals_results_repeatedly(tmp_path):
+    """--cells 3 with a CPU burner beside it: every result of every run is in its bag."""
+    burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        for run in range(3):
+            out = tmp_path / f"load{run}"
+            done = run_cli("campaign", "--peg", "cylinder", "--design", "uniform", "--count",
+                           "30", "--seed", str(run), "--cells", "3", "--out", str(out),
+                           "--no-progress", "--time-scale", "0.005", "--wrench-rate-hz", "50")
+            assert done.returncode == 0, done.stdout + done.stderr
+            assert "bag check: every trial of this run is in the bag (30 results)" in done.stdout
+            assert sorted(result_ids(out)) == list(range(30))
+    finally:
+        burner.kill()
+        burner.wait()

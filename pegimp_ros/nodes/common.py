@@ -158,7 +158,8 @@ def _drain(spinner: Executor, node: Node, limit_s: float) -> None:
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
-             fatal_errors: tuple[type[Exception], ...] = (), drain_s: float = 0.0) -> int:
+             fatal_errors: tuple[type[Exception], ...] = (), drain_s: float = 0.0,
+             exit_code: Callable[[], int] | None = None) -> int:
     """Run a node with the Jazzy ``main`` shape; SIGINT and SIGTERM finish it cleanly.
 
     With ``until``, spinning ends once it returns True (after ``linger_s`` more, so that last
@@ -166,8 +167,10 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     that much more spinning, so that messages already delivered are handled (a recorder
     writes them); a node with a ``drain_progress()`` counter stops draining once it is still. A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while
     spinning) is printed as one line and gives exit code 2; a clean stop gives 0.
-    ``destroy_node()`` runs in every case, while the context is still valid. When started by
-    ``pegimp campaign``, the node ends when that process dies (:func:`watch_parent`).
+    ``destroy_node()`` runs in every case, while the context is still valid. ``exit_code()``
+    gives the code of a clean stop (default 0). When started by ``pegimp campaign``, the node
+    ends when that process dies (:func:`watch_parent`) and exits without interpreter teardown
+    (:func:`exit_now_if_child`).
     """
     # rclpy's own SIGINT handler would shut the context down before the node can report what
     # it was doing (e.g. an aborted trial); KeyboardInterrupt lets destroy_node() publish first.
@@ -181,6 +184,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
 
     signal.signal(signal.SIGTERM, on_sigterm)
     watch_parent()
+    code: int | None = None
     try:
         node = make_node()
         spinner = make_executor() if make_executor is not None else SingleThreadedExecutor()
@@ -204,10 +208,26 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         pass
     except (NodeParameterError, *fatal_errors) as error:
         print(f"[ERROR] {error}", file=sys.stderr)
-        return 2
+        code = 2
     finally:
         signal.signal(signal.SIGTERM, previous_sigterm)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    if code is None:
+        code = exit_code() if exit_code is not None else 0
+    return exit_now_if_child(code)
+
+
+def exit_now_if_child(code: int) -> int:
+    """End a node process started by ``pegimp campaign`` at once, skipping interpreter teardown.
+
+    Everything is closed by then (bag, results, sockets); unloading large libraries (torch)
+    at exit can take seconds on a loaded machine, and the campaign expects nodes to end within
+    2 s of SIGINT. Elsewhere (``ros2 run``, tests) it just returns ``code``.
+    """
+    if os.environ.get(PARENT_PID_ENV, "").isdigit():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code

@@ -336,10 +336,8 @@ def main(args: Sequence[str] | None = None) -> int:
         holder.append(TrialScheduler())
         return holder[0]
 
-    code = run_node(make, args, until=lambda: bool(holder) and holder[0].done)
-    if code == 0 and holder and holder[0].done:
-        return holder[0].exit_code
-    return code
+    return run_node(make, args, until=lambda: bool(holder) and holder[0].done,
+                    exit_code=lambda: holder[0].exit_code if holder and holder[0].done else 0)
 
 
 if __name__ == "__main__":

@@ -217,6 +217,7 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
     previous_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
     monitor = None
     bag_dirs = [] if bag_dir is None else [bag_dir]
+    run_started = time.time()
     try:
         with cell:
             for process in [p for p in (recorder, predictor) if p is not None] + bridges:
@@ -235,6 +236,17 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
                 monitor.follow(cell, scheduler, required, bridges, optional, interrupted,
                                progress=not args.no_progress, recorder=recorder,
                                bag_dirs=bag_dirs)
+            if recorder is not None and bag_dirs and recorder.running and \
+                    not scheduler.running and not interrupted.is_set():
+                # The bridges stay up (to resend) until the recorder has every result.
+                expected = _results_received_since(directory, run_started)
+                waited = time.monotonic()
+                if monitor.wait_recorded(expected, bag_dirs[-1], 20.0, interrupted):
+                    print(f"recorder has all {expected} results of this run "
+                          f"({time.monotonic() - waited:.1f} s after the scheduler ended)")
+                else:
+                    print(f"warning: the recorder did not confirm all {expected} results of "
+                          "this run within 20 s", file=sys.stderr)
             codes = cell.stop(last=(recorder,) if recorder is not None else ())
     except CellProcessError as error:
         raise CommandError(str(error)) from None
@@ -249,6 +261,14 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
         print(f"nodes stopped: slowest {slowest} {times[slowest]:.2f} s after SIGINT")
     return _summarise(config, directory, bag_dirs, codes, interrupted.is_set(), before,
                       cell.slow_stops())
+
+
+def _results_received_since(directory: Path, since: float) -> int:
+    """TrialResults the scheduler received since ``since`` (its attempts log; no timeouts)."""
+    from pegimp_ros.campaign.store import ATTEMPTS_FILE, read_attempt_rows
+
+    return sum(1 for row in read_attempt_rows(directory / ATTEMPTS_FILE)
+               if row.at >= since and not row.detail.startswith("no result within"))
 
 
 def _has_data(bag_dir: Path) -> bool:
@@ -396,10 +416,37 @@ class _Monitor:
         self.status: Any = None
         self._subscription = self.node.create_subscription(
             CampaignStatus, CAMPAIGN_STATUS_TOPIC, self._on_status, LATCHED_QOS)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        #: Results per result topic that the recorder has on disk (from its /diagnostics).
+        self.recorded_results: dict[str, int] = {}
+        self._diagnostics = self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self.executor = SingleThreadedExecutor(context=self._context)
         self.executor.add_node(self.node)
         self._recording = recording
         self._closed = False
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            if status.name.endswith("recorder: bag"):
+                counts = {kv.key: kv.value for kv in status.values}
+                bag = counts.get("output_dir", "")
+                self.recorded_results = {
+                    f"{bag}|{key}": int(value) for key, value in counts.items()
+                    if key.endswith("/pegimp/trial_result") and value.isdigit()}
+
+    def wait_recorded(self, results: int, bag_dir: Path, timeout_s: float,
+                      interrupted: threading.Event) -> bool:
+        """Wait until the recorder of ``bag_dir`` has ``results`` TrialResults on disk."""
+        deadline = time.monotonic() + timeout_s
+        prefix = f"{bag_dir}|"
+        while time.monotonic() < deadline and not interrupted.is_set():
+            have = sum(n for key, n in self.recorded_results.items() if key.startswith(prefix))
+            if have >= results:
+                return True
+            self._spin(0.1)
+        return False
 
     def _on_status(self, msg: Any) -> None:
         if msg.campaign_id == self.config.campaign_id:

@@ -236,7 +236,7 @@ def test_campaign_restarts_a_killed_bridge_and_completes(tmp_path):
             process.kill()
             process.wait()
     assert process.returncode == 0, stderr
-    assert "restarting it (1/3)" in stderr
+    assert "robot_bridge exited with code -9; restarting it" in stderr
     rows = results(out)
     assert sorted(rows) == list(range(15))
     assert any(row.attempts > 1 for row in rows.values())

@@ -77,15 +77,30 @@ def sim_truth(directory: Path, seed: int, rate_hz: float) -> dict[int, str]:
         sim.close()
 
 
-def test_whole_campaign_with_the_robot_unreachable_then_resume(tmp_path):
+def test_whole_campaign_with_the_robot_unreachable_then_resume(tmp_path, ros_context):
+    import rclpy
+    from pegimp_msgs.msg import CampaignStatus
+
+    from pegimp_ros.nodes.common import LATCHED_QOS
+    from rosutil import Collector, Spinner
+
     out = tmp_path / "outage"
     port = free_port()
     base = ["campaign", "--peg", "square", "--design", "uniform", "--count", "8", "--seed", "5",
             "--out", str(out), "--no-progress", "--no-predictor", "--backend", "sunrise",
             "--port", str(port)]
     started = time.monotonic()
-    down = run_cli(*base, "--max-outage", "4")
+    watcher = rclpy.create_node("outage_watcher", context=ros_context)
+    statuses = Collector(watcher, CampaignStatus, "/pegimp/campaign_status", LATCHED_QOS)
+    with Spinner(ros_context, watcher):
+        down = run_cli(*base, "--max-outage", "4")
+    watcher.destroy_node()
     assert down.returncode == 3, down.stdout + down.stderr
+    waiting = [s for s in statuses.messages if s.waiting_cells]
+    assert waiting, "campaign_status never showed the cell waiting"
+    assert waiting[-1].waiting_cells == ["/"] and f"127.0.0.1:{port}" in \
+        waiting[-1].waiting_reasons[0] and waiting[-1].waiting_retry_in_s[0] > 0
+    assert statuses.messages[-1].finished and statuses.messages[-1].trials_not_run == 8
     assert "8 trials not run; continue with --resume" in down.stderr
     assert time.monotonic() - started < 120
     assert read_results(out / RESULTS_FILE) == {}  # an aborted attempt is not an outcome

@@ -266,3 +266,31 @@ def test_ctrl_c_stops_every_node_and_resume_finishes(tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     assert sorted(int(line.split(",")[0]) for line in results_lines(out)) == list(range(20))
     assert (out / "bag").is_dir() and (out / "bag_1").is_dir()  # the first bag is kept
+
+
+def test_no_command_before_the_recorder_listens_to_results(tmp_path, ros_context):
+    """With result_subscribers=2 the scheduler waits for a second result subscriber."""
+    import rclpy
+    from pegimp_msgs.msg import TrialCommand, TrialResult
+
+    from pegimp_ros.nodes.common import RELIABLE_QOS
+
+    directory = tmp_path / "gated"
+    watcher = rclpy.create_node("gate_watcher", context=ros_context)
+    commands = Collector(watcher, TrialCommand, "/pegimp/trial_command", RELIABLE_QOS)
+    with Spinner(ros_context, watcher), LocalCell(directory) as cell:
+        bridge = cell.add("bridge", "robot_bridge", bridge_parameters())
+        scheduler = cell.add("scheduler", "trial_scheduler", scheduler_parameters(
+            directory, count=5, command_subscribers=2, result_subscribers=2,
+            discovery_timeout_s=1.0))
+        cell.start(bridge)
+        cell.start(scheduler)
+        # The watcher listens to commands (2 command subscribers) but not to results.
+        assert not commands.wait_count(1, 8.0), "a command went out before results were heard"
+        assert scheduler.running
+        recorder_stand_in = Collector(watcher, TrialResult, "/pegimp/trial_result",
+                                      RELIABLE_QOS)
+        assert scheduler.wait(120.0) == 0, scheduler.log_tail()
+        assert recorder_stand_in.wait_count(5, 10.0)
+    watcher.destroy_node()
+    assert sorted(results(directory)) == list(range(5))

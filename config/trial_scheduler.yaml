@@ -19,6 +19,7 @@
     status_period_s: 1.0
     command_subscribers: 1  # 2 when a recorder should see every command
     result_subscribers: 1   # this scheduler; 2 when a recorder should see every result
+    confirm_recording: false  # true: a trial counts once the recorder has its result on disk
     max_outage_s: 0.0       # end the run when every cell has failed this long (0 = wait)
     cell_addresses: [""]    # robot host:port of each cell, for log lines
     discovery_timeout_s: 10.0

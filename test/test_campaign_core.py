@@ -385,3 +385,32 @@ def test_plan_orders_pegs_then_repeats_and_validates():
     assert plan[0].parameters == plan[6561].parameters  # the repeat runs the same set
     assert plan[0].parameters != plan[2 * 6561].parameters  # each peg draws its own
     assert isinstance(plan[0].parameters, ImpedanceParameters)
+
+
+def test_recorded_campaign_counts_a_trial_once_the_bag_has_it(tmp_path):
+    now = [0.0]
+    cfg = config(tmp_path, count=3)
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("",), 10.0, 2, clock=lambda: now[0], confirm_recording=True,
+                          confirm_timeout_s=5.0)
+        (first,) = run.next_dispatches_for(("",))
+        assert run.on_result("", TrialOutcomeReport(0, first.attempt, Outcome.SUCCESS)) is None
+        assert 0 not in store.finished and not run.finished
+        row = run.on_recorded(0, first.attempt)
+        assert row is not None and store.finished[0].outcome == "SUCCESS"
+        # The recorder died before flushing trial 1's result: it is never confirmed, so the
+        # trial runs again (attempt 2), and that one is confirmed.
+        (second,) = run.next_dispatches_for(("",))
+        run.on_result("", TrialOutcomeReport(1, second.attempt, Outcome.FAILURE))
+        (third,) = run.next_dispatches_for(("",))
+        assert third.trial.trial_id == 2
+        run.on_recorded(2, third.attempt)  # confirmed before the result reached us
+        assert run.on_result("", TrialOutcomeReport(2, third.attempt, Outcome.PARTIAL))
+        now[0] += 5.1
+        run.on_tick()
+        assert any("not confirmed in the bag" in n for n in run.notices)
+        (again,) = run.next_dispatches_for(("",))
+        assert (again.trial.trial_id, again.attempt) == (1, 2)
+        run.on_result("", TrialOutcomeReport(1, 2, Outcome.FAILURE))
+        assert run.on_recorded(1, 2) is not None
+        assert run.finished and run.complete and store.finished[1].attempts == 2

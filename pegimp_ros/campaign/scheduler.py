@@ -9,6 +9,10 @@ aborts that reached the robot it is set aside for this run (a resumed run tries 
 cell whose attempts fail in a row (unreachable robot, aborts, busy) gets no command until its
 back-off passes (1 s, doubling up to :data:`MAX_CELL_BACKOFF_S`). With ``max_outage_s``, the run
 ends once every cell has failed without a break for that long.
+
+With ``confirm_recording``, an outcome is written only once the recorder confirms that the
+result is in the bag (:meth:`CampaignRun.on_recorded`); a result left unconfirmed for
+``confirm_timeout_s`` (the recorder died before it flushed) runs its trial again.
 """
 
 from __future__ import annotations
@@ -125,7 +129,8 @@ class CampaignRun:
     def __init__(self, store: CampaignStore, cells: tuple[str, ...], trial_timeout_s: float,
                  max_retries: int, limit: int = 0, clock: Callable[[], float] = time.monotonic,
                  max_outage_s: float = 0.0,
-                 wall_clock: Callable[[], float] = time.time) -> None:
+                 wall_clock: Callable[[], float] = time.time, confirm_recording: bool = False,
+                 confirm_timeout_s: float = 10.0) -> None:
         self.store = store
         self.cells = cells
         self.trial_timeout_s = trial_timeout_s
@@ -144,6 +149,11 @@ class CampaignRun:
         self._in_flight: dict[str, _InFlight] = {}
         self._health: dict[str, CellHealth] = {cell: CellHealth() for cell in cells}
         self._outage_stop = False
+        self.confirm_recording = confirm_recording
+        self.confirm_timeout_s = confirm_timeout_s
+        #: Outcomes waiting for the recorder: (trial id, attempt) -> (report, cell, since).
+        self._held: dict[tuple[int, int], tuple[TrialOutcomeReport, str, float]] = {}
+        self._confirmed_early: set[tuple[int, int]] = set()
         #: Lines for the operator (back-off, recovery); the node logs and clears them.
         self.notices: list[str] = []
         self.progress = CampaignProgress(total=len(store.plan))
@@ -154,7 +164,7 @@ class CampaignRun:
     @property
     def finished(self) -> bool:
         """True when no more commands will be sent and none is in flight."""
-        if self._in_flight:
+        if self._in_flight or self._held:
             return False
         return not self._pending or self._limit_reached() or self._outage_stop
 
@@ -180,7 +190,9 @@ class CampaignRun:
                 if health.failures and health.not_before > now]
 
     def _limit_reached(self) -> bool:
-        return self.limit > 0 and self.progress.done_this_run + len(self._in_flight) >= self.limit
+        held = len({trial_id for trial_id, _ in self._held})
+        return (self.limit > 0
+                and self.progress.done_this_run + len(self._in_flight) + held >= self.limit)
 
     # --- transitions ----------------------------------------------------------------------------
     def next_dispatches_for(self, ready_cells: tuple[str, ...] | None = None) -> list[Dispatch]:
@@ -221,15 +233,51 @@ class CampaignRun:
                 return None  # a late duplicate of a recorded trial
             self._forget_pending(report.trial_id)
             self._set_aside.pop(report.trial_id, None)
+            key = (report.trial_id, report.attempt)
+            if self.confirm_recording and key not in self._confirmed_early:
+                self._held[key] = (report, cell, self._clock())
+                return None
+            self._confirmed_early.discard(key)
             return self._record(trial, report.outcome.name, report, cell)
         if not current:
             return None  # a late ABORTED/REJECTED of an attempt already dealt with
         if report.outcome is Outcome.ABORTED:
             self.progress.aborted_attempts += 1
         self._cell_failed(cell, report)
-        if report.trial_id not in self.store.finished:
+        held = any(key[0] == report.trial_id for key in self._held)
+        if report.trial_id not in self.store.finished and not held:
             self._retry_or_set_aside(trial, report)
         return None
+
+    def on_recorded(self, trial_id: int, attempt: int) -> ResultRow | None:
+        """The recorder has this attempt's result on disk: record the held outcome."""
+        key = (trial_id, attempt)
+        held = self._held.pop(key, None)
+        if held is None:
+            if trial_id in self._by_id and trial_id not in self.store.finished:
+                self._confirmed_early.add(key)  # the result itself is still on its way
+            return None
+        for other in [k for k in self._held if k[0] == trial_id]:
+            del self._held[other]
+        if trial_id in self.store.finished:
+            return None
+        report, cell, _ = held
+        self._forget_pending(trial_id)
+        return self._record(self._by_id[trial_id], report.outcome.name, report, cell)
+
+    def _release_unconfirmed(self, now: float) -> None:
+        for key, (report, cell, since) in list(self._held.items()):
+            if now - since <= self.confirm_timeout_s:
+                continue
+            del self._held[key]
+            trial_id = key[0]
+            if trial_id in self.store.finished or any(k[0] == trial_id for k in self._held):
+                continue
+            self.notices.append(
+                f"trial {trial_id}: its result ({report.outcome.name}) was not confirmed in "
+                f"the bag within {self.confirm_timeout_s:g} s (recorder restarted?); it runs "
+                "again")
+            self._pending.appendleft(self._by_id[trial_id])
 
     def on_tick(self) -> list[ResultRow]:
         """Handle attempts whose result did not come in time (the command or result was lost)."""
@@ -241,6 +289,7 @@ class CampaignRun:
                     detail=f"no result within {flight_timeout(self.trial_timeout_s):.1f} s "
                            f"from cell {cell or '/'}")
                 self.on_result(cell, report)
+        self._release_unconfirmed(now)
         self._check_outage(now)
         return []
 

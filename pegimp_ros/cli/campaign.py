@@ -205,6 +205,7 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
         "limit": config.limit, "service_timeout_s": 60.0,
         "command_subscribers": 1 if recorder is None else 2,
         "result_subscribers": 1 if recorder is None else 2,
+        "confirm_recording": recorder is not None,
         "max_outage_s": float(args.max_outage),
         "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else
                            f"sim {c or '/'}" for i, c in enumerate(config.cells)]}

@@ -36,6 +36,9 @@ CAMPAIGN_STATUS_TOPIC: Final = "pegimp/campaign_status"
 PREDICT_SERVICE: Final = "pegimp/predict_success"
 SUGGEST_SERVICE: Final = "pegimp/suggest_impedance"
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
+#: The recorder echoes each TrialResult here once it is on disk (ids only; header.frame_id is
+#: the result's topic), so that a recorded campaign counts a trial only once it is in the bag.
+RECORDED_RESULTS_TOPIC: Final = "/recorder/recorded_results"
 
 #: Commands and results: every one must arrive.
 RELIABLE_QOS: Final = QoSProfile(

@@ -39,6 +39,8 @@ from pegimp_ros.bag.topics import (  # noqa: F401 - re-exported for existing use
 )
 from pegimp_ros.bag.writer import COMPRESSIONS, BagWriter
 from pegimp_ros.nodes.common import (
+    RECORDED_RESULTS_TOPIC,
+    RELIABLE_QOS,
     NodeParameterError,
     ParameterSpec,
     declare_parameters,
@@ -46,6 +48,7 @@ from pegimp_ros.nodes.common import (
 )
 
 NODE_NAME: Final = "recorder"
+_RESULT_TYPE: Final = "pegimp_msgs/msg/TrialResult"
 DEFAULT_TOPICS: Final = ("**/pegimp/**", "/diagnostics")
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
 
@@ -119,9 +122,16 @@ class RecorderNode(Node):
         #: Topics whose subscription was changed for a late publisher with another QoS.
         self.qos_adapted: dict[str, str] = {}
         self._skipped: set[str] = set()
+        #: TrialResults written since the last flush: (topic, raw message).
+        self._unconfirmed: list[tuple[str, bytes]] = []
         self._counts: dict[str, int] = {}
         self._flushed: dict[str, int] = {}
         try:
+            from pegimp_msgs.msg import TrialResult
+
+            self._result_class = TrialResult
+            self._recorded_pub = self.create_publisher(TrialResult, RECORDED_RESULTS_TOPIC,
+                                                       RELIABLE_QOS)
             self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
             self._discovery_timer = self.create_timer(self.settings.discovery_period_s,
                                                       self.discover)
@@ -222,6 +232,7 @@ class RecorderNode(Node):
 
     def _make_callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
         counts = self._counts
+        unconfirmed = self._unconfirmed if self._types[topic][0] == _RESULT_TYPE else None
 
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             writer = self._writer
@@ -230,16 +241,35 @@ class RecorderNode(Node):
             received = info.get("received_timestamp") or time.time_ns()
             writer.write(topic, data, received, info.get("source_timestamp") or received)
             counts[topic] += 1
+            if unconfirmed is not None:
+                unconfirmed.append((topic, bytes(data)))
 
         return on_message
 
     def flush(self) -> None:
-        """Write everything received so far to disk and publish the counts on /diagnostics."""
+        """Write everything received so far to disk, confirm results, publish the counts."""
         if self._writer is None:
             return
         self._writer.flush()
         self._flushed = dict(self._counts)
+        self._confirm_results()
         self._publish_diagnostics()
+
+    def _confirm_results(self) -> None:
+        """Echo the ids of every TrialResult that is on disk now."""
+        from rclpy.serialization import deserialize_message
+
+        pending, self._unconfirmed[:] = list(self._unconfirmed), []
+        for topic, data in pending:
+            try:
+                result = deserialize_message(data, self._result_class)
+            except Exception:  # noqa: BLE001 - a foreign layout: recorded, not confirmed
+                continue
+            echo = self._result_class(campaign_id=result.campaign_id, trial_id=result.trial_id,
+                                      attempt=result.attempt, outcome=result.outcome)
+            echo.header.frame_id = topic
+            echo.header.stamp = self.get_clock().now().to_msg()
+            self._recorded_pub.publish(echo)
 
     def _publish_diagnostics(self) -> None:
         adapted = dict(self.qos_adapted)
@@ -271,6 +301,10 @@ class RecorderNode(Node):
         if writer is None:
             return
         writer.close()
+        try:
+            self._confirm_results()
+        except Exception as error:  # noqa: BLE001 - the context may be shut down already
+            self.get_logger().warning(f"could not confirm the last results: {error}")
         self._log_counts(final=True)
         self.get_logger().info(f"bag written: {writer.directory}")
 

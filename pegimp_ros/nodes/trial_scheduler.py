@@ -30,6 +30,7 @@ from pegimp_ros.core.impedance import PARAMETER_NAMES
 from pegimp_ros.nodes.common import (
     CAMPAIGN_STATUS_TOPIC,
     LATCHED_QOS,
+    RECORDED_RESULTS_TOPIC,
     RELIABLE_QOS,
     SUGGEST_SERVICE,
     TRIAL_COMMAND_TOPIC,
@@ -73,6 +74,8 @@ SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("max_outage_s", 0.0,
                   "end the run when every cell has failed for this long (0 = wait forever)",
                   0.0, 10.0**7),
+    ParameterSpec("confirm_recording", False,
+                  "count a trial only once the recorder confirms its result is in the bag"),
     ParameterSpec("cell_addresses", [""],
                   "robot address of each cell (host:port), for log lines; '' = unknown"),
 )
@@ -98,6 +101,7 @@ class TrialScheduler(Node):
         self._command_subscribers = values.pop("command_subscribers")
         self._result_subscribers = values.pop("result_subscribers")
         max_outage_s = values.pop("max_outage_s")
+        confirm_recording = bool(values.pop("confirm_recording"))
         addresses = [a for a in values.pop("cell_addresses")]
         self._started_dispatching = False
         values["pegs"] = tuple(values["pegs"])
@@ -117,7 +121,8 @@ class TrialScheduler(Node):
                            for i, cell in enumerate(self.config.cells)}
         self.run = CampaignRun(self.store, self.config.cells, self.config.trial_timeout_s,
                                self.config.max_retries, self.config.limit,
-                               max_outage_s=max_outage_s)
+                               max_outage_s=max_outage_s,
+                               confirm_recording=confirm_recording)
         self.done = False
         self.exit_code = 0
         self._command_pubs = {
@@ -130,6 +135,9 @@ class TrialScheduler(Node):
             for cell in self.config.cells]
         self._status_pub = self.create_publisher(CampaignStatus, CAMPAIGN_STATUS_TOPIC,
                                                  LATCHED_QOS)
+        self._recorded_sub = self.create_subscription(
+            TrialResult, RECORDED_RESULTS_TOPIC, self._on_recorded, RELIABLE_QOS) \
+            if confirm_recording else None
         self._tick_timer = self.create_timer(_TICK_S, self._on_tick)
         self._status_timer = self.create_timer(self._status_period_s, self._publish_status)
         self._last_log = 0.0
@@ -254,6 +262,17 @@ class TrialScheduler(Node):
             self.get_logger().warning(f"trial {msg.trial_id} attempt {msg.attempt} on "
                                       f"{self._cell_name(cell)}: {outcome.name} ({msg.detail})")
         elif row is not None and not row.samples_complete:
+            self.get_logger().warning(
+                f"trial {row.trial_id}: {row.outcome} with incomplete wrench data "
+                f"({row.wrench_samples} of {row.wrench_samples_expected} samples)")
+        self._log_notices()
+        self._dispatch()
+
+    def _on_recorded(self, msg: TrialResult) -> None:
+        if msg.campaign_id != self.config.campaign_id or self.done:
+            return
+        row = self.run.on_recorded(msg.trial_id, msg.attempt)
+        if row is not None and not row.samples_complete:
             self.get_logger().warning(
                 f"trial {row.trial_id}: {row.outcome} with incomplete wrench data "
                 f"({row.wrench_samples} of {row.wrench_samples_expected} samples)")

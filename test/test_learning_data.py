@@ -50,7 +50,8 @@ def _write_bag(path: Path, outcomes: list[tuple[str, int, str]]) -> np.ndarray:
                 outcome=outcome, detail="", duration_s=1.0, insertion_depth_m=0.0,
                 peak_wrench=types["geometry_msgs/msg/Wrench"](
                     force=vector(x=0.0, y=0.0, z=0.0), torque=vector(x=0.0, y=0.0, z=0.0)),
-                backend="sim", final_z_m=-0.1, wrench_samples=0)
+                backend="sim", final_z_m=-0.1, wrench_samples=0, trial_started=True,
+                command_invalid=False, wrench_samples_expected=0)
             writer.write(connections[topic], number * 1_000_000_000,
                          store.serialize_cdr(msg, msgtype))
     return values

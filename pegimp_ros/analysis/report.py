@@ -156,6 +156,8 @@ def analyse(table: TrialTable, options: AnalysisOptions,
 
     with progress.step("success rates (Table I)"):
         excluded_all = {"aborted": 0, "rejected": 0}
+        if any(c.get("incomplete") for c in table.excluded.values()):
+            excluded_all["incomplete"] = 0  # trials with lost wrench samples (results.csv)
         excluded: dict[str, dict[str, int]] = {}
         rates: dict[str, Any] = {}
         for peg, part in groups:
@@ -167,8 +169,7 @@ def analyse(table: TrialTable, options: AnalysisOptions,
                           "success_or_partial_rate": reached / trials if trials else None}
             if peg != "all":
                 counts = table.excluded.get(peg, {"aborted": 0, "rejected": 0})
-                excluded[peg] = {"aborted": counts.get("aborted", 0),
-                                 "rejected": counts.get("rejected", 0)}
+                excluded[peg] = {key: counts.get(key, 0) for key in excluded_all}
                 for key in excluded_all:
                     excluded_all[key] += excluded[peg][key]
         for peg, counts in table.excluded.items():
@@ -322,7 +323,13 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
     lines += ["", "Trials = successes + partials + failures; a partial is a trial that reached "
               "the partial-success depth but not the success depth (the authors' "
               "`partialSuccess` column is the success-or-partial count). Aborted and rejected "
-              "trials are excluded from every statistic.", ""]
+              "trials are excluded from every statistic."]
+    incomplete = results["excluded"].get("all", {}).get("incomplete", 0)
+    if incomplete:
+        noun = "trial" if incomplete == 1 else "trials"
+        lines += [f"{incomplete} {noun} with incomplete wrench data (samples lost on the way) "
+                  "excluded too."]
+    lines += [""]
     if "success_rates.png" in figure_names:
         lines += ["![success rates](success_rates.png)", ""]
     lines += ["Successes per design category (small/medium/large, the paper's bins):", "",

@@ -2,7 +2,11 @@
 
 Starts the nodes as child processes (namespaced ``/cell1 ...`` when ``--cells`` > 1), shows a
 progress bar from ``campaign_status``, stops everything cleanly at the end or on Ctrl-C and
-prints a summary. Results land in ``OUT/results.csv``, the bag in ``OUT/bag/``.
+prints a summary. Results land in ``OUT/results.csv`` (every attempt in ``OUT/attempts.csv``),
+the bag in ``OUT/bag/``. One writer per campaign directory: a second ``pegimp campaign`` on the
+same ``--out`` is refused while the first (or one of its nodes) runs. The nodes end when this
+command dies, however it dies. Exit codes: 0 complete (or stopped at ``--limit``), 1 error,
+3 trials left without an outcome (continue with ``--resume``), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -66,11 +70,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="seconds a trial may take before it is aborted and retried "
                              "(default 60)")
     parser.add_argument("--max-retries", type=int, default=2,
-                        help="retries of an aborted or timed-out trial (default 2)")
+                        help="retries of a trial that aborted on the robot (default 2); after "
+                             "that it is left for --resume")
+    parser.add_argument("--max-outage", type=float, default=0.0, metavar="SECONDS",
+                        help="end the campaign when every cell's robot has been unreachable or "
+                             "failing for this long (default 0: wait for it to come back)")
     parser.add_argument("--campaign-id", default="",
                         help="name of the campaign (default: the name of --out)")
     parser.add_argument("--out", required=True,
-                        help="campaign directory: results.csv, bag/, logs/, params/ (required)")
+                        help="campaign directory: results.csv, attempts.csv, bag/, logs/, "
+                             "params/ (required)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the campaign in --out (same configuration)")
     parser.add_argument("--no-record", action="store_true",
@@ -122,6 +131,8 @@ def run_campaign(args: argparse.Namespace) -> int:
 
     config = _config_from_args(args)
     directory = Path(config.output_dir)
+    if not (args.max_outage >= 0.0):
+        raise CommandError(f"--max-outage must be >= 0 seconds, got {args.max_outage}")
     try:
         if (directory / CAMPAIGN_FILE).exists():
             if not args.resume:
@@ -138,6 +149,42 @@ def run_campaign(args: argparse.Namespace) -> int:
     except CampaignConfigError as error:
         raise CommandError(str(error)) from None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    lock = _lock_directory(directory)
+    try:
+        return _run_locked(args, config, directory, lock)
+    finally:
+        lock.release()
+
+
+def _lock_directory(directory: Path):
+    """Take the campaign directory's lock; a live holder is refused with a one-line error."""
+    from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError, holder_pid
+
+    pid = holder_pid(directory)
+    # A holder that is gone leaves only its nodes, which end within seconds: wait for them.
+    alive = pid is not None and _pid_alive(pid)
+    try:
+        return CampaignLock.acquire(directory, wait_s=0.0 if alive else 15.0,
+                                    use_inherited=False)
+    except CampaignLockedError as error:
+        raise CommandError(str(error)) from None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
+    from pegimp_ros.campaign.lock import LOCK_FD_ENV
+    from pegimp_ros.campaign.store import RESULTS_FILE, read_results
+
+    before = set(read_results(directory / RESULTS_FILE))
 
     from pegimp_ros.campaign.cell import CellProcessError, LocalCell
 
@@ -178,30 +225,52 @@ def run_campaign(args: argparse.Namespace) -> int:
         "output_dir": config.output_dir, "cells": list(config.cells),
         "design_file": config.design_file, "min_probability": config.min_probability,
         "limit": config.limit, "service_timeout_s": 60.0,
-        "command_subscribers": 1 if recorder is None else 2}
-    scheduler = cell.add("trial_scheduler", "trial_scheduler", scheduler_parameters)
+        "command_subscribers": 1 if recorder is None else 2,
+        "result_subscribers": 1 if recorder is None else 2,
+        "confirm_recording": recorder is not None,
+        "max_outage_s": float(args.max_outage),
+        "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else
+                           f"sim {c or '/'}" for i, c in enumerate(config.cells)]}
+    # The scheduler writes the ledger under this command's lock (it inherits the descriptor).
+    scheduler = cell.add("trial_scheduler", "trial_scheduler", scheduler_parameters,
+                         pass_fds=(lock.fd,), extra_env={LOCK_FD_ENV: str(lock.fd)})
 
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     previous_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
     monitor = None
+    bag_dirs = [] if bag_dir is None else [bag_dir]
+    run_started = time.time()
     try:
         with cell:
             for process in [p for p in (recorder, predictor) if p is not None] + bridges:
                 cell.start(process)
             # The predictor is needed only by the suggested design; elsewhere it is a service
             # for other nodes, and its failure is reported without stopping the campaign.
-            required = [p for p in (recorder,) if p is not None]
+            required: list = []
             optional = []
             if predictor is not None:
                 (required if config.design == "suggested" else optional).append(predictor)
             monitor = _Monitor(config, recording=recorder is not None)
-            monitor.wait_ready(cell, required + bridges, interrupted, timeout_s=60.0)
+            monitor.wait_ready(cell, required + bridges + ([recorder] if recorder else []),
+                               interrupted, timeout_s=60.0)
             if not interrupted.is_set():
                 cell.start(scheduler)
                 monitor.follow(cell, scheduler, required, bridges, optional, interrupted,
-                               progress=not args.no_progress)
-            codes = cell.stop()
+                               progress=not args.no_progress, recorder=recorder,
+                               bag_dirs=bag_dirs)
+            if recorder is not None and bag_dirs and recorder.running and \
+                    not scheduler.running and not interrupted.is_set():
+                # The bridges stay up (to resend) until the recorder has every result.
+                expected = _results_received_since(directory, run_started)
+                waited = time.monotonic()
+                if monitor.wait_recorded(expected, bag_dirs[-1], 20.0, interrupted):
+                    print(f"recorder has all {expected} results of this run "
+                          f"({time.monotonic() - waited:.1f} s after the scheduler ended)")
+                else:
+                    print(f"warning: the recorder did not confirm all {expected} results of "
+                          "this run within 20 s", file=sys.stderr)
+            codes = cell.stop(last=(recorder,) if recorder is not None else ())
     except CellProcessError as error:
         raise CommandError(str(error)) from None
     finally:
@@ -209,11 +278,75 @@ def run_campaign(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, previous_term)
         if monitor is not None:
             monitor.close()
-    return _summarise(config, directory, bag_dir, codes, interrupted.is_set())
+    times = cell.stop_times()
+    if times:
+        slowest = max(times, key=times.get)
+        print(f"nodes stopped: slowest {slowest} {times[slowest]:.2f} s after SIGINT")
+    return _summarise(config, directory, bag_dirs, codes, interrupted.is_set(), before,
+                      cell.slow_stops())
 
 
-def _summarise(config, directory: Path, bag_dir: Path | None, codes: dict[str, int | None],
-               interrupted: bool) -> int:
+def _results_received_since(directory: Path, since: float) -> int:
+    """TrialResults the scheduler received since ``since`` (its attempts log; no timeouts)."""
+    from pegimp_ros.campaign.store import ATTEMPTS_FILE, read_attempt_rows
+
+    return sum(1 for row in read_attempt_rows(directory / ATTEMPTS_FILE)
+               if row.at >= since and not row.detail.startswith("no result within"))
+
+
+def _has_data(bag_dir: Path) -> bool:
+    """True when the bag directory holds a storage file with any bytes in it.
+
+    A recorder killed before its first flush leaves an empty file: nothing to read or recover.
+    """
+    return any(f.stat().st_size > 0 for f in bag_dir.glob("*.mcap"))
+
+
+def bag_results(bag_dirs: list[Path], campaign_id: str) -> dict[int, set[str]]:
+    """Outcome names per trial id of every TrialResult of ``campaign_id`` in the bags."""
+    from pegimp_msgs.msg import TrialResult
+    from rclpy.serialization import deserialize_message
+
+    from pegimp_ros.bag.reader import BagReader
+
+    outcome_names = {1: "SUCCESS", 2: "PARTIAL", 3: "FAILURE", 4: "ABORTED", 5: "REJECTED"}
+    in_bag: dict[int, set[str]] = collections.defaultdict(set)
+    for bag_dir in bag_dirs:
+        if not _has_data(bag_dir):
+            continue
+        with BagReader(bag_dir) as reader:
+            topics = [t for t in reader.topics if t.endswith("/pegimp/trial_result")]
+            for message in reader.messages(topics):
+                result = deserialize_message(message.data, TrialResult)
+                if result.campaign_id == campaign_id:
+                    in_bag[result.trial_id].add(outcome_names.get(result.outcome, "?"))
+    return in_bag
+
+
+def bag_vs_results(bag_dirs: list[Path], directory: Path, before: set[int],
+                   campaign_id: str) -> list[str]:
+    """Differences between the outcomes in a run's bags and the rows that run added."""
+    from pegimp_ros.campaign.store import RESULTS_FILE, read_results
+
+    rows = {k: v for k, v in read_results(directory / RESULTS_FILE).items() if k not in before}
+    in_bag = bag_results(bag_dirs, campaign_id)
+    problems = []
+    missing = sorted(t for t, row in rows.items() if row.outcome not in in_bag.get(t, set()))
+    if missing:
+        problems.append(f"{len(missing)} recorded trials have no such result in the bag "
+                        f"(first: {missing[:5]})")
+    final = {"SUCCESS", "PARTIAL", "FAILURE"}
+    unrecorded = sorted(t for t, names in in_bag.items()
+                        if names & final and t not in rows and t not in before)
+    if unrecorded:
+        problems.append(f"{len(unrecorded)} trials with an outcome in the bag are not in "
+                        f"results.csv (first: {unrecorded[:5]})")
+    return problems
+
+
+def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, int | None],
+               interrupted: bool, before: set[int] = frozenset(),
+               slow: dict[str, float] | None = None) -> int:
     from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 
     rows = read_results(directory / RESULTS_FILE)
@@ -228,24 +361,62 @@ def _summarise(config, directory: Path, bag_dir: Path | None, codes: dict[str, i
     if len(per_cell) > 1:
         print("per cell: " + ", ".join(f"{c}: {n}" for c, n in sorted(per_cell.items())))
     print(f"results: {directory / RESULTS_FILE}")
-    if bag_dir is not None:
-        print(f"bag:     {bag_dir}")
+    if bag_dirs:
+        print(f"bag:     {', '.join(str(b) for b in bag_dirs)}")
     print(f"logs:    {directory / 'logs'}")
+    status = 0
+    incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
+                     and not row.samples_complete)
+    if incomplete:
+        print(f"warning: {incomplete} trials have incomplete wrench data (see the "
+              "wrench_samples columns)", file=sys.stderr)
+    if any(_has_data(b) for b in bag_dirs):
+        try:
+            problems = bag_vs_results([b for b in bag_dirs if _has_data(b)],
+                                      directory, set(before), config.campaign_id)
+        except Exception as error:  # noqa: BLE001 - a broken bag is reported, not raised
+            problems = [f"cannot read the bag: {type(error).__name__}: {error}"]
+        if problems:
+            print(f"error: the bag does not match results.csv: {'; '.join(problems)}",
+                  file=sys.stderr)
+            status = 1
+        else:
+            print(f"bag check: every trial of this run is in the bag "
+                  f"({len(set(rows) - set(before))} results)")
+    if slow:
+        print("error: nodes that did not end within 2 s of SIGINT: "
+              + ", ".join(f"{label} ({seconds:.1f} s)" for label, seconds in slow.items()),
+              file=sys.stderr)
+        status = 1
     scheduler_code = codes.get("trial_scheduler")
     if interrupted:
         print("interrupted: continue with --resume")
         return 130
+    if scheduler_code == 3:
+        left = _trials_left(directory, rows)
+        print(f"error: {left} trials not run; continue with --resume", file=sys.stderr)
+        return 3
     if scheduler_code not in (0, None):
         print(f"trial_scheduler exited with code {scheduler_code}; see "
               f"{directory / 'logs' / 'trial_scheduler.log'}", file=sys.stderr)
         return 1
     failed = {label: code for label, code in codes.items() if code not in (0, None, -2, 130)}
     if failed:
-        print(f"warning: processes ended with codes {failed}", file=sys.stderr)
-    return 0
+        print(f"error: processes ended with codes {failed}", file=sys.stderr)
+        return 1
+    return status
 
 
+def _trials_left(directory: Path, rows: dict) -> int:
+    from pegimp_ros.campaign.store import TRIALS_FILE, read_plan
+
+    return sum(1 for trial in read_plan(directory / TRIALS_FILE) if trial.trial_id not in rows)
+
+
+#: A node that dies this many times in a row, each within _CRASH_LOOP_S of its start, is not
+#: restarted again (a crash loop); one that ran longer before dying is always restarted.
 _BRIDGE_RESTARTS = 3
+_CRASH_LOOP_S = 10.0
 
 
 class _Monitor:
@@ -268,10 +439,37 @@ class _Monitor:
         self.status: Any = None
         self._subscription = self.node.create_subscription(
             CampaignStatus, CAMPAIGN_STATUS_TOPIC, self._on_status, LATCHED_QOS)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        #: Results per result topic that the recorder has on disk (from its /diagnostics).
+        self.recorded_results: dict[str, int] = {}
+        self._diagnostics = self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self.executor = SingleThreadedExecutor(context=self._context)
         self.executor.add_node(self.node)
         self._recording = recording
         self._closed = False
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            if status.name.endswith("recorder: bag"):
+                counts = {kv.key: kv.value for kv in status.values}
+                bag = counts.get("output_dir", "")
+                self.recorded_results = {
+                    f"{bag}|{key}": int(value) for key, value in counts.items()
+                    if key.endswith("/pegimp/trial_result") and value.isdigit()}
+
+    def wait_recorded(self, results: int, bag_dir: Path, timeout_s: float,
+                      interrupted: threading.Event) -> bool:
+        """Wait until the recorder of ``bag_dir`` has ``results`` TrialResults on disk."""
+        deadline = time.monotonic() + timeout_s
+        prefix = f"{bag_dir}|"
+        while time.monotonic() < deadline and not interrupted.is_set():
+            have = sum(n for key, n in self.recorded_results.items() if key.startswith(prefix))
+            if have >= results:
+                return True
+            self._spin(0.1)
+        return False
 
     def _on_status(self, msg: Any) -> None:
         if msg.campaign_id == self.config.campaign_id:
@@ -305,14 +503,17 @@ class _Monitor:
             self._spin(0.1)
 
     def follow(self, cell, scheduler, required, bridges, optional,
-               interrupted: threading.Event, progress: bool) -> None:
+               interrupted: threading.Event, progress: bool, recorder=None,
+               bag_dirs: list[Path] | None = None) -> None:
         """Show progress until the scheduler exits (or Ctrl-C); restart bridges that die.
 
-        A dead bridge is started again (up to ``_BRIDGE_RESTARTS`` times each); the scheduler
-        retries the trial it was running once that attempt times out.
+        A dead bridge is started again (unless it crash-loops: ``_BRIDGE_RESTARTS`` deaths in
+        a row, each within ``_CRASH_LOOP_S`` of its start); the scheduler retries its trial. A
+        dead recorder's bag is recovered and a new recorder records into the next bag
+        directory (appended to ``bag_dirs``); the scheduler sends nothing until it listens.
         """
         warned: set[str] = set()
-        restarts: dict[str, int] = {}
+        quick_deaths: dict[str, int] = {}
         bar = None
         if progress:
             from pegimp_ros.cli.progress import progress_bar
@@ -323,17 +524,20 @@ class _Monitor:
             while not interrupted.is_set() and scheduler.running:
                 self._spin(0.2)
                 cell.check_alive(*required)
-                for bridge in bridges:
-                    if bridge.returncode is None:
+                for process in bridges + ([recorder] if recorder is not None else []):
+                    if process.returncode is None:
                         continue
-                    count = restarts.get(bridge.label, 0)
+                    quick = time.monotonic() - process.started_at < _CRASH_LOOP_S
+                    count = quick_deaths.get(process.label, 0) + 1 if quick else 0
                     if count >= _BRIDGE_RESTARTS:
-                        cell.check_alive(bridge)
-                    restarts[bridge.label] = count + 1
-                    print(f"warning: {bridge.label} exited with code {bridge.returncode}; "
-                          f"restarting it ({count + 1}/{_BRIDGE_RESTARTS}); its trial is retried",
-                          file=sys.stderr)
-                    cell.restart(bridge)
+                        cell.check_alive(process)
+                    quick_deaths[process.label] = count
+                    if process is recorder:
+                        self._restart_recorder(cell, recorder, bag_dirs)
+                        continue
+                    print(f"warning: {process.label} exited with code {process.returncode}; "
+                          f"restarting it; its trial is retried", file=sys.stderr)
+                    cell.restart(process)
                 for process in optional:
                     if process.returncode is not None and process.label not in warned:
                         warned.add(process.label)
@@ -344,13 +548,37 @@ class _Monitor:
                     status = self.status
                     bar.total = status.trials_total
                     bar.n = status.trials_done
-                    bar.set_postfix_str(f"success {100 * status.success_rate:.1f}%", refresh=False)
+                    waiting = (f", waiting: {', '.join(status.waiting_reasons)}"
+                               if status.waiting_cells else "")
+                    bar.set_postfix_str(f"success {100 * status.success_rate:.1f}%{waiting}",
+                                        refresh=False)
                     bar.refresh()
-            if scheduler.returncode not in (None, 0):
+            if scheduler.returncode not in (None, 0, 3):
                 raise _scheduler_failed(scheduler)
         finally:
             if bar is not None:
                 bar.close()
+
+    @staticmethod
+    def _restart_recorder(cell, recorder, bag_dirs: list[Path] | None) -> None:
+        from pegimp_ros.bag.errors import BagError
+        from pegimp_ros.bag.recover import recover_bag
+
+        old = Path(recorder.parameters["output_dir"])
+        note = ""
+        try:
+            if _has_data(old):
+                report = recover_bag(old)
+                note = f"; its bag {old} recovered ({report.messages} messages)"
+        except BagError as error:
+            note = f"; its bag {old} could not be recovered: {error}"
+        new = _next_bag_dir(cell.directory)
+        recorder.parameters = {**recorder.parameters, "output_dir": str(new)}
+        if bag_dirs is not None:
+            bag_dirs.append(new)
+        print(f"warning: recorder exited with code {recorder.returncode}{note}; recording "
+              f"into {new}", file=sys.stderr)
+        cell.restart(recorder)
 
     def close(self) -> None:
         if self._closed:

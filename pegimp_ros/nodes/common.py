@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Final, Sequence
@@ -34,6 +36,9 @@ CAMPAIGN_STATUS_TOPIC: Final = "pegimp/campaign_status"
 PREDICT_SERVICE: Final = "pegimp/predict_success"
 SUGGEST_SERVICE: Final = "pegimp/suggest_impedance"
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
+#: The recorder echoes each TrialResult here once it is on disk (ids only; header.frame_id is
+#: the result's topic), so that a recorded campaign counts a trial only once it is in the bag.
+RECORDED_RESULTS_TOPIC: Final = "/recorder/recorded_results"
 
 #: Commands and results: every one must arrive.
 RELIABLE_QOS: Final = QoSProfile(
@@ -107,16 +112,68 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, 
     return values
 
 
+#: Environment variable naming the process whose death ends the node (set by ``pegimp campaign``).
+PARENT_PID_ENV: Final = "PEGIMP_PARENT_PID"
+_PARENT_POLL_S: Final = 0.25
+_DRAIN_QUIET_S: Final = 0.25
+
+
+def watch_parent(parent_pid: int | None = None) -> threading.Thread | None:
+    """SIGTERM this process when ``parent_pid`` (default ``$PEGIMP_PARENT_PID``) is gone.
+
+    A second line behind the kernel's parent-death signal: it also covers a parent that
+    started the node from a thread that has since ended. Returns the watching thread, if any.
+    """
+    if parent_pid is None:
+        text = os.environ.get(PARENT_PID_ENV, "")
+        if not text.isdigit():
+            return None
+        parent_pid = int(text)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(_PARENT_POLL_S)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    thread = threading.Thread(target=watch, name="parent-watch", daemon=True)
+    thread.start()
+    return thread
+
+
+def _drain(spinner: Executor, node: Node, limit_s: float) -> None:
+    """Spin until ``node.drain_progress()`` stops changing for a moment, at most ``limit_s``."""
+    if limit_s <= 0.0:
+        return
+    progress = getattr(node, "drain_progress", None)
+    end = time.monotonic() + limit_s
+    last, quiet_since = None, time.monotonic()
+    while time.monotonic() < end:
+        spinner.spin_once(timeout_sec=0.02)
+        if progress is None:
+            continue
+        value = progress()
+        if value != last:
+            last, quiet_since = value, time.monotonic()
+        elif time.monotonic() - quiet_since > _DRAIN_QUIET_S:
+            return
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
-             fatal_errors: tuple[type[Exception], ...] = ()) -> int:
+             fatal_errors: tuple[type[Exception], ...] = (), drain_s: float = 0.0,
+             exit_code: Callable[[], int] | None = None) -> int:
     """Run a node with the Jazzy ``main`` shape; SIGINT and SIGTERM finish it cleanly.
 
     With ``until``, spinning ends once it returns True (after ``linger_s`` more, so that last
-    messages reach their subscribers). A :class:`NodeParameterError` or one of ``fatal_errors``
-    (at start-up or while spinning) is printed as one line and gives exit code 2; a clean stop
-    gives 0. ``destroy_node()`` runs in every case, while the context is still valid.
+    messages reach their subscribers). With ``drain_s``, a stop signal is followed by up to
+    that much more spinning, so that messages already delivered are handled (a recorder
+    writes them); a node with a ``drain_progress()`` counter stops draining once it is still. A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while
+    spinning) is printed as one line and gives exit code 2; a clean stop gives 0.
+    ``destroy_node()`` runs in every case, while the context is still valid. ``exit_code()``
+    gives the code of a clean stop (default 0). When started by ``pegimp campaign``, the node
+    ends when that process dies (:func:`watch_parent`) and exits without interpreter teardown
+    (:func:`exit_now_if_child`).
     """
     # rclpy's own SIGINT handler would shut the context down before the node can report what
     # it was doing (e.g. an aborted trial); KeyboardInterrupt lets destroy_node() publish first.
@@ -129,29 +186,51 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, on_sigterm)
+    watch_parent()
+    code: int | None = None
     try:
         node = make_node()
         spinner = make_executor() if make_executor is not None else SingleThreadedExecutor()
         spinner.add_node(node)
         try:
-            if until is None:
-                spinner.spin()
-            else:
-                while not until():
+            try:
+                # Short waits, never an unbounded spin(): a signal is handled only when the
+                # main thread is back in Python, and a node without timers would never be.
+                while until is None or not until():
                     spinner.spin_once(timeout_sec=0.1)
-                end = time.monotonic() + linger_s
-                while time.monotonic() < end:
-                    spinner.spin_once(timeout_sec=0.05)
+                if until is not None:
+                    end = time.monotonic() + linger_s
+                    while time.monotonic() < end:
+                        spinner.spin_once(timeout_sec=0.05)
+            except KeyboardInterrupt:
+                _drain(spinner, node, drain_s)
+                raise
         finally:
-            spinner.shutdown(timeout_sec=2.0)
+            spinner.shutdown(timeout_sec=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (NodeParameterError, *fatal_errors) as error:
         print(f"[ERROR] {error}", file=sys.stderr)
-        return 2
+        code = 2
     finally:
         signal.signal(signal.SIGTERM, previous_sigterm)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    if code is None:
+        code = exit_code() if exit_code is not None else 0
+    return exit_now_if_child(code)
+
+
+def exit_now_if_child(code: int) -> int:
+    """End a node process started by ``pegimp campaign`` at once, skipping interpreter teardown.
+
+    Everything is closed by then (bag, results, sockets); unloading large libraries (torch)
+    at exit can take seconds on a loaded machine, and the campaign expects nodes to end within
+    2 s of SIGINT. Elsewhere (``ros2 run``, tests) it just returns ``code``.
+    """
+    if os.environ.get(PARENT_PID_ENV, "").isdigit():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code

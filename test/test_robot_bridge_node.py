@@ -148,8 +148,9 @@ def _invalid_values() -> st.SearchStrategy[dict[str, float]]:
                                                       min_size=1)).map(lambda p: p[0] | p[1])
 
 
-#: ROS strings end at a NUL character, so drawn text has none.
-NO_NUL = st.characters(blacklist_characters="\x00")
+#: ROS strings are UTF-8 and end at a NUL character, so drawn text has neither a NUL nor a lone
+#: surrogate (which has no UTF-8 form).
+NO_NUL = st.characters(exclude_categories=("Cs",), exclude_characters="\x00")
 VALID_PEGS = st.sampled_from(["triangle", "square", "hexagon", "cylinder"])
 INVALID_PEGS = st.one_of(st.sampled_from(["", "octagon", "Square", "square ", "sq\u00e4re"]),
                          st.text(NO_NUL, max_size=30).filter(lambda t: t not in PEGS))

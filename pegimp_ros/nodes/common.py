@@ -112,6 +112,49 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, 
     return values
 
 
+HELP_FLAGS: Final = ("-h", "--help")
+
+
+def help_requested(args: Sequence[str] | None) -> bool:
+    """Whether ``args`` (``[executable, *args]``) ask for help before any ``--ros-args``.
+
+    ``--help`` after ``--ros-args`` belongs to ROS (its own argument parser answers it).
+    """
+    words = list(args[1:]) if args is not None else sys.argv[1:]
+    if "--ros-args" in words:
+        words = words[:words.index("--ros-args")]
+    return any(word in HELP_FLAGS for word in words)
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_format_value(item) for item in value) + "]"
+    return str(value)
+
+
+def format_parameters(executable: str, summary: str, specs: Sequence[ParameterSpec]) -> str:
+    """The ``--help`` text of a node: usage, what it does, and every declared parameter."""
+    lines = [f"usage: {executable} [--ros-args -p NAME:=VALUE ...]", "", summary, "",
+             "parameters (set with --ros-args -p NAME:=VALUE"
+             + ("; all read-only once started):" if all(s.read_only for s in specs) else "):")]
+    for spec in specs:
+        details = [f"default {_format_value(spec.default)}"]
+        if spec.choices:
+            details.append("one of: " + ", ".join(spec.choices))
+        if spec.min_value is not None and spec.max_value is not None:
+            details.append(f"range {_format_value(spec.min_value)} .. "
+                           f"{_format_value(spec.max_value)}")
+        if not spec.read_only and not all(s.read_only for s in specs):
+            details.append("settable while running")
+        lines.append(f"  {spec.name}  ({type(spec.default).__name__}; {'; '.join(details)})")
+        lines.append(f"      {spec.description}")
+    return "\n".join(lines) + "\n"
+
+
 #: Environment variable naming the process whose death ends the node (set by ``pegimp campaign``).
 PARENT_PID_ENV: Final = "PEGIMP_PARENT_PID"
 _PARENT_POLL_S: Final = 0.25
@@ -162,7 +205,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
              fatal_errors: tuple[type[Exception], ...] = (), drain_s: float = 0.0,
-             exit_code: Callable[[], int] | None = None) -> int:
+             exit_code: Callable[[], int] | None = None,
+             parameters: Sequence[ParameterSpec] = (), summary: str = "") -> int:
     """Run a node with the Jazzy ``main`` shape; SIGINT and SIGTERM finish it cleanly.
 
     With ``until``, spinning ends once it returns True (after ``linger_s`` more, so that last
@@ -173,8 +217,13 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     ``destroy_node()`` runs in every case, while the context is still valid. ``exit_code()``
     gives the code of a clean stop (default 0). When started by ``pegimp campaign``, the node
     ends when that process dies (:func:`watch_parent`) and exits without interpreter teardown
-    (:func:`exit_now_if_child`).
+    (:func:`exit_now_if_child`). With ``-h``/``--help`` before any ``--ros-args``, it prints
+    ``summary`` and ``parameters`` and returns 0 without starting ROS or the node.
     """
+    if help_requested(args):
+        executable = os.path.basename((list(args) if args is not None else sys.argv)[0] or "node")
+        sys.stdout.write(format_parameters(executable, summary, parameters))
+        return 0
     # rclpy's own SIGINT handler would shut the context down before the node can report what
     # it was doing (e.g. an aborted trial); KeyboardInterrupt lets destroy_node() publish first.
     rclpy.init(args=list(args) if args is not None else None,

@@ -139,7 +139,9 @@ class Predictor(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run pegimp_ros predictor``."""
-    return run_node(Predictor, args, make_executor=lambda: MultiThreadedExecutor(num_threads=2))
+    return run_node(Predictor, args, make_executor=lambda: MultiThreadedExecutor(num_threads=2),
+                    parameters=PREDICTOR_PARAMETERS,
+                    summary="Answers PredictSuccess and SuggestImpedance with the trained network.")
 
 
 if __name__ == "__main__":

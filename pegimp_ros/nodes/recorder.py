@@ -315,7 +315,10 @@ class RecorderNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM; the bag is finished either way."""
-    return run_node(RecorderNode, args, fatal_errors=(BagError, RecorderError), drain_s=1.5)
+    return run_node(RecorderNode, args, fatal_errors=(BagError, RecorderError), drain_s=1.5,
+                    parameters=RECORDER_PARAMETERS,
+                    summary="Records the pegimp topics into an MCAP bag directory until SIGINT or "
+                            "SIGTERM.")
 
 
 if __name__ == "__main__":

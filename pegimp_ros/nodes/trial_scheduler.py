@@ -356,7 +356,10 @@ def main(args: Sequence[str] | None = None) -> int:
         return holder[0]
 
     return run_node(make, args, until=lambda: bool(holder) and holder[0].done,
-                    exit_code=lambda: holder[0].exit_code if holder and holder[0].done else 0)
+                    exit_code=lambda: holder[0].exit_code if holder and holder[0].done else 0,
+                    parameters=SCHEDULER_PARAMETERS,
+                    summary="Runs a campaign: sends each planned trial to a cell and writes "
+                            "campaign.yaml, trials.csv and results.csv.")
 
 
 if __name__ == "__main__":

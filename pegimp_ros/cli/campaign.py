@@ -3,7 +3,8 @@
 Starts the nodes as child processes (namespaced ``/cell1 ...`` when ``--cells`` > 1), shows a
 progress bar from ``campaign_status``, stops everything cleanly at the end or on Ctrl-C and
 prints a summary. Results land in ``OUT/results.csv`` (every attempt in ``OUT/attempts.csv``),
-the bag in ``OUT/bag/``. One writer per campaign directory: a second ``pegimp campaign`` on the
+the bag in ``OUT/bag/`` (``OUT/bag_1/`` ... after ``--resume`` or a recorder restart;
+``pegimp analyze OUT`` reads the whole campaign). One writer per campaign directory: a second ``pegimp campaign`` on the
 same ``--out`` is refused while the first (or one of its nodes) runs. The nodes end when this
 command dies, however it dies. Exit codes: 0 complete (or stopped at ``--limit``), 1 error,
 3 trials left without an outcome (continue with ``--resume``), 130 interrupted.
@@ -21,7 +22,12 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pegimp_ros.cli.main import CommandError
+from pegimp_ros.campaign.bag_check import bag_results, bag_vs_results, campaign_bags
+from pegimp_ros.campaign.bag_check import has_data as _has_data
+from pegimp_ros.campaign.bag_check import next_bag_dir as _next_bag_dir
+from pegimp_ros.cli.main import CommandError, plural
+
+__all__ = ["bag_results", "bag_vs_results", "register", "run_campaign"]
 
 if TYPE_CHECKING:
     from pegimp_ros.campaign.config import CampaignConfig
@@ -78,8 +84,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--campaign-id", default="",
                         help="name of the campaign (default: the name of --out)")
     parser.add_argument("--out", required=True,
-                        help="campaign directory: results.csv, attempts.csv, bag/, logs/, "
-                             "params/ (required)")
+                        help="campaign directory: results.csv, attempts.csv, bag/ (bag_1/ ... "
+                             "after --resume), logs/, params/ (required)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the campaign in --out (same configuration)")
     parser.add_argument("--no-record", action="store_true",
@@ -115,18 +121,9 @@ def _config_from_args(args: argparse.Namespace):
         raise CommandError(str(error)) from None
 
 
-def _next_bag_dir(directory: Path) -> Path:
-    """``bag`` for the first run, ``bag_1``, ``bag_2`` ... for resumed runs (never overwrite)."""
-    candidate = directory / "bag"
-    index = 0
-    while candidate.exists():
-        index += 1
-        candidate = directory / f"bag_{index}"
-    return candidate
-
-
 def run_campaign(args: argparse.Namespace) -> int:
     from pegimp_ros.campaign.config import CampaignConfigError, check_output_dir
+    from pegimp_ros.campaign.plan import build_plan
     from pegimp_ros.campaign.store import CAMPAIGN_FILE, check_resumable
 
     config = _config_from_args(args)
@@ -143,9 +140,13 @@ def run_campaign(args: argparse.Namespace) -> int:
             raise CommandError(f"--resume: no campaign in {directory} to continue")
         if config.design == "file" and not Path(config.design_file).is_file():
             raise CommandError(f"design file {config.design_file} not found")
-        check_output_dir(directory)
         if config.design == "suggested" and args.no_predictor:
             raise CommandError("the suggested design needs the predictor; drop --no-predictor")
+        if config.design != "suggested":
+            # The whole plan, as the scheduler will build it: a bad design is refused before
+            # anything (directory, bag, logs) exists. The suggested design needs the predictor.
+            build_plan(config)
+        check_output_dir(directory)
     except CampaignConfigError as error:
         raise CommandError(str(error)) from None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -294,56 +295,6 @@ def _results_received_since(directory: Path, since: float) -> int:
                if row.at >= since and not row.detail.startswith("no result within"))
 
 
-def _has_data(bag_dir: Path) -> bool:
-    """True when the bag directory holds a storage file with any bytes in it.
-
-    A recorder killed before its first flush leaves an empty file: nothing to read or recover.
-    """
-    return any(f.stat().st_size > 0 for f in bag_dir.glob("*.mcap"))
-
-
-def bag_results(bag_dirs: list[Path], campaign_id: str) -> dict[int, set[str]]:
-    """Outcome names per trial id of every TrialResult of ``campaign_id`` in the bags."""
-    from pegimp_msgs.msg import TrialResult
-    from rclpy.serialization import deserialize_message
-
-    from pegimp_ros.bag.reader import BagReader
-
-    outcome_names = {1: "SUCCESS", 2: "PARTIAL", 3: "FAILURE", 4: "ABORTED", 5: "REJECTED"}
-    in_bag: dict[int, set[str]] = collections.defaultdict(set)
-    for bag_dir in bag_dirs:
-        if not _has_data(bag_dir):
-            continue
-        with BagReader(bag_dir) as reader:
-            topics = [t for t in reader.topics if t.endswith("/pegimp/trial_result")]
-            for message in reader.messages(topics):
-                result = deserialize_message(message.data, TrialResult)
-                if result.campaign_id == campaign_id:
-                    in_bag[result.trial_id].add(outcome_names.get(result.outcome, "?"))
-    return in_bag
-
-
-def bag_vs_results(bag_dirs: list[Path], directory: Path, before: set[int],
-                   campaign_id: str) -> list[str]:
-    """Differences between the outcomes in a run's bags and the rows that run added."""
-    from pegimp_ros.campaign.store import RESULTS_FILE, read_results
-
-    rows = {k: v for k, v in read_results(directory / RESULTS_FILE).items() if k not in before}
-    in_bag = bag_results(bag_dirs, campaign_id)
-    problems = []
-    missing = sorted(t for t, row in rows.items() if row.outcome not in in_bag.get(t, set()))
-    if missing:
-        problems.append(f"{len(missing)} recorded trials have no such result in the bag "
-                        f"(first: {missing[:5]})")
-    final = {"SUCCESS", "PARTIAL", "FAILURE"}
-    unrecorded = sorted(t for t, names in in_bag.items()
-                        if names & final and t not in rows and t not in before)
-    if unrecorded:
-        problems.append(f"{len(unrecorded)} trials with an outcome in the bag are not in "
-                        f"results.csv (first: {unrecorded[:5]})")
-    return problems
-
-
 def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, int | None],
                interrupted: bool, before: set[int] = frozenset(),
                slow: dict[str, float] | None = None) -> int:
@@ -362,8 +313,13 @@ def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, i
         print("per cell: " + ", ".join(f"{c}: {n}" for c, n in sorted(per_cell.items())))
     print(f"results: {directory / RESULTS_FILE}")
     if bag_dirs:
-        print(f"bag:     {', '.join(str(b) for b in bag_dirs)}")
+        print(f"bag:     {', '.join(str(b) for b in bag_dirs)}"
+              + (" (this run)" if before else ""))
     print(f"logs:    {directory / 'logs'}")
+    all_bags = campaign_bags(directory)
+    print(f"all data: {directory} (results.csv"
+          + (f" and {plural(len(all_bags), 'bag')}: {', '.join(b.name for b in all_bags)}"
+             if all_bags else "") + f"); analyse it with `pegimp analyze {directory} --out DIR`")
     status = 0
     incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
                      and not row.samples_complete)

@@ -35,8 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "analyze", help="success rates, histogram fits, PCA, k-means, MANOVA and a report",
         description="Analyse trials from a folder of the authors' parameters_<peg>.txt files, "
-                    "a campaign directory with results.csv, or a rosbag2 bag (directory or "
-                    ".mcap) holding pegimp_msgs/msg/TrialResult messages. Writes report.md, "
+                    "a campaign directory (its results.csv, cross-checked with all its bags), or a "
+                    "rosbag2 bag (directory or .mcap) holding pegimp_msgs/msg/TrialResult "
+                    "messages. Writes report.md, "
                     "results.json and PNG figures into --out.")
     parser.add_argument("input", help="txt folder or file, campaign directory, bag or .mcap")
     parser.add_argument("--out", required=True,
@@ -85,8 +86,15 @@ def _analyze(args: argparse.Namespace) -> int:
         kind, table = load_input(args.input)
     except (AnalysisInputError, ValueError) as error:
         raise CommandError(str(error)) from None
+    source = f"`{args.input}` ({kind})"
+    used = ""
+    if kind == "campaign":
+        used, checked = _check_campaign(Path(args.input))
+        source += "; " + checked
+    elif kind == "bag":
+        _note_other_bags(Path(args.input))
     try:
-        results = run_analysis(table, args.out, options, source=f"`{args.input}` ({kind})")
+        results = run_analysis(table, args.out, options, source=source)
     except OSError as error:
         raise CommandError(f"cannot write into {args.out}: {error.strerror or error}") from None
     predicted = results["predicted"]
@@ -98,5 +106,63 @@ def _analyze(args: argparse.Namespace) -> int:
         ("successes", "success"), ("partials", "partial"), ("failures", "failure")))
     print(f"analysed {plural(rates['trials'], 'trial')} ({counts}) from {kind} input in "
           f"{time.perf_counter() - start:.1f} s; report: {args.out}/report.md")
+    if used:
+        print(used)
     return 0
 
+
+
+def _campaign_directory(path: Path) -> Path:
+    return path if path.is_dir() else path.parent
+
+
+def _check_campaign(path: Path) -> tuple[str, str]:
+    """Cross-check a campaign's results.csv (the data analysed) with all of its bags.
+
+    Returns a line for stdout saying what was used and how the bags compare, and the same for
+    the report. A difference is also a warning on stderr: the ledger is what is analysed.
+    """
+    import csv
+
+    from pegimp_ros.campaign.bag_check import campaign_bags, check_campaign_bags
+    from pegimp_ros.campaign.config import CampaignConfigError
+
+    directory = _campaign_directory(path)
+    csv_path = directory / "results.csv"
+    with open(csv_path, encoding="utf-8", newline="") as handle:
+        ledger = sum(1 for _ in csv.DictReader(handle))
+    used = f"data: {csv_path} ({plural(ledger, 'trial')}, the campaign's ledger)"
+    try:
+        bags, in_bags, problems = check_campaign_bags(directory)
+    except CampaignConfigError as error:
+        # results.csv without the campaign's columns (written by hand): nothing to compare.
+        bags, in_bags, problems = campaign_bags(directory), 0, [str(error)]
+    if not bags:
+        return f"{used}; no bag in {directory} to check it against", f"{used}; no bag recorded"
+    names = ", ".join(b.name for b in bags)
+    if problems:
+        print(f"pegimp analyze: warning: the bags ({names}: {plural(in_bags, 'trial')}) do not "
+              f"match results.csv ({plural(ledger, 'trial')}): {'; '.join(problems)}; the "
+              "analysis uses results.csv", file=sys.stderr)
+        return (f"{used}; the bags ({names}) do NOT match it",
+                f"{used}; the bags ({names}, {in_bags} trials) do NOT match it: "
+                f"{'; '.join(problems)}")
+    return (f"{used}; checked against {plural(len(bags), 'bag')} ({names}): "
+            f"{plural(in_bags, 'trial')}, every result in them",
+            f"{used}; the bags {names} hold the same results ({in_bags} trials)")
+
+
+def _note_other_bags(path: Path) -> None:
+    """Warn when a bag is only one of its campaign's bags (after --resume or a restart)."""
+    from pegimp_ros.campaign.bag_check import campaign_bags
+    from pegimp_ros.campaign.store import RESULTS_FILE
+
+    bag_dir = path if path.is_dir() else path.parent
+    directory = bag_dir.parent
+    if not (directory / RESULTS_FILE).is_file():
+        return
+    bags = campaign_bags(directory)
+    if len(bags) > 1 and bag_dir.resolve() in [b.resolve() for b in bags]:
+        print(f"pegimp analyze: warning: {bag_dir} is one of {len(bags)} bags of the campaign "
+              f"{directory} ({', '.join(b.name for b in bags)}); for all its trials analyse "
+              f"the campaign directory: pegimp analyze {directory} --out DIR", file=sys.stderr)

@@ -22,10 +22,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "run", help="start a pegimp node (the stand-in for `ros2 run pegimp_ros NODE`)",
         description="Start a pegimp node exactly as `ros2 run pegimp_ros NODE` would; "
-                    "everything after NODE (e.g. --ros-args -p backend:=sim) goes to the node.")
+                    "everything after NODE (e.g. --ros-args -p backend:=sim) goes to the node. "
+                    "`pegimp run NODE --help` lists the node's parameters with their defaults, "
+                    "ranges and descriptions without starting it.")
     parser.add_argument("node", choices=sorted(NODES))
     parser.add_argument("node_args", nargs=argparse.REMAINDER,
-                        help="arguments for the node, usually --ros-args ...")
+                        help="arguments for the node, usually --ros-args ...; --help (before "
+                             "--ros-args) lists its parameters")
     parser.set_defaults(handler=_run)
 
 

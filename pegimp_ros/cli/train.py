@@ -18,6 +18,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--data", default=None,
                         help="data directory, authors' file or bag (default: PEGIMP_DATA_DIR or "
                              "the shared data folder)")
+    parser.add_argument("--pegs", default=None,
+                        help="comma-separated pegs to train on, e.g. square,hexagon,cylinder "
+                             "(a prior for a new peg: train on the others); default all pegs "
+                             "in the data")
     parser.add_argument("--arch", choices=("paper", "pegimp"), default="pegimp",
                         help="paper: the authors' 8-64-64-1 network and recipe; pegimp: the "
                              "peg-aware calibrated ensemble (default)")
@@ -40,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _train(args: argparse.Namespace) -> int:
     from pegimp_ros.core.paper_data import PaperDataError
     from pegimp_ros.learning.artifact import save_model
-    from pegimp_ros.learning.training import train_from_source
+    from pegimp_ros.learning.training import parse_pegs, train_from_source
 
     if args.epochs is not None and args.epochs <= 0:
         raise CommandError(f"--epochs must be positive, got {args.epochs}")
@@ -48,11 +52,16 @@ def _train(args: argparse.Namespace) -> int:
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise CommandError(f"--out {out} exists and is not an empty directory; models are not "
                            "overwritten, choose a new directory")
+    try:
+        pegs = parse_pegs(args.pegs) if args.pegs is not None else None
+    except ValueError as error:
+        raise CommandError(f"--pegs: {error}") from error
     command = "pegimp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
     try:
         network, card = train_from_source(args.data, args.arch, seed=args.seed,
                                           epochs=args.epochs, progress=not args.no_progress,
-                                          name=args.name, command=command)
+                                          name=args.name, command=command,
+                                          pegs=pegs)
     except (PaperDataError, ValueError) as error:
         raise CommandError(str(error)) from error
     directory = save_model(args.out, network, card)

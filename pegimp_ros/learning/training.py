@@ -5,12 +5,12 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, Sequence
 
 import numpy as np
 import torch
 
-from pegimp_ros.core.impedance import PEGS
+from pegimp_ros.core.impedance import PEGS, validate_peg
 from pegimp_ros.core.paper_data import PaperTrials
 from pegimp_ros.learning.artifact import base_card
 from pegimp_ros.learning.datasets import data_files, load_trials, sha256_of
@@ -30,6 +30,34 @@ def describe_data(source: str | os.PathLike[str] | None, trials: PaperTrials) ->
                      "success_or_partial": int(trials.partial[trials.peg == peg].sum())}
                for peg in PEGS if (trials.peg == peg).any()}
     return {"files": files, "rows": len(trials), "per_peg": per_peg}
+
+
+def parse_pegs(text: str) -> tuple[str, ...]:
+    """``"square,hexagon"`` -> ``("square", "hexagon")``, each checked, no duplicates."""
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    if not names:
+        raise ValueError("no peg named; give a comma-separated list, e.g. square,hexagon")
+    for name in names:
+        validate_peg(name)
+    if len(set(names)) != len(names):
+        raise ValueError(f"a peg is named twice in {text!r}")
+    return names
+
+
+def select_pegs(trials: PaperTrials, pegs: Sequence[str] | None) -> PaperTrials:
+    """The rows of ``pegs`` only (all rows for ``None``).
+
+    :raises ValueError: when a named peg has no rows in the data.
+    """
+    if pegs is None:
+        return trials
+    for peg in pegs:
+        validate_peg(peg)
+        if not (trials.peg == peg).any():
+            present = sorted(set(trials.peg.tolist()))
+            raise ValueError(f"peg {peg} has no rows in the training data (present: "
+                             f"{', '.join(present) or 'none'})")
+    return trials.select(np.isin(trials.peg, list(pegs)))
 
 
 def fit(trials: PaperTrials, architecture: str, *, seed: int = 0, epochs: int | None = None,
@@ -58,15 +86,24 @@ def fit(trials: PaperTrials, architecture: str, *, seed: int = 0, epochs: int | 
 
 def train_from_source(source: str | os.PathLike[str] | None, architecture: str, *, seed: int = 0,
                       epochs: int | None = None, progress: bool = True, name: str | None = None,
-                      command: str = "") -> tuple[PaperNetwork | PegNet, dict[str, Any]]:
-    """Load data, train and build the model card (metrics are added by the caller)."""
-    trials = load_trials(source)
+                      command: str = "", pegs: Sequence[str] | None = None,
+                      ) -> tuple[PaperNetwork | PegNet, dict[str, Any]]:
+    """Load data, train and build the model card (metrics are added by the caller).
+
+    ``pegs`` restricts training to the rows of those pegs (e.g. all but a new peg, for a prior).
+
+    :raises ValueError: for an unknown peg or a peg without rows in the data.
+    """
+    trials = select_pegs(load_trials(source), pegs)
     network, summary = fit(trials, architecture, seed=seed, epochs=epochs, progress=progress)
-    pegs = tuple(network.pegs) if isinstance(network, PegNet) else PEGS
-    card = base_card(architecture, name or f"pegimp-{architecture}", pegs, seed)
+    known = (tuple(network.pegs) if isinstance(network, PegNet)
+             else tuple(pegs) if pegs is not None else PEGS)
+    card = base_card(architecture, name or f"pegimp-{architecture}", known, seed)
     card["version"] = MODEL_VERSION
     card["training_data"] = describe_data(source, trials)
     card["training_data"]["source"] = str(Path(source).name) if source is not None else "default"
+    if pegs is not None:
+        card["training_data"]["pegs"] = list(pegs)
     card["training"] = summary
     if command:
         card["made_by"] = command

@@ -103,10 +103,17 @@ def _decay(t: np.ndarray, omega: float, zeta: float) -> np.ndarray:
 
 
 def simulate(parameters: ImpedanceParameters, peg: str, outcome: Outcome,
-             rng: np.random.Generator, rate_hz: float, force_limit_n: float) -> SimTrace:
-    """Build the series of one trial ending in ``outcome``; ``rate_hz = 0`` gives no samples."""
+             rng: np.random.Generator, rate_hz: float, force_limit_n: float,
+             final_z_m: float | None = None) -> SimTrace:
+    """Build the series of one trial ending in ``outcome``; ``rate_hz = 0`` gives no samples.
+
+    ``final_z_m`` (e.g. a recorded end position) replaces the drawn final z; it is clipped to
+    the hole (entry to bottom).
+    """
     p = parameters
     final_z = draw_final_z(outcome, rng)
+    if final_z_m is not None and math.isfinite(final_z_m):
+        final_z = min(max(float(final_z_m), Z_BOTTOM), Z_ENTRY - 0.001)
     # Trial-specific contact geometry and residual misalignment.
     lateral_error = rng.uniform(0.5e-3, 2.0e-3)
     lateral_dir = rng.uniform(0.0, 2.0 * math.pi)

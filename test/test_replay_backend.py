@@ -164,3 +164,17 @@ def test_authors_data_replays_every_recorded_outcome(paper_data_dir: Path) -> No
         assert {backend.run_trial(request(20, trials.x[picks[0]], peg="hexagon")).outcome,
                 backend.run_trial(request(21, trials.x[picks[5]], peg="hexagon")).outcome} == {
                     Outcome.SUCCESS, Outcome.FAILURE}
+
+
+def test_bag_source_replays_its_trial_results(authors_dir: Path, tmp_path: Path) -> None:
+    from pegimp_ros.cli.main import main
+
+    bag = tmp_path / "bag"
+    assert main(["bag", "import-paper", str(authors_dir), str(bag)]) == 0
+    with ReplayBackend(bag) as backend:
+        assert len(backend.data) == len(ROWS)
+        assert [backend.run_trial(request(i, ROWS[0])).outcome for i in range(2)] == [
+            Outcome.SUCCESS, Outcome.FAILURE]
+        assert backend.run_trial(request(2, ROWS[1])).outcome is Outcome.PARTIAL
+        assert backend.run_trial(request(3, ROWS[1], peg="cylinder")).outcome is \
+            Outcome.REJECTED

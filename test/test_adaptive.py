@@ -149,3 +149,24 @@ def test_map_goal_learns_a_ranking_of_the_untried_sets() -> None:
     score = learner.score(np.array([f.x for f in finished]), y, pool[untried])
     assert average_precision_score(labels[untried], score) > 0.6
     assert labels[untried].mean() < 0.2
+
+
+def test_campaign_options_build_the_learner(tmp_path) -> None:
+    from pegimp_ros.core.paper_data import write_paper_file
+    from pegimp_ros.learning.adaptive_setup import AdaptiveSetupError, learner_for_campaign
+
+    pool = synthetic_pool(n=30)
+    ok = np.array([region_outcome(x) == "SUCCESS" for x in pool])
+    write_paper_file(tmp_path / "parameters_hex.txt", pool, ok, ok)
+    learner = learner_for_campaign("hexagon", seed=2, pool="replay", replay_data=tmp_path)
+    assert np.array_equal(learner.pool, pool)
+    assert learner.propose([], 1)[0].tolist() in pool.tolist()
+    design = tmp_path / "design.csv"
+    design.write_text("k_x,k_y,k_z,k_a,k_b,k_c,zeta_t,zeta_r\n100,100,900,10,100,100,0.5,0.5\n")
+    assert learner_for_campaign("square", pool=design).pool.shape == (1, 8)
+    with pytest.raises(AdaptiveSetupError, match="needs --replay-data"):
+        learner_for_campaign("hexagon", pool="replay")
+    with pytest.raises(AdaptiveSetupError, match="no parameter set for peg square"):
+        learner_for_campaign("square", pool="replay", replay_data=tmp_path)
+    with pytest.raises(AdaptiveSetupError, match="--prior"):
+        learner_for_campaign("square", prior=tmp_path / "no_model")

@@ -170,3 +170,13 @@ def test_campaign_options_build_the_learner(tmp_path) -> None:
         learner_for_campaign("square", pool="replay", replay_data=tmp_path)
     with pytest.raises(AdaptiveSetupError, match="--prior"):
         learner_for_campaign("square", prior=tmp_path / "no_model")
+
+
+def test_sets_in_flight_on_another_cell_are_not_proposed_again() -> None:
+    pool = synthetic_pool(n=200)
+    finished = run(AdaptiveLearner("square", seed=0, pool=pool), target=2, cap=60)
+    learner = AdaptiveLearner("square", seed=0, pool=pool)
+    first = learner.propose(finished, 3)
+    second = learner.propose(finished, 3, pending=first)
+    assert not {tuple(r) for r in first} & {tuple(r) for r in second}
+    assert np.array_equal(second, learner.propose(finished, 3, pending=first))

@@ -160,14 +160,22 @@ class AdaptiveLearner:
                             else prior_probability(prior, self.peg, pool))
 
     # --- public API -----------------------------------------------------------------------------
-    def propose(self, finished: Sequence[Finished], n: int = 1) -> np.ndarray:
-        """The next ``n`` parameter sets (k, 8), k < n only when the pool is used up."""
+    def propose(self, finished: Sequence[Finished], n: int = 1,
+                pending: Sequence[Sequence[float]] = ()) -> np.ndarray:
+        """The next ``n`` parameter sets (k, 8), k < n only when the pool is used up.
+
+        ``pending`` are sets proposed earlier whose trials have not finished (another cell runs
+        them): they are not proposed again from the pool and, for goal ``successes``, are kept
+        apart from like the sets of the same batch.
+        """
         if n <= 0:
             raise ValueError(f"n must be positive, got {n}")
         tried = np.array([f.x for f in finished], dtype=np.float64).reshape(-1, 8)
+        waiting = np.asarray(pending, dtype=np.float64).reshape(-1, 8)
         y = np.array([OUTCOME_VALUE[f.outcome] for f in finished], dtype=np.float64)
-        rng = np.random.default_rng([self.seed, len(finished), PEGS.index(self.peg)])
-        candidates, prior_p = self._candidates(tried, rng)
+        rng = np.random.default_rng([self.seed, len(finished), PEGS.index(self.peg)]
+                                    + ([len(waiting)] if len(waiting) else []))
+        candidates, prior_p = self._candidates(np.vstack([tried, waiting]), rng)
         if len(candidates) == 0:
             return np.zeros((0, 8))
         score = self.score(tried, y, candidates, prior_p)
@@ -176,7 +184,7 @@ class AdaptiveLearner:
             return candidates[order[:n]]
         chosen: list[int] = []
         if self.goal == "successes":
-            successes = _normalise(tried[y >= 2.0])
+            successes = _normalise(np.vstack([tried[y >= 2.0], waiting]))
             points = _normalise(candidates)
             for _ in range(min(n, len(candidates))):
                 weight = score.copy()

@@ -10,7 +10,7 @@ from pegimp_ros.cli.main import build_parser, plural
 
 #: Commands whose options are checked (``run`` hands its arguments to a node).
 COMMANDS = ("analyze", "bag info", "bag recover", "bag play", "bag import-paper", "campaign",
-            "evaluate", "predict", "train")
+            "evaluate", "fake-sunrise", "predict", "train")
 
 
 def _subparser(parser: argparse.ArgumentParser, path: str) -> argparse.ArgumentParser:

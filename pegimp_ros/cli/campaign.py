@@ -307,8 +307,9 @@ def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, i
     success = counts.get("SUCCESS", 0)
     print(f"campaign {config.campaign_id}: {done} trials recorded"
           + (f", {success} succeeded ({100 * success / done:.2f}%)" if done else "")
-          + "".join(f", {counts[o]} {o.lower()}" for o in ("PARTIAL", "FAILURE", "ABORTED",
-                                                          "REJECTED") if counts.get(o)))
+          + "".join(f", {plural(counts[o], o.lower())}" for o in ("PARTIAL", "FAILURE",
+                                                                   "ABORTED", "REJECTED")
+                    if counts.get(o)))
     if len(per_cell) > 1:
         print("per cell: " + ", ".join(f"{c}: {n}" for c, n in sorted(per_cell.items())))
     print(f"results: {directory / RESULTS_FILE}")

@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--wrench-rate-hz", type=_non_negative, default=200.0,
                         help="wrench samples per simulated second (default 200)")
     parser.add_argument("--rot-damping", choices=("fixed", "original"), default="fixed",
-                        help="rotational-damping mode reported with each result")
+                        help="rotational-damping mode reported with each result (default fixed)")
     parser.add_argument("--secret-file", metavar="PATH",
                         help="file whose first line is the shared secret clients must send "
                              "(default: $PEGIMP_SUNRISE_SECRET_FILE, else $PEGIMP_SUNRISE_SECRET)")
@@ -56,15 +56,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="drop a client that sent no valid line for this long (default 5)")
     faults = parser.add_argument_group("fault injection")
     faults.add_argument("--drop-after-samples", type=_positive_int, metavar="N",
-                        help="drop the connection after N samples of each trial")
+                        help="drop the connection after N samples of each trial (default: never)")
     faults.add_argument("--delay-s", type=_non_negative, default=0.0,
-                        help="wait this long before handling each received line")
+                        help="wait this long before handling each received line (default 0)")
     faults.add_argument("--garbage-every", type=_positive_int, metavar="N",
-                        help="send a malformed line after every N-th sample")
+                        help="send a malformed line after every N-th sample (default: never)")
     faults.add_argument("--oversized-every", type=_positive_int, metavar="N",
-                        help="send an over-long line after every N-th sample")
+                        help="send an over-long line after every N-th sample (default: never)")
     faults.add_argument("--no-handshake", action="store_true",
-                        help="accept connections but never answer HELLO")
+                        help="accept connections but never answer HELLO (default: answer)")
     parser.set_defaults(handler=_run)
 
 

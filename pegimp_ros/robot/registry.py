@@ -12,6 +12,7 @@ from pegimp_ros.robot.errors import BackendNotFoundError
 BACKENDS: Final[Mapping[str, tuple[str, str]]] = {
     "sim": ("pegimp_ros.robot.sim.backend", "SimBackend"),
     "sunrise": ("pegimp_ros.robot.sunrise.backend", "SunriseBackend"),
+    "physics": ("pegimp_ros.robot.physics.backend", "PhysicsBackend"),
 }
 
 

@@ -1,0 +1,138 @@
+"""The ``physics`` backend: each trial simulated in MuJoCo, the outcome caused by the contact.
+
+Same interface and streaming rules as ``sim`` (docs/sim.md): deterministic for (seed, peg,
+trial id, parameters); ``time_scale`` paces the series against wall time; ``abort()`` and the
+trial deadline are checked every 50 ms of simulated time. MuJoCo is imported by this module,
+which the registry imports only when ``physics`` is chosen.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from pegimp_ros.robot.base import (
+    Outcome,
+    RobotBackend,
+    TrialEnd,
+    TrialRequest,
+    WrenchCallback,
+    WrenchSample,
+)
+from pegimp_ros.robot.errors import RobotTimeoutError
+from pegimp_ros.robot.physics.engine import PHASES, PegCell, PhysicsTrace, TrialAborted
+from pegimp_ros.robot.physics.model import PhysicsParameters, SolverSettings
+from pegimp_ros.robot.sim.backend import trial_rng
+from pegimp_ros.robot.sim.trajectory import Z_ENTRY
+
+
+class _Deadline(Exception):
+    def __init__(self, sim_t: float) -> None:
+        super().__init__(sim_t)
+        self.sim_t = sim_t
+
+
+class PhysicsBackend(RobotBackend):
+    """Simulated cell with rigid-body contact: peg, hole and Cartesian impedance in MuJoCo.
+
+    :param seed: base seed; a trial depends only on (seed, peg, trial id, parameters).
+    :param time_scale: 1.0 real time (about 17-23 s a trial), 0 as fast as possible.
+    :param wrench_rate_hz: samples per simulated second; 0 streams none.
+    :param force_limit_n: insertion stops when the force along tool z reaches this.
+    :param physics: free physical parameters (defaults: the calibrated values of docs/physics.md).
+    :param solver: integration settings.
+    """
+
+    name = "physics"
+
+    def __init__(self, seed: int = 0, time_scale: float = 0.0, wrench_rate_hz: float = 100.0,
+                 force_limit_n: float = 55.0, physics: PhysicsParameters | None = None,
+                 solver: SolverSettings | None = None) -> None:
+        if not (time_scale >= 0.0 and math.isfinite(time_scale)):
+            raise ValueError(f"time_scale must be finite and >= 0, got {time_scale}")
+        if not (wrench_rate_hz >= 0.0 and math.isfinite(wrench_rate_hz)):
+            raise ValueError(f"wrench_rate_hz must be finite and >= 0, got {wrench_rate_hz}")
+        if not (force_limit_n > 0.0 and math.isfinite(force_limit_n)):
+            raise ValueError(f"force_limit_n must be positive and finite, got {force_limit_n}")
+        self.seed = int(seed)
+        self.time_scale = float(time_scale)
+        self.wrench_rate_hz = float(wrench_rate_hz)
+        self.force_limit_n = float(force_limit_n)
+        self.physics = physics or PhysicsParameters()
+        self.solver = solver or SolverSettings()
+        self._cells: dict[str, PegCell] = {}
+        super().__init__()
+
+    def _cell(self, peg: str) -> PegCell:
+        if peg not in self._cells:
+            self._cells[peg] = PegCell(peg, self.physics, self.solver)
+        return self._cells[peg]
+
+    def simulate(self, request: TrialRequest) -> PhysicsTrace:
+        """The trial's outcome and series, without streaming or pacing (deterministic)."""
+        rng = trial_rng(self.seed, request.peg, request.trial_id, request.parameters)
+        return self._cell(request.peg).run(request.parameters, rng, self.wrench_rate_hz,
+                                           self.force_limit_n)
+
+    def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
+                   abort_event: threading.Event, deadline: float) -> TrialEnd:
+        started = time.monotonic()
+        cell = self._cell(request.peg)
+        rng = trial_rng(self.seed, request.peg, request.trial_id, request.parameters)
+
+        emitted = [0]
+
+        def flush(until_t: float) -> None:
+            # Stream the samples simulated so far (up to until_t), each exactly once.
+            samples = cell.samples
+            while emitted[0] < len(samples.t) and samples.t[emitted[0]] <= until_t:
+                i = emitted[0]
+                w = samples.wrench[i]
+                emit(WrenchSample(samples.t[i], (w[0], w[1], w[2]), (w[5], w[4], w[3]),
+                                  samples.z[i]))
+                emitted[0] += 1
+
+        def on_chunk(sim_t: float) -> None:
+            flush(sim_t)
+            if self.time_scale > 0.0:
+                due = started + sim_t * self.time_scale
+                now = time.monotonic()
+                if due > now and abort_event.wait(min(due, deadline) - now):
+                    raise TrialAborted(sim_t)
+            if time.monotonic() > deadline:
+                raise _Deadline(sim_t)
+
+        try:
+            trace = cell.run(request.parameters, rng, self.wrench_rate_hz, self.force_limit_n,
+                             on_chunk, abort_event)
+        except TrialAborted as aborted:
+            sim_t = float(aborted.args[0])
+            z = cell.tip_z()
+            return TrialEnd(Outcome.ABORTED, f"aborted at simulated t={sim_t:.2f} s",
+                            sim_t, max(0.0, Z_ENTRY - z), z)
+        except _Deadline as late:
+            raise RobotTimeoutError(
+                f"trial {request.trial_id} passed its {request.timeout_s:g} s limit at "
+                f"simulated t={late.sim_t:.2f} s") from None
+        # Free motion at the end of the lift is appended in closed form; stream the rest.
+        if abort_event.is_set():
+            return TrialEnd(Outcome.ABORTED, "aborted during the lift", trace.duration_s,
+                            trace.insertion_depth_m, trace.final_z_m)
+        flush(math.inf)
+        if self.time_scale > 0.0:
+            due = started + trace.duration_s * self.time_scale
+            now = time.monotonic()
+            if due > now and abort_event.wait(min(due, deadline) - now):
+                return TrialEnd(Outcome.ABORTED, "aborted at the end of the lift",
+                                trace.duration_s, trace.insertion_depth_m, trace.final_z_m)
+        return TrialEnd(trace.outcome,
+                        f"{trace.outcome.name.lower()}: final z {trace.final_z_m * 1000:.1f} mm, "
+                        f"insertion ended by {trace.end_reason}",
+                        trace.duration_s, trace.insertion_depth_m, trace.final_z_m)
+
+    def _close(self) -> None:
+        self._cells.clear()
+
+
+__all__ = ["PHASES", "PhysicsBackend"]

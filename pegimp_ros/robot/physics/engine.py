@@ -1,0 +1,341 @@
+"""One Algorithm-1 trial simulated in MuJoCo: contact causes the outcome, the impedance drives it.
+
+The peg hangs on six joints at the compliance centre (slides x, y, z, then hinges A about z,
+B about y, C about x, nested as KUKA's ZYX angles). Each joint has a position actuator with
+``kp`` = the trial's stiffness and ``kv`` = 2 zeta sqrt(k m), where ``m`` is the joint's armature
+(the robot's apparent inertia), so the peg obeys K (x_set - x) - D xdot + F_contact = M xddot per
+axis: KUKA's Cartesian impedance law about a fixed compliance centre. The set point follows the
+TrainingApp motion steps (kuka_sunrise.md section 1). This module imports MuJoCo; import it only
+when the physics backend is chosen.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+from typing import Callable, Final, Iterator
+
+import mujoco
+import numpy as np
+
+from pegimp_ros.core.impedance import ImpedanceParameters
+from pegimp_ros.robot.base import Outcome
+from pegimp_ros.robot.physics.model import PhysicsParameters, SolverSettings, build_mjcf
+from pegimp_ros.robot.sim.trajectory import (
+    ALIGN_LOWER_M,
+    ALIGN_S,
+    APPROACH_FORCE_N,
+    DOWN_S,
+    HOLD_S,
+    INSERT_SPEED,
+    INSERT_TRAVEL_M,
+    LIFT_M,
+    LIFT_S,
+    PAUSE_S,
+    PTP_S,
+    SINE_HZ,
+    SINE_TORQUE_NM,
+    SLIDE_SPEED,
+    SLIDE_XY_M,
+    SLIDE_Z_M,
+    Z_ABOVE,
+    Z_ENTRY,
+    Z_PARTIAL,
+    Z_SUCCESS,
+    Z_SURFACE,
+)
+
+PHASES: Final = ("approach", "slide", "pause", "align", "insert", "hold", "lift")
+#: Step 3 starts this far from the hole centre (world x, y): the slide path ends above the hole.
+SLIDE_START_XY: Final = (0.012, 0.016)
+#: Position-controlled motion (steps 1-4) rendered as a stiff impedance.
+POSITION_GAINS: Final = (20000.0, 20000.0, 20000.0, 2000.0, 2000.0, 2000.0)
+#: Step 7 (joint impedance, 400 Nm/rad per joint) as an equivalent stiff Cartesian hold.
+HOLD_GAINS: Final = (5000.0, 5000.0, 5000.0, 400.0, 400.0, 400.0)
+#: Step 9 impedance of TrainingApp's lift.
+LIFT_GAINS: Final = (350.0, 350.0, 500.0, 20.0, 35.0, 35.0)
+#: Simulated seconds between two chunk yields (pacing, abort and deadline checks).
+CHUNK_S: Final = 0.05
+#: Time constant of the low-pass on the contact force that the break conditions test.
+FORCE_FILTER_S: Final = 0.01
+
+
+class TrialAborted(Exception):
+    """Raised inside the simulation loop when the abort event is set."""
+
+
+@dataclass
+class PhysicsTrace:
+    """One simulated trial: outcome, where it ended, and the sampled series."""
+
+    outcome: Outcome
+    final_z_m: float
+    insertion_depth_m: float
+    duration_s: float
+    end_reason: str
+    t_s: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    tcp_z_m: np.ndarray
+    phase_starts: tuple[float, ...]
+    steps: int = 0
+    max_penetration_m: float = 0.0
+
+
+def classify(final_z_m: float) -> Outcome:
+    """The authors' depth rule: success below -200 mm, partial below -180 mm."""
+    if final_z_m < Z_SUCCESS:
+        return Outcome.SUCCESS
+    if final_z_m < Z_PARTIAL:
+        return Outcome.PARTIAL
+    return Outcome.FAILURE
+
+
+def _min_jerk(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+@dataclass
+class _Samples:
+    rate_hz: float
+    next_t: float = 0.0
+    t: list[float] = field(default_factory=list)
+    wrench: list[tuple[float, ...]] = field(default_factory=list)
+    z: list[float] = field(default_factory=list)
+
+    def offer(self, t: float, wrench: np.ndarray, z: float) -> None:
+        if self.rate_hz <= 0.0:
+            return
+        while t + 1e-12 >= self.next_t:
+            self.t.append(t)
+            self.wrench.append(tuple(wrench.tolist()))
+            self.z.append(z)
+            self.next_t = len(self.t) / self.rate_hz
+            if self.next_t > t:
+                break
+
+
+class PegCell:
+    """A compiled MuJoCo model of one peg's cell, reused across trials (reset per trial)."""
+
+    def __init__(self, peg: str, physics: PhysicsParameters | None = None,
+                 solver: SolverSettings | None = None) -> None:
+        self.peg = peg
+        self.physics = physics or PhysicsParameters()
+        self.solver = solver or SolverSettings()
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(peg, self.physics, self.solver))
+        self.data = mujoco.MjData(self.model)
+        self._armature = np.array([self.model.dof_armature[i] + 1e-4 for i in range(6)])
+        self._tip_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tip")
+        peg_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "peg")
+        self._peg_body = peg_body
+
+    # --- low-level helpers ----------------------------------------------------------------------
+    def _set_gains(self, stiffness: tuple[float, ...] | np.ndarray,
+                   damping_ratio: tuple[float, ...] | np.ndarray) -> None:
+        k = np.asarray(stiffness, dtype=float)
+        zeta = np.asarray(damping_ratio, dtype=float)
+        kv = 2.0 * zeta * np.sqrt(k * self._armature)
+        self.model.actuator_gainprm[:6, 0] = k
+        self.model.actuator_biasprm[:6, 1] = -k
+        self.model.actuator_biasprm[:6, 2] = -kv
+
+    def _centre_from_tip(self, tip: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """Joint set point (centre position + ZYX angles) for a desired tip pose."""
+        a, b, c = angles
+        axis = np.array([math.cos(a) * math.sin(b) * math.cos(c) + math.sin(a) * math.sin(c),
+                         math.sin(a) * math.sin(b) * math.cos(c) - math.cos(a) * math.sin(c),
+                         math.cos(b) * math.cos(c)])
+        return np.concatenate([tip + self.physics.compliance_offset_m * axis, angles])
+
+    def tip_z(self) -> float:
+        return float(self.data.site_xpos[self._tip_site][2])
+
+    def tip_pos(self) -> np.ndarray:
+        return self.data.site_xpos[self._tip_site].copy()
+
+    # --- one trial ------------------------------------------------------------------------------
+    def run(self, parameters: ImpedanceParameters, rng: np.random.Generator,
+            wrench_rate_hz: float, force_limit_n: float,
+            on_chunk: Callable[[float], None] | None = None,
+            abort_event: threading.Event | None = None) -> PhysicsTrace:
+        """Simulate one trial. ``on_chunk(sim_t)`` is called every ``CHUNK_S`` simulated seconds
+        (pacing, deadline checks); a set ``abort_event`` raises :class:`TrialAborted`."""
+        for _ in self._run(parameters, rng, wrench_rate_hz, force_limit_n):
+            if abort_event is not None and abort_event.is_set():
+                raise TrialAborted(self._last_t)
+            if on_chunk is not None:
+                on_chunk(self._last_t)
+        return self._trace
+
+    def _run(self, p: ImpedanceParameters, rng: np.random.Generator, rate: float,
+             force_limit_n: float) -> Iterator[None]:
+        m, d, phys, solver = self.model, self.data, self.physics, self.solver
+        mujoco.mj_resetData(m, d)
+        dt = m.opt.timestep
+        n_sub = solver.control_period_steps
+        control_dt = dt * n_sub
+        tilt = math.radians(phys.tilt_deg)
+        # Taught hole frame: true hole entry centre and axis, plus the seeded teaching error.
+        err_xy = rng.normal(0.0, phys.pose_error_m, size=2)
+        err_bc = np.radians(rng.normal(0.0, phys.angle_error_deg, size=2))
+        taught_tip = np.array([err_xy[0], err_xy[1], Z_ENTRY - ALIGN_LOWER_M])
+        # Hole axis tilted about world x by `tilt`: ZYX angles (A, B, C) = (0, 0, tilt).
+        taught_angles = np.array([0.0, err_bc[0], tilt + err_bc[1]])
+        samples = _Samples(rate)
+        self.samples = samples
+        state = {"t": 0.0, "steps": 0, "pen": 0.0, "filt": np.zeros(3),
+                 "alpha": 1.0 - math.exp(-control_dt / FORCE_FILTER_S)}
+        self._last_t = 0.0
+        phase_starts: list[float] = []
+
+        # Steps 1-2 (ptp to q0, 20 mm down): free motion in position control, zero contact force.
+        phase_starts += [0.0]
+        start_tip = np.array([SLIDE_START_XY[0], SLIDE_START_XY[1], Z_ABOVE])
+        free_s = PTP_S + DOWN_S
+        zero = np.zeros(6)
+        t_free = 0.0
+        while t_free < free_s - 1e-12:
+            z = Z_ABOVE + 0.020 if t_free < PTP_S else Z_ABOVE + 0.020 * (
+                1.0 - _min_jerk((t_free - PTP_S) / DOWN_S))
+            samples.offer(t_free, zero, z)
+            t_free += control_dt
+        t0 = free_s
+        d.qpos[:6] = self._centre_from_tip(start_tip, np.zeros(3))
+        d.ctrl[:6] = d.qpos[:6]
+        mujoco.mj_forward(m, d)
+
+        def advance(setpoint: np.ndarray, sine: float = 0.0) -> np.ndarray:
+            d.ctrl[:6] = setpoint
+            d.ctrl[6] = sine
+            mujoco.mj_step(m, d, n_sub)
+            state["t"] += control_dt
+            state["steps"] += n_sub
+            wrench = d.qfrc_constraint[:6].copy()
+            state["filt"] += (wrench[:3] - state["filt"]) * state["alpha"]
+            if d.ncon:
+                pen = -float(np.min(d.contact.dist[:d.ncon]))
+                if pen > state["pen"]:
+                    state["pen"] = pen
+            samples.offer(t0 + state["t"], wrench, self.tip_z())
+            return wrench
+
+        def chunk_due(mark: list[float]) -> bool:
+            if state["t"] >= mark[0]:
+                mark[0] += CHUNK_S
+                self._last_t = t0 + state["t"]
+                return True
+            return False
+
+        mark = [CHUNK_S]
+        # Step 3: slide to contact in position control, stop at 10 N resultant force.
+        phase_starts.append(t0)
+        self._set_gains(POSITION_GAINS, (1.0,) * 6)
+        slide = np.array([SLIDE_XY_M[0], SLIDE_XY_M[1], SLIDE_Z_M])
+        slide_s = float(np.linalg.norm(slide)) / SLIDE_SPEED
+        t_phase = 0.0
+        setpoint = d.qpos[:6].copy()
+        start_set = setpoint.copy()
+        while t_phase < slide_s:
+            t_phase += control_dt
+            setpoint = start_set.copy()
+            setpoint[:3] += slide * min(t_phase / slide_s, 1.0)
+            advance(setpoint)
+            if float(np.linalg.norm(state["filt"])) >= APPROACH_FORCE_N:
+                break
+            if chunk_due(mark):
+                yield
+        # Step 4: pause, set point held.
+        phase_starts.append(t0 + state["t"])
+        end_pause = state["t"] + PAUSE_S
+        while state["t"] < end_pause - 1e-12:
+            advance(setpoint)
+            if chunk_due(mark):
+                yield
+        # Step 5: align in Cartesian impedance with the trial's gains; the set point starts at the
+        # commanded pose and moves (min-jerk) to the taught frame lowered 6 mm.
+        phase_starts.append(t0 + state["t"])
+        k = (p.k_x, p.k_y, p.k_z, p.k_a, p.k_b, p.k_c)
+        self._set_gains(k, (p.zeta_t,) * 3 + (p.zeta_r,) * 3)
+        align_from = setpoint.copy()
+        align_to = self._centre_from_tip(taught_tip, taught_angles)
+        t_phase = 0.0
+        while t_phase < ALIGN_S - 1e-12:
+            t_phase += control_dt
+            setpoint = align_from + (align_to - align_from) * _min_jerk(t_phase / ALIGN_S)
+            advance(setpoint)
+            if chunk_due(mark):
+                yield
+        # Step 6: insertion, set point 90 mm down along world z at 8 mm/s, 0.6 Nm sine about A,
+        # rotational damping = the Sunrise default (the app never sets it for the sine mode).
+        phase_starts.append(t0 + state["t"])
+        self._set_gains(k, (p.zeta_t,) * 3 + (phys.sine_rot_damping,) * 3)
+        insert_from = setpoint.copy()
+        insert_s = INSERT_TRAVEL_M / INSERT_SPEED
+        t_phase = 0.0
+        end_reason = "end of the 90 mm path"
+        omega = 2.0 * math.pi * SINE_HZ
+        while t_phase < insert_s - 1e-12:
+            t_phase += control_dt
+            setpoint = insert_from.copy()
+            setpoint[2] -= INSERT_SPEED * t_phase
+            advance(setpoint, SINE_TORQUE_NM * math.sin(omega * t_phase))
+            axis = d.xmat[self._peg_body].reshape(3, 3)[:, 2]
+            if float(state["filt"] @ axis) >= force_limit_n:
+                end_reason = f"force along tool z >= {force_limit_n:g} N"
+                break
+            if chunk_due(mark):
+                yield
+        # Step 7: hold (joint impedance, 400 Nm/rad): stiff hold about the pose reached.
+        phase_starts.append(t0 + state["t"])
+        self._set_gains(HOLD_GAINS, (0.7,) * 6)
+        setpoint = d.qpos[:6].copy()
+        end_hold = state["t"] + HOLD_S
+        while state["t"] < end_hold - 1e-12:
+            advance(setpoint)
+            if chunk_due(mark):
+                yield
+        # Step 8: the depth rule on the TCP z.
+        final_z = self.tip_z()
+        outcome = classify(final_z)
+        # Step 9: lift 175 mm in 3 s with TrainingApp's lift impedance; simulated while the peg is
+        # near the part, closed-form free motion once it is 5 mm clear of the surface.
+        phase_starts.append(t0 + state["t"])
+        self._set_gains(LIFT_GAINS, (0.7,) * 6)
+        lift_from = setpoint.copy()
+        t_phase = 0.0
+        while t_phase < LIFT_S - 1e-12:
+            t_phase += control_dt
+            setpoint = lift_from.copy()
+            setpoint[2] += LIFT_M * _min_jerk(t_phase / LIFT_S)
+            advance(setpoint)
+            if self.tip_z() > Z_SURFACE + 0.005 and d.ncon == 0:
+                break
+            if chunk_due(mark):
+                yield
+        lag = self.tip_z() - (lift_from[2] - phys.compliance_offset_m
+                              + LIFT_M * _min_jerk(t_phase / LIFT_S))
+        t_free = state["t"]
+        lift_end = t_free - t_phase + LIFT_S
+        while t_free < lift_end - 1e-12:
+            t_free += control_dt
+            t_phase += control_dt
+            z = lift_from[2] + LIFT_M * _min_jerk(t_phase / LIFT_S) + lag * math.exp(
+                -(t_free - state["t"]) / 0.05) - phys.compliance_offset_m
+            samples.offer(t0 + t_free, zero, z)
+        duration = t0 + max(t_free, state["t"])
+        phase_starts.append(duration)
+        wrench_arr = np.asarray(samples.wrench, dtype=float).reshape(-1, 6)
+        # Report the external wrench on the peg: force in world axes; torque about the
+        # compliance centre's A (z), B (y), C (x) joint axes, reordered to x, y, z.
+        torque = wrench_arr[:, [5, 4, 3]]
+        self._trace = PhysicsTrace(
+            outcome=outcome, final_z_m=final_z,
+            insertion_depth_m=max(0.0, Z_ENTRY - final_z), duration_s=duration,
+            end_reason=end_reason, t_s=np.asarray(samples.t, dtype=float),
+            force=wrench_arr[:, :3].copy(), torque=torque.copy(),
+            tcp_z_m=np.asarray(samples.z, dtype=float), phase_starts=tuple(phase_starts),
+            steps=state["steps"], max_penetration_m=state["pen"])
+        self._last_t = duration

@@ -1,0 +1,209 @@
+"""Geometry and MJCF of the physics stand-in: four pegs, their holes, the impedance-driven TCP.
+
+Frame as in docs/sim.md: world-aligned, metres, z up, TCP = peg tip. The hole entry (bottom of
+the chamfer) is at ``Z_ENTRY`` on the world z axis; the workpiece may be inclined about world x
+by ``tilt_deg`` about the entry centre. Pure numpy/string code: MuJoCo is imported by
+:mod:`.engine` only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+from typing import Final, Mapping
+
+from pegimp_ros.robot.sim.trajectory import Z_BOTTOM, Z_ENTRY, Z_SURFACE
+
+#: Nominal diametral clearances of the published pegs, metres (hole width - peg width).
+CLEARANCE_M: Final[Mapping[str, float]] = {
+    "square": 0.14e-3, "hexagon": 0.18e-3, "cylinder": 0.20e-3, "triangle": 0.20e-3,
+}
+#: Peg inscribed radius (apothem), metres: 10 mm for all pegs (20 mm across flats / diameter).
+PEG_APOTHEM_M: Final = 0.010
+#: Sides of the polygonal cross-section; the cylinder's hole is a 32-sided polygon (see docs).
+SIDES: Final[Mapping[str, int]] = {"triangle": 3, "square": 4, "hexagon": 6, "cylinder": 32}
+CHAMFER_M: Final = Z_SURFACE - Z_ENTRY      #: 2.5 mm, 45 degrees.
+HOLE_DEPTH_M: Final = Z_ENTRY - Z_BOTTOM    #: 61 mm from entry to bottom.
+PEG_LENGTH_M: Final = 0.080
+WALL_M: Final = 0.006                       #: wall box thickness (static, invisible to the peg).
+
+
+@dataclass(frozen=True)
+class PhysicsParameters:
+    """Free physical parameters of the stand-in (calibrated by ``scripts/calibrate_physics``).
+
+    :param friction: Coulomb coefficient PLA on PLA (sliding).
+    :param torsional_friction: MuJoCo torsional coefficient, metres (contact patch radius).
+    :param pose_error_m: standard deviation per horizontal axis of the taught hole frame.
+    :param angle_error_deg: standard deviation per axis (B, C) of the taught hole orientation.
+    :param tilt_deg: inclination of the workpiece about world x (hole axis tilted in y-z).
+    :param compliance_offset_m: compliance centre above the peg tip, along the peg axis.
+    :param contact_timeconst_s: MuJoCo solref time constant of the contacts (softness).
+    :param mass_kg: apparent translational inertia of the arm at the TCP.
+    :param inertia_kgm2: apparent rotational inertia about the compliance centre.
+    :param peg_oversize_m: radial print oversize of the peg (positive: tighter than nominal,
+        beyond the nominal half-clearance an interference fit held by the soft contact).
+    :param sine_rot_damping: rotational damping ratio during insertion (Sunrise default; the
+        TrainingApp never sets the sine mode's rotational damping).
+    """
+
+    friction: float = 0.30
+    torsional_friction: float = 0.0005
+    pose_error_m: float = 0.0005
+    angle_error_deg: float = 0.5
+    tilt_deg: float = 1.0
+    compliance_offset_m: float = 0.0
+    contact_timeconst_s: float = 0.002
+    mass_kg: float = 4.0
+    inertia_kgm2: float = 0.05
+    peg_oversize_m: float = 0.0
+    sine_rot_damping: float = 0.7
+
+    def with_(self, **changes: float) -> "PhysicsParameters":
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Integration settings (chosen by measurement, docs/physics.md)."""
+
+    timestep_s: float = 0.001
+    control_period_steps: int = 2      #: set point / sine updated every this many steps.
+    iterations: int = 30
+    cone: str = "elliptic"
+    impratio: float = 1.0
+
+
+def hole_apothem(peg: str) -> float:
+    """Inscribed radius of the hole: peg apothem + half the diametral clearance."""
+    return PEG_APOTHEM_M + CLEARANCE_M[peg] / 2.0
+
+
+def _polygon_vertices(sides: int, apothem: float) -> list[tuple[float, float]]:
+    # Flats face +x first (angle 0 is the normal of the first side), vertices between normals.
+    radius = apothem / math.cos(math.pi / sides)
+    return [(radius * math.cos(math.pi / sides * (2 * i + 1)),
+             radius * math.sin(math.pi / sides * (2 * i + 1))) for i in range(sides)]
+
+
+def _peg_geoms(peg: str, apothem: float) -> str:
+    half = PEG_LENGTH_M / 2.0
+    if peg == "cylinder":
+        return (f'<geom name="peg" type="cylinder" size="{apothem:.7f} {half:.6f}" '
+                f'pos="0 0 {half:.6f}" class="peg"/>')
+    if peg == "square":
+        return (f'<geom name="peg" type="box" size="{apothem:.7f} {apothem:.7f} '
+                f'{half:.6f}" pos="0 0 {half:.6f}" class="peg"/>')
+    return f'<geom name="peg" type="mesh" mesh="peg_mesh" class="peg"/>'
+
+
+def _peg_mesh(peg: str, apothem: float) -> str:
+    if peg in ("cylinder", "square"):
+        return ""
+    vertices = _polygon_vertices(SIDES[peg], apothem)
+    coords = " ".join(f"{x:.7f} {y:.7f} {z:.6f}" for z in (0.0, PEG_LENGTH_M)
+                      for x, y in vertices)
+    return f'<mesh name="peg_mesh" vertex="{coords}"/>'
+
+
+def _hole_geoms(peg: str) -> str:
+    """Walls, chamfer faces, top plate and bottom of the hole, in the workpiece frame.
+
+    Workpiece frame: origin at the entry centre, z along the hole axis. Every box of side i lies
+    in that side's outer half-space (straight wall: r_i > apothem; chamfer: beyond the 45-degree
+    plane; plate: r_i > apothem + chamfer), so the hole interior is exactly the polygon and the
+    union of the boxes (long along the side) is solid everywhere else.
+    """
+    sides = SIDES[peg]
+    apothem = hole_apothem(peg)
+    lateral = 0.070
+    ch_half = CHAMFER_M * math.sqrt(2.0) / 2.0
+    plate_half_z = 0.005
+    out: list[str] = []
+    for i in range(sides):
+        angle = 2.0 * math.pi * i / sides
+        cx, cy = math.cos(angle), math.sin(angle)
+        deg = math.degrees(angle)
+        r = apothem + WALL_M
+        out.append(f'<geom type="box" size="{WALL_M:.6f} {lateral} {HOLE_DEPTH_M / 2:.6f}" '
+                   f'pos="{r * cx:.7f} {r * cy:.7f} {-HOLE_DEPTH_M / 2:.6f}" '
+                   f'euler="0 0 {deg:.6f}" class="part"/>')
+        mid_r = apothem + CHAMFER_M / 2.0 + WALL_M / math.sqrt(2.0)
+        mid_z = CHAMFER_M / 2.0 - WALL_M / math.sqrt(2.0)
+        out.append(f'<body pos="{mid_r * cx:.7f} {mid_r * cy:.7f} {mid_z:.7f}" '
+                   f'euler="0 0 {deg:.6f}"><geom type="box" '
+                   f'size="{WALL_M:.6f} {lateral} {ch_half:.7f}" euler="0 45 0" class="part"/>'
+                   f'</body>')
+        rp = apothem + CHAMFER_M + 0.03
+        out.append(f'<geom type="box" size="0.03 {lateral} {plate_half_z}" '
+                   f'pos="{rp * cx:.7f} {rp * cy:.7f} {CHAMFER_M - plate_half_z:.6f}" '
+                   f'euler="0 0 {deg:.6f}" class="part"/>')
+    out.append(f'<geom type="box" size="0.03 0.03 0.005" pos="0 0 {-HOLE_DEPTH_M - 0.005:.6f}" '
+               f'class="part"/>')
+    return "\n        ".join(out)
+
+
+def build_mjcf(peg: str, physics: PhysicsParameters, solver: SolverSettings) -> str:
+    """The MJCF text of one peg's cell. Impedance gains are set per trial by the engine."""
+    m, inertia = physics.mass_kg, physics.inertia_kgm2
+    peg_apothem = PEG_APOTHEM_M + physics.peg_oversize_m
+    tilt = physics.tilt_deg
+    off = physics.compliance_offset_m
+    friction = f"{physics.friction:.4f} {physics.torsional_friction:.6f} 0.0001"
+    solref = f"{physics.contact_timeconst_s:.6f} 1"
+    joints = []
+    for name, kind, axis in (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"),
+                             ("z", "slide", "0 0 1"), ("a", "hinge", "0 0 1"),
+                             ("b", "hinge", "0 1 0"), ("c", "hinge", "1 0 0")):
+        armature = m if kind == "slide" else inertia
+        joints.append((name, kind, axis, armature))
+    # Chain: slides carry the compliance centre; hinges A (z), B (y), C (x) nest as KUKA's ZYX.
+    chain_open = []
+    for name, kind, axis, armature in joints:
+        chain_open.append(
+            f'<body name="j{name}"><inertial pos="0 0 0" mass="1e-4" diaginertia="1e-8 1e-8 1e-8"/>'
+            f'<joint name="{name}" type="{kind}" axis="{axis}" armature="{armature:.6f}" '
+            f'damping="0"/>')
+    actuators = "\n    ".join(
+        f'<position name="p{name}" joint="{name}" kp="1" kv="0.1"/>'
+        for name, _, _, _ in joints)
+    return f"""<mujoco model="pegimp_{peg}">
+  <compiler angle="degree" autolimits="true"/>
+  <option timestep="{solver.timestep_s}" gravity="0 0 0" integrator="implicitfast"
+          cone="{solver.cone}" impratio="{solver.impratio}" iterations="{solver.iterations}"
+          tolerance="1e-10" ls_iterations="20">
+    <flag warmstart="enable"/>
+  </option>
+  <asset>{_peg_mesh(peg, peg_apothem)}</asset>
+  <default>
+    <default class="part">
+      <geom contype="1" conaffinity="2" condim="4" friction="{friction}" solref="{solref}"
+            solimp="0.95 0.99 0.0001 0.5 2" margin="0" rgba="0.8 0.8 0.7 1"/>
+    </default>
+    <default class="peg">
+      <geom contype="2" conaffinity="1" condim="4" friction="{friction}" solref="{solref}"
+            solimp="0.95 0.99 0.0001 0.5 2" margin="0" density="1240" rgba="0.2 0.4 0.9 1"/>
+    </default>
+  </default>
+  <worldbody>
+    <body name="workpiece" pos="0 0 {Z_ENTRY}" euler="{tilt:.6f} 0 0">
+        {_hole_geoms(peg)}
+    </body>
+    <body name="base" pos="0 0 0">
+      {''.join(chain_open)}
+        <body name="peg" pos="0 0 {-off:.6f}">
+          <site name="tip" pos="0 0 0"/>
+          {_peg_geoms(peg, peg_apothem)}
+        </body>
+      {'</body>' * len(joints)}
+    </body>
+  </worldbody>
+  <actuator>
+    {actuators}
+    <motor name="sine_a" joint="a" gear="1"/>
+  </actuator>
+</mujoco>
+"""

@@ -80,7 +80,10 @@ class PhysicsTrace:
     tcp_z_m: np.ndarray
     phase_starts: tuple[float, ...]
     steps: int = 0
+    #: Deepest contact penetration up to the depth decision (steps 3-7).
     max_penetration_m: float = 0.0
+    #: Deepest penetration including the lift (wedged pegs pulled out).
+    lift_penetration_m: float = 0.0
 
 
 def classify(final_z_m: float) -> Outcome:
@@ -206,6 +209,7 @@ class PegCell:
         d.qpos[:6] = self._centre_from_tip(start_tip, np.zeros(3))
         d.ctrl[:6] = d.qpos[:6]
         mujoco.mj_forward(m, d)
+        samples.offer(t0, zero, self.tip_z())
 
         def advance(setpoint: np.ndarray, sine: float = 0.0) -> np.ndarray:
             d.ctrl[:6] = setpoint
@@ -300,6 +304,7 @@ class PegCell:
         # Step 8: the depth rule on the TCP z.
         final_z = self.tip_z()
         outcome = classify(final_z)
+        decided_pen = state["pen"]
         # Step 9: lift 175 mm in 3 s with TrainingApp's lift impedance; simulated while the peg is
         # near the part, closed-form free motion once it is 5 mm clear of the surface.
         phase_starts.append(t0 + state["t"])
@@ -337,5 +342,6 @@ class PegCell:
             end_reason=end_reason, t_s=np.asarray(samples.t, dtype=float),
             force=wrench_arr[:, :3].copy(), torque=torque.copy(),
             tcp_z_m=np.asarray(samples.z, dtype=float), phase_starts=tuple(phase_starts),
-            steps=state["steps"], max_penetration_m=state["pen"])
+            steps=state["steps"], max_penetration_m=decided_pen,
+            lift_penetration_m=state["pen"])
         self._last_t = duration

@@ -174,7 +174,7 @@ def build_mjcf(peg: str, physics: PhysicsParameters, solver: SolverSettings) -> 
   <compiler angle="degree" autolimits="true"/>
   <option timestep="{solver.timestep_s}" gravity="0 0 0" integrator="implicitfast"
           cone="{solver.cone}" impratio="{solver.impratio}" iterations="{solver.iterations}"
-          tolerance="1e-10" ls_iterations="20">
+          tolerance="1e-10" ls_iterations="20" ccd_iterations="200" ccd_tolerance="1e-9">
     <flag warmstart="enable"/>
   </option>
   <asset>{_peg_mesh(peg, peg_apothem)}</asset>

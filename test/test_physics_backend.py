@@ -109,6 +109,11 @@ def test_wrench_is_the_contact_wrench_at_the_requested_rate(backend) -> None:
     assert np.all(force[free] == 0.0), "no contact, no force"
     assert force[~free, 2].max() > 10.0, "pushing on the part reads as positive F_z"
     assert report.peak_force[2] == max((s.force[2] for s in samples), key=abs)
+    with PhysicsBackend(seed=2, wrench_rate_hz=1000.0) as fast:
+        dense = fast.simulate(TrialRequest(1, "hexagon", STIFF))
+    # Above the 500 Hz control rate: one sample per 2 ms control step, never a repeated time.
+    assert np.all(np.diff(dense.t_s) > 0.0) and len(dense.t_s) > 1.5 * len(samples)
+    assert dense.final_z_m == report.final_z_m
     with PhysicsBackend(seed=2, wrench_rate_hz=0.0) as silent:
         quiet = silent.run_trial(TrialRequest(1, "hexagon", STIFF))
     assert quiet.wrench_samples == 0 and quiet.final_z_m == report.final_z_m

@@ -109,15 +109,13 @@ class _Samples:
     z: list[float] = field(default_factory=list)
 
     def offer(self, t: float, wrench: np.ndarray, z: float) -> None:
-        if self.rate_hz <= 0.0:
+        """Record the state at ``t`` if a sample is due; at most one sample per control step."""
+        if self.rate_hz <= 0.0 or t + 1e-12 < self.next_t:
             return
-        while t + 1e-12 >= self.next_t:
-            self.t.append(t)
-            self.wrench.append(tuple(wrench.tolist()))
-            self.z.append(z)
-            self.next_t = len(self.t) / self.rate_hz
-            if self.next_t > t:
-                break
+        self.t.append(t)
+        self.wrench.append(tuple(wrench.tolist()))
+        self.z.append(z)
+        self.next_t = (math.floor(t * self.rate_hz + 1e-9) + 1.0) / self.rate_hz
 
 
 class PegCell:

@@ -13,6 +13,7 @@ BACKENDS: Final[Mapping[str, tuple[str, str]]] = {
     "sim": ("pegimp_ros.robot.sim.backend", "SimBackend"),
     "sunrise": ("pegimp_ros.robot.sunrise.backend", "SunriseBackend"),
     "replay": ("pegimp_ros.robot.replay.backend", "ReplayBackend"),
+    "physics": ("pegimp_ros.robot.physics.backend", "PhysicsBackend"),
 }
 
 

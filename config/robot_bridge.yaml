@@ -5,7 +5,7 @@
 # (the "/**" key applies these values in any namespace).
 /**:
   ros__parameters:
-    backend: sim            # sim | sunrise
+    backend: sim            # sim | sunrise | replay | physics
     # sunrise: the Sunrise application's command channel (docs/sunrise_protocol.md)
     host: 127.0.0.1
     port: 30001
@@ -14,7 +14,9 @@
     # shared secret of the Sunrise channel: a file whose first line is the secret; empty reads
     # $PEGIMP_SUNRISE_SECRET_FILE, else $PEGIMP_SUNRISE_SECRET (never put the secret itself here)
     secret_file: ""
-    # sim: the simulated stand-in (docs/sim.md)
+    # replay: recorded data to answer from (docs/adaptive.md)
+    replay_data: ""
+    # sim, replay, physics: the simulated stand-ins (docs/sim.md, docs/physics.md)
     seed: 0
     time_scale: 1.0         # 1 = real time (~22 s per trial), 0 = as fast as possible
     wrench_rate_hz: 100.0

@@ -54,14 +54,20 @@ BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("backend", "sim", "robot backend", choices=tuple(BACKENDS)),
     ParameterSpec("host", "127.0.0.1", "address of the Sunrise application (sunrise backend)"),
     ParameterSpec("port", 30001, "TCP port of the Sunrise application", 1, 65535),
-    ParameterSpec("seed", 0, "seed of the simulated robot (sim backend)", 0, 2**31 - 1),
+    ParameterSpec("replay_data", "",
+                  "recorded data the replay backend answers from: a directory of the authors' "
+                  "parameters_<peg>.txt, one such file, a bag or a campaign directory (replay)"),
+    ParameterSpec("seed", 0, "seed of the simulated robot (sim, replay, physics)", 0, 2**31 - 1),
     ParameterSpec("time_scale", 1.0,
-                  "simulated time per wall time: 1 = real time, 0 = as fast as possible (sim)",
+                  "simulated time per wall time: 1 = real time, 0 = as fast as possible "
+                  "(sim, replay, physics)",
                   0.0, 1000.0),
     ParameterSpec("wrench_rate_hz", 100.0,
-                  "wrench samples per second of trial time (sim); 0 streams none", 0.0, 1000.0),
+                  "wrench samples per second of trial time (sim, replay, physics); 0 streams "
+                  "none", 0.0, 1000.0),
     ParameterSpec("frame_id", "lbr_tcp", "frame_id of the published wrench"),
-    ParameterSpec("force_limit_n", 55.0, "insertion stops at this force along tool z, N (sim)",
+    ParameterSpec("force_limit_n", 55.0,
+                  "insertion stops at this force along tool z, N (sim, replay, physics)",
                   1.0, 150.0),
     ParameterSpec("secret_file", "",
                   "file holding the Sunrise shared secret; empty: $PEGIMP_SUNRISE_SECRET_FILE or "
@@ -85,6 +91,7 @@ class BridgeConfig:
     backend: str
     host: str
     port: int
+    replay_data: str
     seed: int
     time_scale: float
     wrench_rate_hz: float
@@ -97,9 +104,14 @@ class BridgeConfig:
     diagnostics_period_s: float
 
     def backend_options(self) -> dict[str, Any]:
-        if self.backend == "sim":
-            return {"seed": self.seed, "time_scale": self.time_scale,
-                    "wrench_rate_hz": self.wrench_rate_hz, "force_limit_n": self.force_limit_n}
+        simulated = {"seed": self.seed, "time_scale": self.time_scale,
+                     "wrench_rate_hz": self.wrench_rate_hz, "force_limit_n": self.force_limit_n}
+        if self.backend in ("sim", "physics"):
+            return simulated
+        if self.backend == "replay":
+            if not self.replay_data:
+                raise NodeParameterError("the replay backend needs replay_data (a path)")
+            return {"replay_data": self.replay_data, **simulated}
         return {"host": self.host, "port": self.port,
                 "connect_timeout_s": self.connect_timeout_s,
                 "read_timeout_s": self.read_timeout_s, "secret_file": self.secret_file}
@@ -119,7 +131,7 @@ class RobotBridge(Node):
         try:
             self._backend: RobotBackend = open_backend(self.config.backend,
                                                        **self.config.backend_options())
-        except (RobotError, OSError, ValueError) as error:
+        except (RobotError, OSError, ValueError, ImportError) as error:
             raise NodeParameterError(f"cannot open the {self.config.backend} backend: {error}") \
                 from error
         self._state_lock = threading.Lock()

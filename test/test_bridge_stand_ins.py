@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +13,7 @@ from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
 from pegimp_msgs.msg import TrialCommand, TrialResult
 from rclpy.parameter import Parameter
 
+from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 from pegimp_ros.core.impedance import ImpedanceParameters
 from pegimp_ros.core.paper_data import write_paper_file
 from pegimp_ros.nodes.common import RELIABLE_QOS, NodeParameterError
@@ -80,3 +84,35 @@ def test_physics_backend_runs_a_trial_through_the_bridge(ros_context):
                                    Parameter("seed", value=1)], [_command(7, RECORDED[0])])
     assert result.outcome in (TrialResult.SUCCESS, TrialResult.PARTIAL, TrialResult.FAILURE)
     assert result.backend == "physics" and result.wrench_samples > 0
+
+
+def _campaign(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "pegimp_ros.cli.main", "campaign", *args],
+                          capture_output=True, text=True, timeout=240.0,
+                          env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+
+
+@pytest.mark.slow
+def test_campaign_on_the_replay_backend_gets_the_recorded_outcomes(tmp_path: Path):
+    data = tmp_path / "data"
+    data.mkdir()
+    write_paper_file(data / "parameters_square.txt", RECORDED,
+                     np.array([True, False]), np.array([True, False]))
+    out = tmp_path / "campaign"
+    done = _campaign("--peg", "square", "--design", "file",
+                     "--design-file", str(data / "parameters_square.txt"), "--backend", "replay",
+                     "--replay-data", str(data), "--no-predictor", "--no-progress",
+                     "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    rows = read_results(out / RESULTS_FILE)
+    assert sorted(row.outcome for row in rows.values()) == ["FAILURE", "SUCCESS"]
+
+
+def test_campaign_replay_options_are_checked_before_anything_exists(tmp_path: Path):
+    out = tmp_path / "campaign"
+    missing = _campaign("--peg", "square", "--backend", "replay", "--out", str(out))
+    assert missing.returncode == 2 and "--replay-data" in missing.stderr
+    nowhere = _campaign("--peg", "square", "--backend", "replay", "--replay-data",
+                        str(tmp_path / "nowhere"), "--out", str(out))
+    assert nowhere.returncode == 2 and "no such file" in nowhere.stderr
+    assert not out.exists()

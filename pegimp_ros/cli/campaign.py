@@ -59,9 +59,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="design and simulation seed (default 0)")
     parser.add_argument("--cells", type=int, default=1,
                         help="robots working in parallel, one bridge each (default 1)")
-    parser.add_argument("--backend", default="sim", choices=("sim", "sunrise"),
+    parser.add_argument("--backend", default="sim",
+                        choices=("sim", "sunrise", "replay", "physics"),
                         help="sim: the simulated robot; sunrise: a KUKA Sunrise controller "
-                             "over TCP (default sim)")
+                             "over TCP; replay: answers from recorded data (--replay-data); "
+                             "physics: MuJoCo contact simulation (default sim)")
+    parser.add_argument("--replay-data", default="", metavar="PATH",
+                        help="replay: a directory of the authors' parameters_<peg>.txt, one "
+                             "such file, a bag or a campaign directory (required with "
+                             "--backend replay)")
     parser.add_argument("--host", default="127.0.0.1",
                         help="Sunrise controller address (sunrise; default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=30001,
@@ -128,6 +134,13 @@ def run_campaign(args: argparse.Namespace) -> int:
 
     config = _config_from_args(args)
     directory = Path(config.output_dir)
+    if args.backend == "replay":
+        if not args.replay_data:
+            raise CommandError("--backend replay needs --replay-data PATH")
+        if not Path(args.replay_data).exists():
+            raise CommandError(f"--replay-data {args.replay_data}: no such file or directory")
+    elif args.replay_data:
+        raise CommandError("--replay-data is only for --backend replay")
     if not (args.max_outage >= 0.0):
         raise CommandError(f"--max-outage must be >= 0 seconds, got {args.max_outage}")
     try:
@@ -217,7 +230,8 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
             f"robot_bridge{'' if not namespace else '_' + namespace.strip('/')}", "robot_bridge",
             {"backend": args.backend, "seed": args.seed, "time_scale": args.time_scale,
              "wrench_rate_hz": args.wrench_rate_hz, "host": args.host,
-             "port": args.port + index - 1, "default_trial_timeout_s": args.trial_timeout},
+             "port": args.port + index - 1, "default_trial_timeout_s": args.trial_timeout,
+             "replay_data": str(Path(args.replay_data).resolve()) if args.replay_data else ""},
             namespace=namespace))
     scheduler_parameters: dict[str, Any] = {
         "campaign_id": config.campaign_id, "pegs": list(config.pegs), "design": config.design,
@@ -231,7 +245,7 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
         "confirm_recording": recorder is not None,
         "max_outage_s": float(args.max_outage),
         "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else
-                           f"sim {c or '/'}" for i, c in enumerate(config.cells)]}
+                           f"{args.backend} {c or '/'}" for i, c in enumerate(config.cells)]}
     # The scheduler writes the ledger under this command's lock (it inherits the descriptor).
     scheduler = cell.add("trial_scheduler", "trial_scheduler", scheduler_parameters,
                          pass_fds=(lock.fd,), extra_env={LOCK_FD_ENV: str(lock.fd)})

@@ -98,14 +98,20 @@ def test_campaign_on_the_replay_backend_gets_the_recorded_outcomes(tmp_path: Pat
     data.mkdir()
     write_paper_file(data / "parameters_square.txt", RECORDED,
                      np.array([True, False]), np.array([True, False]))
+    design = tmp_path / "design.csv"
+    names = ",".join(ImpedanceParameters.from_sequence(RECORDED[0]).as_dict())
+    rows = [*RECORDED, [500, 500, 500, 50, 50, 50, 0.5, 0.5]]  # the last one is not recorded
+    design.write_text(names + "\n" + "".join(",".join(f"{v:g}" for v in row) + "\n"
+                                             for row in rows))
     out = tmp_path / "campaign"
     done = _campaign("--peg", "square", "--design", "file",
-                     "--design-file", str(data / "parameters_square.txt"), "--backend", "replay",
+                     "--design-file", str(design), "--backend", "replay",
                      "--replay-data", str(data), "--no-predictor", "--no-progress",
                      "--out", str(out))
     assert done.returncode == 0, done.stderr
-    rows = read_results(out / RESULTS_FILE)
-    assert sorted(row.outcome for row in rows.values()) == ["FAILURE", "SUCCESS"]
+    outcomes = {row.trial_id: row for row in read_results(out / RESULTS_FILE).values()}
+    assert [outcomes[i].outcome for i in sorted(outcomes)] == ["SUCCESS", "FAILURE", "REJECTED"]
+    assert "not in the replay data" in outcomes[max(outcomes)].detail
 
 
 def test_campaign_replay_options_are_checked_before_anything_exists(tmp_path: Path):

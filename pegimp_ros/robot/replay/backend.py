@@ -4,7 +4,8 @@ A set equal (at the data's resolution) to a recorded trial of the peg gets the r
 outcome, the recorded final z where the source has one, and the ``sim`` backend's Algorithm-1
 wrench series built to end there, streamed and paced by ``time_scale`` exactly like ``sim``.
 Several recorded trials of one set are answered in turn (cycling). A set not in the data ends
-as REJECTED with the detail "not in the replay data": nothing was run, so it is no trial.
+as REJECTED with the detail "not in the replay data": nothing was run, so it is no trial; the
+rejection is final (marked invalid for this data), so a campaign records it and does not retry it.
 """
 
 from __future__ import annotations
@@ -69,9 +70,12 @@ class ReplayBackend(SimBackend):
                    abort_event: threading.Event, deadline: float) -> TrialEnd:
         found = self.next_recorded(request)
         if found is None:
+            # Final for this data: the set can never run here, so a campaign records it as
+            # REJECTED (not a trial, never retried) instead of waiting for it.
             return TrialEnd(Outcome.REJECTED,
                             f"{NOT_IN_DATA}: {request.parameters} on {request.peg}",
-                            0.0, math.nan, math.nan)
+                            0.0, math.nan, math.nan, expected_samples=0, started=False,
+                            invalid=True)
         self._current, index, count = found
         key = (request.peg, self.data.key(request.parameters.as_tuple()))
         try:

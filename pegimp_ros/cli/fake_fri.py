@@ -1,0 +1,116 @@
+"""``pegimp fake-fri``: a fake KUKA FRI controller sending monitoring messages on loopback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+
+from pegimp_ros.cli.main import CommandError
+
+
+def _probability(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be within [0, 1], got {text}")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if not (0.0 <= value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be >= 0 and finite, got {text}")
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "fake-fri", help="run a fake KUKA FRI controller (monitoring messages) for testing",
+        description="Send FRI monitoring messages from a trial-shaped joint trajectory to an FRI "
+                    "client (UDP, the client listens, default 127.0.0.1:30200), grade the "
+                    "connection quality from the client's replies and walk the session states "
+                    "(docs/fri.md). Prints one JSON summary line at the end; stop with Ctrl-C "
+                    "or --duration-s.")
+    parser.add_argument("--client-host", default="127.0.0.1",
+                        help="FRI client address (default loopback)")
+    parser.add_argument("--client-port", type=int, default=30200,
+                        help="FRI client port (default 30200)")
+    parser.add_argument("--bind-host", default="127.0.0.1",
+                        help="address the fake controller sends from (default loopback)")
+    parser.add_argument("--bind-port", type=int, default=0,
+                        help="port the fake controller sends from (default: any)")
+    parser.add_argument("--fri-version", choices=("1.x", "2.5", "2.7"), default="1.x",
+                        help="message layout and framing (default 1.x)")
+    parser.add_argument("--send-period-ms", type=int, choices=(1, 2, 5, 10), default=5,
+                        help="send period (default 5)")
+    parser.add_argument("--receive-multiplier", type=int, default=1,
+                        help="client answers every N-th message (default 1)")
+    parser.add_argument("--duration-s", type=_non_negative, default=0.0,
+                        help="stop after this long (default 0: until Ctrl-C)")
+    parser.add_argument("--command-after-s", type=_non_negative,
+                        help="enter COMMANDING_WAIT this long after the start, as if an FRI "
+                             "overlay motion started (tests a client's refusal to command)")
+    parser.add_argument("--status-interval-s", type=_non_negative, default=0.0,
+                        help="print state and quality every this many seconds (default off)")
+    faults = parser.add_argument_group("fault injection (per message sent)")
+    faults.add_argument("--loss", type=_probability, default=0.0, help="drop probability")
+    faults.add_argument("--delay-ms", type=_non_negative, default=0.0,
+                        help="delay of a delayed message")
+    faults.add_argument("--delay-probability", type=_probability, default=0.0,
+                        help="probability that a message is delayed by --delay-ms")
+    faults.add_argument("--reorder", type=_probability, default=0.0,
+                        help="probability that a message is swapped with the next")
+    faults.add_argument("--wrong-version", type=_probability, default=0.0,
+                        help="probability that a message is sent in the other framing")
+    faults.add_argument("--garbage", type=_probability, default=0.0,
+                        help="probability of an extra datagram of random bytes")
+    faults.add_argument("--seed", type=int, default=0, help="fault random seed")
+    parser.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from pegimp_ros.robot.fri.codec import FriVersion
+    from pegimp_ros.robot.fri.fake_robot import FakeFriRobot, Faults
+
+    if not 1 <= args.client_port <= 65535:
+        raise CommandError(f"--client-port {args.client_port} is not a UDP port")
+    if args.receive_multiplier < 1:
+        raise CommandError("--receive-multiplier must be at least 1")
+    faults = Faults(loss=args.loss, delay_ms=args.delay_ms,
+                    delay_probability=args.delay_probability, reorder=args.reorder,
+                    wrong_version=args.wrong_version, garbage=args.garbage, seed=args.seed)
+    try:
+        robot = FakeFriRobot(client=(args.client_host, args.client_port),
+                             send_period_ms=args.send_period_ms,
+                             version=FriVersion(args.fri_version),
+                             receive_multiplier=args.receive_multiplier, faults=faults,
+                             command_after_s=args.command_after_s,
+                             bind=(args.bind_host, args.bind_port))
+    except (OSError, ValueError) as error:
+        raise CommandError(f"cannot start: {error}") from error
+    done = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
+    robot.start()
+    host, port = robot.address
+    print(f"fake FRI {args.fri_version} controller on {host}:{port} sending every "
+          f"{args.send_period_ms} ms to {args.client_host}:{args.client_port}", flush=True)
+    end = time.monotonic() + args.duration_s if args.duration_s else float("inf")
+    next_status = time.monotonic() + (args.status_interval_s or float("inf"))
+    try:
+        while not done.is_set() and time.monotonic() < end:
+            done.wait(min(0.1, max(0.0, end - time.monotonic())))
+            if time.monotonic() >= next_status:
+                print(f"state {robot.state.name} quality {robot.quality.name} "
+                      f"sent {robot.stats.sent} replies {robot.stats.replies}", flush=True)
+                next_status += args.status_interval_s
+    except KeyboardInterrupt:
+        pass
+    finally:
+        robot.stop()
+        signal.signal(signal.SIGTERM, previous)
+    print(json.dumps(robot.summary()), flush=True)
+    sys.stdout.flush()
+    return 0

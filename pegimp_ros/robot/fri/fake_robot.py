@@ -4,6 +4,7 @@ Session state machine (what the controller does for a monitoring session):
 IDLE -> MONITORING_WAIT when started; MONITORING_WAIT <-> MONITORING_READY as the connection
 quality reaches GOOD or falls below it; with ``command_after_s`` set, READY -> COMMANDING_WAIT
 -> COMMANDING_ACTIVE (as when a motion with an FRI overlay starts; only for testing clients);
+COMMANDING_WAIT -> COMMANDING_ACTIVE once the client's replies carry joint positions;
 a commanding session whose quality falls below GOOD falls back to MONITORING_WAIT (overlay
 aborted). :meth:`FakeFriRobot.stop` ends in IDLE.
 
@@ -112,7 +113,8 @@ class FakeFriRobot:
                  send_period_ms: int = 5, version: FriVersion = FriVersion.V1,
                  trajectory: Trajectory | None = None, receive_multiplier: int = 1,
                  faults: Faults | None = None, command_after_s: float | None = None,
-                 bind: tuple[str, int] = ("127.0.0.1", 0), window: int | None = None) -> None:
+                 bind: tuple[str, int] = ("127.0.0.1", 0), window: int | None = None,
+                 keep_datagrams: int = 0) -> None:
         if send_period_ms not in SEND_PERIODS_MS:
             raise ValueError(f"send period {send_period_ms} ms is not one of "
                              f"{', '.join(map(str, SEND_PERIODS_MS))}")
@@ -130,6 +132,10 @@ class FakeFriRobot:
         self.command_after_s = command_after_s
         self.window = window or max(10, int(round(100 / send_period_ms)))
         self.stats = RobotStats()
+        #: The first ``keep_datagrams`` monitoring messages sent and replies received (raw).
+        self.keep_datagrams = keep_datagrams
+        self.sent_datagrams: list[bytes] = []
+        self.reply_datagrams: list[bytes] = []
         self.state = SessionState.IDLE
         self.quality = Quality.POOR
         self._rng = random.Random(self.faults.seed)
@@ -184,6 +190,7 @@ class FakeFriRobot:
 
     # -- messages -------------------------------------------------------------------------
     _counter = 0
+    _last_reply_commands = False
 
     def _message(self, counter: int, t: float) -> bytes:
         joints = self.trajectory(t)
@@ -252,6 +259,8 @@ class FakeFriRobot:
             self.stats.qualities_seen.append(quality.name)
 
     def _take_reply(self, datagram: bytes, now: float) -> None:
+        if len(self.reply_datagrams) < self.keep_datagrams:
+            self.reply_datagrams.append(datagram)
         try:
             message, framed = decode_command(datagram)
         except FriDecodeError as error:
@@ -263,6 +272,7 @@ class FakeFriRobot:
             self.stats.last_reply_error = "reply framing does not match the session's version"
             return
         self.stats.replies += 1
+        self._last_reply_commands = message.commandData.HasField("jointPosition")
         reflected = message.header.reflectedSequenceCounter
         sent_at = self._pending.pop(reflected, None)
         if sent_at is None:
@@ -311,6 +321,8 @@ class FakeFriRobot:
         while not self._stop.is_set():
             now = time.perf_counter()
             if now >= next_send:
+                # Replies already waiting in the socket arrived before this send is due.
+                self._drain_replies()
                 if self._counter:
                     self._grade_due(self._counter)
                 self._advance_state(now - start)
@@ -320,7 +332,10 @@ class FakeFriRobot:
                     for old in sorted(self._pending)[:len(self._pending) - 4 * self.window]:
                         del self._pending[old]
                 try:
-                    self._send(self._message(self._counter, now - start), now)
+                    datagram = self._message(self._counter, now - start)
+                    if len(self.sent_datagrams) < self.keep_datagrams:
+                        self.sent_datagrams.append(datagram)
+                    self._send(datagram, now)
                     self.stats.sent += 1
                 except OSError:
                     pass
@@ -346,6 +361,21 @@ class FakeFriRobot:
                 continue
             self._take_reply(datagram, time.perf_counter())
 
+    def _drain_replies(self) -> None:
+        sock = self._socket
+        sock.setblocking(False)
+        try:
+            while True:
+                try:
+                    datagram, _peer = sock.recvfrom(MAX_DATAGRAM_BYTES)
+                except (BlockingIOError, socket.timeout):
+                    return
+                except OSError:
+                    continue
+                self._take_reply(datagram, time.perf_counter())
+        finally:
+            sock.settimeout(0.0005)
+
     def _advance_state(self, t: float) -> None:
         state = self.state
         good = self.quality >= Quality.GOOD
@@ -356,7 +386,7 @@ class FakeFriRobot:
         elif state is SessionState.MONITORING_READY and self.command_after_s is not None \
                 and t >= self.command_after_s:
             state = SessionState.COMMANDING_WAIT
-        elif state is SessionState.COMMANDING_WAIT and good:
+        elif state is SessionState.COMMANDING_WAIT and good and self._last_reply_commands:
             state = SessionState.COMMANDING_ACTIVE
         elif state.commanding and not good:
             state = SessionState.MONITORING_WAIT

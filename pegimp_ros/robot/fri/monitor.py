@@ -10,6 +10,11 @@ Monitor mode only: in MONITORING_WAIT/READY the reply is the header (plus, for 1
 monitoring). In COMMANDING_WAIT/ACTIVE the monitor sends nothing: a monitor has no motion to
 command, so the controller's own quality check aborts any overlay started by mistake.
 
+The framing (bare 1.x/2.5 or framed 2.7) is detected from the first valid message and then
+held for the session: a datagram in the other framing counts as a decode error (a controller
+never switches version mid-session). After ``relock_after_s`` without a valid message a new
+session may use another version.
+
 The loop never waits on anything but its socket (timeout ``poll_s``); consumers read samples
 through a non-blocking callback or :meth:`FriMonitor.latest`.
 """
@@ -57,7 +62,7 @@ class FriMonitor:
 
     def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
                  on_sample: SampleCallback | None = None, poll_s: float = 0.1,
-                 keep_latencies: int = 0) -> None:
+                 keep_latencies: int = 0, relock_after_s: float = 1.0) -> None:
         if not 0 <= port <= 65535:
             raise ValueError(f"port {port} is not a UDP port")
         self._host = host
@@ -65,6 +70,7 @@ class FriMonitor:
         self._on_sample = on_sample
         self._poll_s = poll_s
         self._keep_latencies = keep_latencies
+        self._relock_after_s = relock_after_s
         self._lock = threading.Lock()
         self._stats = MonitorStats()
         self._latencies: list[float] = []
@@ -134,6 +140,8 @@ class FriMonitor:
         own_counter = 0
         since_reply = 0
         last_incoming: int | None = None
+        framed: bool | None = None
+        last_valid = 0.0
         while not self._stop.is_set():
             try:
                 datagram, peer = sock.recvfrom(MAX_DATAGRAM_BYTES)
@@ -147,12 +155,21 @@ class FriMonitor:
             received_at = time.perf_counter()
             try:
                 message, version = decode_monitoring(datagram)
+                if framed is not None and version.framed != framed and \
+                        received_at - last_valid < self._relock_after_s:
+                    raise FriDecodeError(
+                        f"FRI {version.value} datagram in a session of framing "
+                        f"{'2.7' if framed else '1.x/2.5'}")
             except FriDecodeError as error:
                 with self._lock:
                     self._stats = replace(self._stats, received=self._stats.received + 1,
                                           decode_errors=self._stats.decode_errors + 1,
                                           last_error=str(error))
                 continue
+            if framed is None or received_at - last_valid >= self._relock_after_s:
+                last_incoming = None
+            framed = version.framed
+            last_valid = received_at
             sample = FriSample.from_message(message, version)
             missed = out_of_order = 0
             if last_incoming is not None:

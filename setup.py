@@ -28,6 +28,7 @@ setup(
             f"robot_bridge = {PACKAGE}.nodes.robot_bridge:main",
             f"recorder = {PACKAGE}.nodes.recorder:main",
             f"predictor = {PACKAGE}.nodes.predictor:main",
+            f"fri_monitor = {PACKAGE}.nodes.fri_monitor:main",
             f"pegimp = {PACKAGE}.cli.main:main",
         ],
     },

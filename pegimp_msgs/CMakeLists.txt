@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrialCommand.msg"
   "msg/TrialResult.msg"
   "msg/CampaignStatus.msg"
+  "msg/FriState.msg"
   "srv/PredictSuccess.srv"
   "srv/SuggestImpedance.srv"
   DEPENDENCIES std_msgs geometry_msgs

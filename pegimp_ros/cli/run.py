@@ -15,6 +15,7 @@ NODES: Final = {
     "robot_bridge": "pegimp_ros.nodes.robot_bridge",
     "recorder": "pegimp_ros.nodes.recorder",
     "predictor": "pegimp_ros.nodes.predictor",
+    "fri_monitor": "pegimp_ros.nodes.fri_monitor",
 }
 
 

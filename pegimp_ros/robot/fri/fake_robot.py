@@ -57,9 +57,13 @@ Trajectory = Callable[[float], JointState]
 def sim_trial_trajectory(duration_s: float = 12.0) -> Trajectory:
     """A trial-shaped joint trajectory around q0: approach, insertion dip, hold, lift, repeat.
 
-    Small smooth joint motions (a few degrees) with gravity-like measured torques and an
-    external-torque pulse during the insertion phase; periodic with ``duration_s``.
+    Small smooth joint motions (a few degrees) with gravity-like measured torques; during the
+    insertion phase a flange wrench (up to -55 N along z plus the 0.6 Nm, 4.5 Hz sine overlay)
+    whose external joint torques are consistent with it (``J(q)^T F``); periodic with
+    ``duration_s``.
     """
+    from pegimp_ros.robot.fri.wrench import flange_jacobian
+
     amplitudes = (0.05, 0.08, 0.02, -0.1, 0.03, 0.06, 0.04)
     gravity = (0.0, 38.0, 1.5, -17.0, 0.8, 2.5, 0.1)
 
@@ -68,9 +72,12 @@ def sim_trial_trajectory(duration_s: float = 12.0) -> Trajectory:
         dip = math.sin(math.pi * s) ** 2
         position = tuple(q + a * dip for q, a in zip(Q0_RAD, amplitudes))
         contact = max(0.0, math.sin(2.0 * math.pi * (s - 0.4) / 0.4)) if 0.4 <= s < 0.6 else 0.0
-        force = (0.0, 0.0, -55.0 * contact, 0.6 * math.sin(2 * math.pi * 4.5 * t) * contact,
-                 0.0, 0.0)
-        external = tuple(f * contact for f in (0.4, 6.0, 0.3, -4.0, 0.2, 1.1, 0.05))
+        force = (0.0, 0.0, -55.0 * contact, 0.0, 0.0,
+                 0.6 * math.sin(2 * math.pi * 4.5 * t) * contact)
+        if contact:
+            external = tuple(float(v) for v in flange_jacobian(position).T @ force)
+        else:
+            external = (0.0,) * NUM_JOINTS
         torque = tuple(g * math.cos(q) + e for g, q, e in zip(gravity, position, external))
         return JointState(position, torque, external, force)
 

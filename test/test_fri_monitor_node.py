@@ -1,0 +1,182 @@
+"""fri_monitor on loopback DDS, fed by the fake FRI controller over real UDP."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from pegimp_ros.robot.fri.codec import FriVersion
+from pegimp_ros.robot.fri.fake_robot import FakeFriRobot, sim_trial_trajectory
+from rosutil import Collector, Spinner, wait_until
+
+REPO = Path(__file__).resolve().parent.parent
+PEGIMP = [sys.executable, "-c", "import sys; from pegimp_ros.cli.main import main; sys.exit(main())"]
+JOINTS = [f"lbr_A{i}" for i in range(1, 8)]
+
+
+def _node(ros_context, **parameters):
+    from rclpy.parameter import Parameter
+
+    from pegimp_ros.nodes.fri_monitor import FriMonitorNode
+
+    overrides = [Parameter("port", value=0), Parameter("diagnostics_period_s", value=0.2),
+                 Parameter("link_timeout_s", value=0.3)]
+    overrides += [Parameter(k, value=v) for k, v in parameters.items()]
+    return FriMonitorNode(context=ros_context, parameter_overrides=overrides)
+
+
+def _listener(ros_context):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from pegimp_msgs.msg import FriState
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from pegimp_ros.nodes.fri_monitor import STREAM_QOS
+
+    node = Node("fri_listener", context=ros_context)
+    return node, {
+        "joints": Collector(node, JointState, "pegimp/joint_states", STREAM_QOS),
+        "external": Collector(node, JointState, "pegimp/fri/external_torque", STREAM_QOS),
+        "wrench": Collector(node, WrenchStamped, "pegimp/fri/wrench", STREAM_QOS),
+        "state": Collector(node, FriState, "pegimp/fri/state", STREAM_QOS),
+        "diagnostics": Collector(node, DiagnosticArray, "/diagnostics", 10),
+    }
+
+
+def _fri_status(arrays):
+    return [s for a in arrays for s in a.status if s.name == "fri_monitor: FRI session"]
+
+
+def test_fri_27_streams_measured_wrench_state_and_diagnostics(ros_context) -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    monitor = _node(ros_context)
+    listener, got = _listener(ros_context)
+    with Spinner(ros_context, monitor, listener):
+        assert wait_until(lambda: listener.count_publishers("pegimp/joint_states") == 1)
+        robot = FakeFriRobot(client=monitor.fri_address, version=FriVersion.V2_7,
+                             send_period_ms=5, trajectory=sim_trial_trajectory(1.0)).start()
+        try:
+            assert got["state"].wait_for(lambda m: any(
+                s.session_state_name == "MONITORING_READY" and s.quality >= 2 for s in m)), \
+                robot.summary()
+            assert got["diagnostics"].wait_for(lambda m: any(
+                s.level == DiagnosticStatus.OK for s in _fri_status(m)))
+            assert got["joints"].wait_count(250)
+        finally:
+            robot.stop()
+        # Link lost: the state says so and /diagnostics turns to ERROR.
+        assert got["state"].wait_for(lambda m: not m[-1].connected, 5.0)
+        assert got["diagnostics"].wait_for(lambda m: _fri_status(m)[-1].level
+                                           == DiagnosticStatus.ERROR, 5.0)
+    joints = got["joints"].messages[-1]
+    assert list(joints.name) == JOINTS and len(joints.position) == 7 and len(joints.effort) == 7
+    wrench = got["wrench"].messages
+    assert wrench and all(w.header.frame_id == "lbr_link_ee" for w in wrench)
+    # The 1 s trial presses down to -55 N along z between 0.4 s and 0.6 s.
+    assert min(w.wrench.force.z for w in wrench) < -40.0
+    state = got["state"].messages[-2]
+    assert state.version == "2.7" and state.wrench_source == "measured"
+    assert state.decode_errors == 0 and state.refused_commanding == 0
+    assert len(got["external"].messages) == len(got["joints"].messages)
+    values = {kv.key: kv.value for kv in _fri_status(got["diagnostics"].messages)[-1].values}
+    assert values["version"] == "2.7" and values["session_state"] in ("MONITORING_READY", "IDLE")
+
+
+def test_fri_1x_estimated_wrench_and_decimation(ros_context) -> None:
+    monitor = _node(ros_context, publish_decimation=4)
+    listener, got = _listener(ros_context)
+    with Spinner(ros_context, monitor, listener):
+        assert wait_until(lambda: listener.count_publishers("pegimp/joint_states") == 1)
+        robot = FakeFriRobot(client=monitor.fri_address, version=FriVersion.V1,
+                             send_period_ms=2, trajectory=sim_trial_trajectory(1.0)).start()
+        try:
+            assert got["joints"].wait_count(150)
+        finally:
+            robot.stop()
+        time.sleep(0.3)
+        received = monitor._monitor.stats().received
+    published = len(got["joints"].messages)
+    assert abs(published - received // 4) <= 2, (published, received)
+    assert all(w.header.frame_id == "lbr_link_0" for w in got["wrench"].messages)
+    # Estimated from external torques J^T F of the fake's -55 N press (damping bias < 2 %).
+    assert min(w.wrench.force.z for w in got["wrench"].messages) < -40.0
+    assert got["state"].messages[0].wrench_source == "estimated"
+    assert got["state"].messages[0].version == "1.x"
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _stop(process: subprocess.Popen) -> str:
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+    try:
+        _, err = process.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        _, err = process.communicate(timeout=10)
+    return err
+
+
+def test_recorder_bag_holds_the_fri_joint_states(tmp_path: Path) -> None:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    port = _free_udp_port()
+    bag = tmp_path / "fri_bag"
+    monitor = subprocess.Popen(
+        [*PEGIMP, "run", "fri_monitor", "--ros-args", "-p", f"port:={port}"],
+        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    recorder = subprocess.Popen(
+        [*PEGIMP, "run", "recorder", "--ros-args", "-p", f"output_dir:={bag}",
+         "-p", "flush_period_s:=0.2", "-p", "discovery_period_s:=0.2"],
+        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    robot = None
+    try:
+        time.sleep(3.0)   # both nodes up and discovered (the recorder subscribes on discovery)
+        assert monitor.poll() is None and recorder.poll() is None
+        robot = FakeFriRobot(client=("127.0.0.1", port), version=FriVersion.V2_5,
+                             send_period_ms=5).start()
+        time.sleep(3.0)
+    finally:
+        sent = robot.stop().sent if robot is not None else 0
+        recorder_err = _stop(recorder)
+        monitor_err = _stop(monitor)
+    assert recorder.returncode == 0, recorder_err
+    assert monitor.returncode == 0, monitor_err
+    topics: dict[str, list] = {}
+    with AnyReader([bag]) as reader:
+        for connection, _, raw in reader.messages():
+            if connection.topic == "/pegimp/joint_states":
+                topics.setdefault(connection.topic, []).append(
+                    reader.deserialize(raw, connection.msgtype))
+            else:
+                topics.setdefault(connection.topic, []).append(None)
+    joints = topics.get("/pegimp/joint_states", [])
+    assert len(joints) > 0.5 * sent, (len(joints), sent, sorted(topics))
+    assert list(joints[0].name) == JOINTS and len(joints[0].effort) == 7
+    for topic in ("/pegimp/fri/wrench", "/pegimp/fri/state", "/pegimp/fri/external_torque"):
+        assert topics.get(topic), sorted(topics)
+
+
+def test_taken_port_is_a_one_line_error(ros_context) -> None:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("127.0.0.1", 0))
+        port = holder.getsockname()[1]
+        result = subprocess.run([*PEGIMP, "run", "fri_monitor", "--ros-args", "-p",
+                                 f"port:={port}"], cwd=REPO, env=env, capture_output=True,
+                                text=True, timeout=60)
+    assert result.returncode == 2
+    assert "cannot bind the FRI client" in result.stderr and "Traceback" not in result.stderr

@@ -180,3 +180,16 @@ def test_taken_port_is_a_one_line_error(ros_context) -> None:
                                 text=True, timeout=60)
     assert result.returncode == 2
     assert "cannot bind the FRI client" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_config_file_lists_exactly_the_declared_parameters() -> None:
+    import yaml
+
+    from pegimp_ros.nodes.fri_monitor import FRI_MONITOR_PARAMETERS
+
+    document = yaml.safe_load((REPO / "config" / "fri_monitor.yaml").read_text())
+    (parameters,) = [v["ros__parameters"] for v in document.values()]
+    declared = {spec.name: spec for spec in FRI_MONITOR_PARAMETERS}
+    assert set(parameters) == set(declared)
+    for name, value in parameters.items():
+        assert type(value) is type(declared[name].default), name

@@ -111,6 +111,10 @@ class RobotStats:
     states_seen: list[str] = field(default_factory=list)
     qualities_seen: list[str] = field(default_factory=list)
     last_reply_error: str = ""
+    #: Graded cycles per quality since the session first reached GOOD.
+    quality_cycles: dict[str, int] = field(default_factory=dict)
+    #: Graded cycles without an on-time reply since the session first reached GOOD.
+    missing_after_good: int = 0
 
 
 class FakeFriRobot:
@@ -262,6 +266,10 @@ class FakeFriRobot:
             quality = (Quality.EXCELLENT if share >= 1.0 else Quality.GOOD if share >= 0.95
                        else Quality.FAIR if share >= 0.8 else Quality.POOR)
         self.quality = quality
+        if quality >= Quality.GOOD or self.stats.quality_cycles:
+            cycles = self.stats.quality_cycles
+            cycles[quality.name] = cycles.get(quality.name, 0) + 1
+            self.stats.missing_after_good += 0 if on_time else 1
         if not self.stats.qualities_seen or self.stats.qualities_seen[-1] != quality.name:
             self.stats.qualities_seen.append(quality.name)
 
@@ -407,4 +415,6 @@ class FakeFriRobot:
                 "wrong": s.wrong, "missing": s.missing, "reply_errors": s.reply_errors,
                 "dropped": s.dropped, "garbage_sent": s.garbage_sent,
                 "states": s.states_seen, "qualities": s.qualities_seen,
+                "quality_cycles_after_good": s.quality_cycles,
+                "missing_after_good": s.missing_after_good,
                 "final_state": self.state.name, "final_quality": self.quality.name}

@@ -161,3 +161,28 @@ def test_fake_fri_command_prints_a_summary_and_rejects_bad_arguments() -> None:
     bad = subprocess.run([*PEGIMP, "fake-fri", "--client-port", "70000"], cwd=REPO, env=env,
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "not a UDP port" in bad.stderr
+
+
+@pytest.mark.skipif(not (__import__("shutil").which("javac") and __import__("shutil").which("java")),
+                    reason="javac/java not found: a JDK is needed to compile sunrise/")
+def test_java_fri_settings_accept_the_sdk_ports_and_refuse_bad_values(tmp_path: Path) -> None:
+    sources = sorted((REPO / "sunrise" / "src").rglob("*.java"))
+    done = subprocess.run(["javac", "--release", "7", "-Xlint:all,-options", "-Werror",
+                           "-encoding", "US-ASCII", "-d", str(tmp_path), "-sourcepath",
+                           str(REPO / "sunrise" / "stubs"), *map(str, sources)],
+                          capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr
+
+    def check(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(["java", "-cp", str(tmp_path), "pegimp.sunrise.FriSettings", *args],
+                              capture_output=True, text=True, timeout=60)
+
+    ok = check("192.170.10.5", "5", "30200", "30201")
+    assert ok.returncode == 0 and "192.170.10.5:30200 every 5 ms" in ok.stdout
+    assert check("", "5", "30200", "30200").stdout.strip() == "FRI off"
+    for bad, why in ((("192.170.10.5", "3", "30200", "30200"), "1, 2, 5 or 10"),
+                     (("192.170.10.5", "5", "30300", "30200"), "30200-30209"),
+                     (("0.0.0.0", "5", "30200", "30200"), "not the PC"),
+                     (("300.1.1.1", "5", "30200", "30200"), "not an IPv4")):
+        refused = check(*bad)
+        assert refused.returncode == 2 and why in refused.stdout, (bad, refused.stdout)

@@ -98,6 +98,7 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
     private ForceCondition contactForce;
     private ForceCondition insertForce;
     private volatile TrialServer server;
+    private volatile FriMonitoringSession fri;
     private volatile boolean disposing;
     /** Trials accepted by the server, run one by one by the main thread. */
     private final LinkedBlockingQueue<Job> jobs = new LinkedBlockingQueue<Job>();
@@ -154,7 +155,7 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         config.port = port.intValue();
         config.secret = processData(KEY_SECRET);
         config.clientTimeoutMs = CLIENT_TIMEOUT_MS;
-        final TrialServer current = new TrialServer(config, this, new TrialServer.Log() {
+        TrialServer.Log log = new TrialServer.Log() {
             @Override
             public void info(String message) {
                 logger.info(message);
@@ -164,7 +165,25 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
             public void warn(String message) {
                 logger.warn(message);
             }
-        });
+        };
+        // Optional FRI monitoring (process data pegimp_fri_*; an empty client IP = off).
+        FriSettings friSettings = FriSettings.of(
+                this.<String>optionalProcessData(FriSettings.KEY_CLIENT_IP),
+                this.<Integer>optionalProcessData(FriSettings.KEY_SEND_PERIOD_MS),
+                this.<Integer>optionalProcessData(FriSettings.KEY_PORT_ON_REMOTE),
+                this.<Integer>optionalProcessData(FriSettings.KEY_PORT_ON_CONTROLLER));
+        if (friSettings != null) {
+            fri = FriMonitoringSession.open(lbr, friSettings, log);
+        }
+        try {
+            serveTrials(config, log);
+        } finally {
+            closeFri();
+        }
+    }
+
+    private void serveTrials(TrialServer.Config config, TrialServer.Log log) {
+        final TrialServer current = new TrialServer(config, this, log);
         server = current;
         final Throwable[] failed = {null};
         Thread channel = new Thread("pegimp-command-channel") {
@@ -211,9 +230,27 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         }
     }
 
+    /** A process data value, or null when the key is not defined or has no value. */
+    private <T> T optionalProcessData(String key) {
+        try {
+            T value = getApplicationData().getProcessData(key).getValue();
+            return value;
+        } catch (RuntimeException e) {
+            return null;
+        }
+    }
+
+    private void closeFri() {
+        FriMonitoringSession session = fri;
+        if (session != null && session.close()) {
+            logger.info("FRI session closed");
+        }
+    }
+
     @Override
     public void dispose() {
         disposing = true;
+        closeFri();
         TrialServer current = server;
         if (current != null) {
             current.stop();

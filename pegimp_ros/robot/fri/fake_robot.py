@@ -175,17 +175,19 @@ class FakeFriRobot:
         return self
 
     def stop(self) -> RobotStats:
-        """Send one IDLE message, stop the thread, close the socket (idempotent)."""
+        """Stop the thread, send one IDLE message if started, close the socket (idempotent)."""
         if not self._closed:
             self._closed = True
             self._stop.set()
             if self._thread is not None:
                 self._thread.join(2.0)
+            started = self._thread is not None
             self._set_state(SessionState.IDLE)
-            try:
-                self._socket.sendto(self._message(self._counter + 1, 0.0), self.client)
-            except OSError:
-                pass
+            if started:
+                try:
+                    self._socket.sendto(self._message(self._counter + 1, 0.0), self.client)
+                except OSError:
+                    pass
             self._socket.close()
         return self.stats
 

@@ -57,12 +57,24 @@ def _fri_status(arrays):
 
 
 def test_fri_27_streams_measured_wrench_state_and_diagnostics(ros_context) -> None:
-    from diagnostic_msgs.msg import DiagnosticStatus
-
     monitor = _node(ros_context)
     listener, got = _listener(ros_context)
+    try:
+        _run_27(ros_context, monitor, listener, got)
+    finally:
+        monitor.destroy_node()
+        listener.destroy_node()
+
+
+def _run_27(ros_context, monitor, listener, got) -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+
     with Spinner(ros_context, monitor, listener):
-        assert wait_until(lambda: listener.count_publishers("pegimp/joint_states") == 1)
+        # Our subscriptions matched (every stream topic), whatever else is in the domain.
+        assert wait_until(lambda: all(
+            pub.get_subscription_count() >= 1 for pub in (
+                monitor._joint_pub, monitor._external_pub, monitor._wrench_pub,
+                monitor._state_pub)), timeout_s=20.0)
         robot = FakeFriRobot(client=monitor.fri_address, version=FriVersion.V2_7,
                              send_period_ms=5, trajectory=sim_trial_trajectory(1.0)).start()
         try:
@@ -95,8 +107,20 @@ def test_fri_27_streams_measured_wrench_state_and_diagnostics(ros_context) -> No
 def test_fri_1x_estimated_wrench_and_decimation(ros_context) -> None:
     monitor = _node(ros_context, publish_decimation=4)
     listener, got = _listener(ros_context)
+    try:
+        _run_1x(ros_context, monitor, listener, got)
+    finally:
+        monitor.destroy_node()
+        listener.destroy_node()
+
+
+def _run_1x(ros_context, monitor, listener, got) -> None:
     with Spinner(ros_context, monitor, listener):
-        assert wait_until(lambda: listener.count_publishers("pegimp/joint_states") == 1)
+        # Our subscriptions matched (every stream topic), whatever else is in the domain.
+        assert wait_until(lambda: all(
+            pub.get_subscription_count() >= 1 for pub in (
+                monitor._joint_pub, monitor._external_pub, monitor._wrench_pub,
+                monitor._state_pub)), timeout_s=20.0)
         robot = FakeFriRobot(client=monitor.fri_address, version=FriVersion.V1,
                              send_period_ms=2, trajectory=sim_trial_trajectory(1.0)).start()
         try:

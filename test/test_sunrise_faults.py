@@ -214,9 +214,17 @@ def test_fake_server_speaks_the_protocol_to_a_raw_client(server: FakeSunriseServ
         # A second client is refused while this one is connected.
         with socket.create_connection(("127.0.0.1", server.port), timeout=5.0) as second:
             assert second.recv(1024).startswith(b"ERROR 0 busy")
-    with socket.create_connection(("127.0.0.1", server.port), timeout=5.0) as raw:
-        raw.sendall(f"HELLO pegimp {p.PROTOCOL_VERSION + 1} {TEST_SECRET}\n".encode())
-        assert raw.recv(1024).startswith(b"ERROR 0 version")
+    # The server frees its client slot once it has seen the close above: until then a new
+    # client is refused as busy (the PC side retries the same way).
+    deadline = time.monotonic() + 5.0
+    while True:
+        with socket.create_connection(("127.0.0.1", server.port), timeout=5.0) as raw:
+            raw.sendall(f"HELLO pegimp {p.PROTOCOL_VERSION + 1} {TEST_SECRET}\n".encode())
+            answer = raw.recv(1024)
+        if not answer.startswith(b"ERROR 0 busy") or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    assert answer.startswith(b"ERROR 0 version"), answer
 
 
 # --- property: invalid sets never reach the robot side --------------------------------------------

@@ -67,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--replay-data", default="", metavar="PATH",
                         help="replay: a directory of the authors' parameters_<peg>.txt, one "
                              "such file, a bag or a campaign directory (required with "
-                             "--backend replay)")
+                             "--backend replay; default: none)")
     parser.add_argument("--host", default="127.0.0.1",
                         help="Sunrise controller address (sunrise; default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=30001,

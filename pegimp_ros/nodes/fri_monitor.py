@@ -262,7 +262,10 @@ class FriMonitorNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run pegimp_ros fri_monitor``."""
-    return run_node(FriMonitorNode, args)
+    return run_node(FriMonitorNode, args, parameters=FRI_MONITOR_PARAMETERS,
+                    summary="Answers the robot's FRI monitoring messages (monitor only, never "
+                            "commands) and publishes joint states, external torques, wrench "
+                            "and FRI session state.")
 
 
 if __name__ == "__main__":

@@ -376,7 +376,8 @@ class RobotBridge(Node):
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run pegimp_ros robot_bridge``."""
     return run_node(RobotBridge, args, parameters=BRIDGE_PARAMETERS,
-                    summary="Runs each TrialCommand on a robot backend (sim or sunrise) and "
+                    summary="Runs each TrialCommand on a robot backend (sim, sunrise, replay or "
+                            "physics) and "
                             "publishes its TrialResult and wrench stream.")
 
 

@@ -241,3 +241,27 @@ def renderable_bounds() -> tuple[np.ndarray, np.ndarray]:
     low = np.array([RENDERABLE_LIMITS[n].low for n in PARAMETER_NAMES])
     high = np.array([RENDERABLE_LIMITS[n].high for n in PARAMETER_NAMES])
     return low, high
+
+
+def draw_candidates(rng: np.random.Generator, n: int, damping_decimals: int = 1,
+                    low: np.ndarray | None = None, high: np.ndarray | None = None) -> np.ndarray:
+    """``n`` candidate sets (rows in canonical order) within ``low``..``high`` (default: the
+    renderable limits): even rows uniform over the range, odd rows from the paper's stratified
+    design (a random category bin per parameter, uniform inside it). Stiffness is rounded to
+    integers and damping to ``damping_decimals`` places.
+    """
+    if low is None or high is None:
+        low, high = renderable_bounds()
+    uniform = rng.uniform(low, high, size=(n, len(PARAMETER_NAMES)))
+    design = np.empty_like(uniform)
+    for j, name in enumerate(PARAMETER_NAMES):
+        bins = CATEGORY_BINS[name]
+        lows = np.array([b.low for b in bins])
+        highs = np.array([b.high for b in bins])
+        which = rng.integers(0, len(bins), size=n)
+        design[:, j] = rng.uniform(lows[which], highs[which])
+    x = np.where((np.arange(n) % 2 == 0)[:, None], uniform, design)
+    damping = np.array([name.startswith("zeta") for name in PARAMETER_NAMES])
+    x[:, ~damping] = np.round(x[:, ~damping])
+    x[:, damping] = np.round(x[:, damping], damping_decimals)
+    return np.clip(x, low, high)

@@ -24,8 +24,8 @@ from typing import Any, Final, Iterable, Protocol, Sequence
 import numpy as np
 
 from pegimp_ros.core.impedance import (
-    CATEGORY_BINS, PARAMETER_NAMES, PEGS, ImpedanceError, renderable_bounds, validate_array,
-    validate_peg)
+    PARAMETER_NAMES, PEGS, ImpedanceError, draw_candidates, renderable_bounds,
+    validate_array, validate_peg)
 
 GOALS: Final = ("successes", "map")
 #: Ordinal value of each outcome that carries a label; ABORTED and REJECTED carry none.
@@ -106,20 +106,7 @@ def draw_free_candidates(rng: np.random.Generator, n: int) -> np.ndarray:
 
     Stiffness rounded to integers and damping to 0.1 steps (the data's resolution).
     """
-    low, high = renderable_bounds()
-    uniform = rng.uniform(low, high, size=(n, len(PARAMETER_NAMES)))
-    design = np.empty_like(uniform)
-    for j, name in enumerate(PARAMETER_NAMES):
-        bins = CATEGORY_BINS[name]
-        lows = np.array([b.low for b in bins])
-        highs = np.array([b.high for b in bins])
-        which = rng.integers(0, len(bins), size=n)
-        design[:, j] = rng.uniform(lows[which], highs[which])
-    x = np.where((np.arange(n) % 2 == 0)[:, None], uniform, design)
-    damping = np.array([name.startswith("zeta") for name in PARAMETER_NAMES])
-    x[:, ~damping] = np.round(x[:, ~damping])
-    x[:, damping] = np.round(x[:, damping], 1)
-    return np.clip(x, low, high)
+    return draw_candidates(rng, n, damping_decimals=1)
 
 
 class AdaptiveLearner:

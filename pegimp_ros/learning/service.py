@@ -18,8 +18,8 @@ import numpy as np
 import torch
 
 from pegimp_ros.core.impedance import (
-    CATEGORY_BINS, PARAMETER_NAMES, PEGS, ImpedanceError, renderable_bounds, validate_array,
-    validate_peg)
+    PARAMETER_NAMES, PEGS, ImpedanceError, draw_candidates, renderable_bounds,
+    validate_array, validate_peg)
 from pegimp_ros.learning.artifact import ModelError, load_model
 from pegimp_ros.learning.pegnet import PegNet
 
@@ -139,7 +139,7 @@ class FeasibilityModel:
         drawn = 0
         while drawn < max_candidates and kept < pool_target:
             batch = min(SUGGEST_BATCH, max_candidates - drawn)
-            candidates = _draw(rng, batch, low, high)
+            candidates = draw_candidates(rng, batch, damping_decimals=2, low=low, high=high)
             drawn += batch
             probability = self.predict(peg, candidates)
             good = probability >= min_probability
@@ -155,23 +155,6 @@ class FeasibilityModel:
                      f"{min_probability:g} for peg {peg} among {drawn} candidates "
                      f"(max_candidates={max_candidates})")
         return Suggestion(pool_x[chosen], pool_p[chosen], error, drawn)
-
-
-def _draw(rng: np.random.Generator, n: int, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Candidates: half uniform over the range, half from the paper's stratified design."""
-    uniform = rng.uniform(low, high, size=(n, len(PARAMETER_NAMES)))
-    design = np.empty_like(uniform)
-    for j, name in enumerate(PARAMETER_NAMES):
-        bins = CATEGORY_BINS[name]
-        lows = np.array([b.low for b in bins])
-        highs = np.array([b.high for b in bins])
-        which = rng.integers(0, len(bins), size=n)
-        design[:, j] = rng.uniform(lows[which], highs[which])
-    x = np.where((np.arange(n) % 2 == 0)[:, None], uniform, design)
-    stiffness = np.array([not name.startswith("zeta") for name in PARAMETER_NAMES])
-    x[:, stiffness] = np.round(x[:, stiffness])
-    x[:, ~stiffness] = np.round(x[:, ~stiffness], 2)
-    return np.clip(x, low, high)
 
 
 def _farthest_points(points: np.ndarray, probability: np.ndarray, count: int) -> np.ndarray:

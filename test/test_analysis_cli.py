@@ -285,3 +285,33 @@ def test_unloadable_model_is_reported_on_stderr(txt_dir: Path, tmp_path: Path,
     assert main(["analyze", str(txt_dir), "--out", str(tmp_path / "p"), "--repetitions", "20",
                  "--no-progress", "--no-figures"]) == 0
     assert "warning" not in capsys.readouterr().err  # the section is off, as asked
+
+
+def test_a_trial_that_ran_again_counts_once_in_a_bag(tmp_path: Path) -> None:
+    """Two final results of one (campaign, trial) in a bag: the last one counts, as in the
+    ledger; an aborted attempt is counted apart and another campaign's trial 1 stays."""
+    from pegimp_msgs.msg import TrialResult
+    from rclpy.serialization import serialize_message
+
+    from pegimp_ros.analysis.table import read_bag
+    from pegimp_ros.bag import BagWriter
+
+    def result(campaign: str, trial_id: int, outcome: int) -> bytes:
+        msg = TrialResult()
+        msg.campaign_id, msg.trial_id, msg.peg, msg.outcome = campaign, trial_id, "square", outcome
+        for name, value in zip(("k_x", "k_y", "k_z", "k_a", "k_b", "k_c", "zeta_t", "zeta_r"),
+                               (500, 500, 500, 50, 50, 50, 0.5, 0.5)):
+            setattr(msg.parameters, name, float(value))
+        return serialize_message(msg)
+
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("/pegimp/trial_result", "pegimp_msgs/msg/TrialResult")
+        for stamp, (campaign, trial_id, outcome) in enumerate([
+                ("c", 1, TrialResult.ABORTED), ("c", 1, TrialResult.SUCCESS),
+                ("c", 2, TrialResult.FAILURE), ("c", 1, TrialResult.FAILURE),
+                ("d", 1, TrialResult.PARTIAL)], start=1):
+            bag.write("/pegimp/trial_result", result(campaign, trial_id, outcome), stamp)
+    table = read_bag(tmp_path / "bag")
+    assert len(table.success) == 3  # c/1 (last: FAILURE), c/2, d/1
+    assert int(table.success.sum()) == 0 and int(table.partial.sum()) == 1
+    assert table.excluded["square"]["aborted"] == 1

@@ -255,8 +255,10 @@ def read_bag(path: str | os.PathLike[str]) -> TrialTable:
     """Read every ``pegimp_msgs/msg/TrialResult`` on any topic of a rosbag2 bag or .mcap file.
 
     Types come from the definitions embedded in the bag. Messages are taken in the bag's time
-    order (ties keep the recorded order). A bag directory without metadata.yaml (left by a
-    killed recording) is read from its finished MCAP files.
+    order (ties keep the recorded order). A trial that ran again (same campaign and trial id)
+    counts once, with its last outcome, as in the campaign's ``results.csv``; aborted and
+    rejected attempts are all kept (they are counted apart). A bag directory without
+    metadata.yaml (left by a killed recording) is read from its finished MCAP files.
 
     :raises AnalysisInputError: when the bag cannot be opened or holds no TrialResult.
     """
@@ -267,6 +269,7 @@ def read_bag(path: str | os.PathLike[str]) -> TrialTable:
     pegs: list[str] = []
     rows: list[list[float]] = []
     codes: list[int] = []
+    last_final: dict[tuple[str, int], int] = {}
     try:
         with AnyReader(sources) as reader:
             connections = [c for c in reader.connections if c.msgtype == TRIAL_RESULT_TYPE]
@@ -282,9 +285,15 @@ def read_bag(path: str | os.PathLike[str]) -> TrialTable:
                 if int(msg.outcome) not in OUTCOME_NAMES:
                     raise AnalysisInputError(f"{where}: unknown outcome {msg.outcome}")
                 codes.append(int(msg.outcome))
+                if int(msg.outcome) in KEPT_OUTCOMES:
+                    last_final[(str(msg.campaign_id), int(msg.trial_id))] = len(codes) - 1
     except AnyReaderError as error:
         raise AnalysisInputError(f"cannot read bag {path}: {error}") from None
-    return TrialTable.from_rows(pegs, rows, codes)
+    keep = set(last_final.values())
+    kept = [i for i, code in enumerate(codes)
+            if code not in KEPT_OUTCOMES or i in keep]
+    return TrialTable.from_rows([pegs[i] for i in kept], [rows[i] for i in kept],
+                                [codes[i] for i in kept])
 
 
 def input_kind(path: str | os.PathLike[str]) -> str:

@@ -70,6 +70,20 @@ class WrenchSample:
     tcp_z_m: float = math.nan
 
 
+
+def check_stand_in_options(time_scale: float, wrench_rate_hz: float,
+                           force_limit_n: float) -> None:
+    """Check the options every simulated stand-in (sim, replay, physics) shares.
+
+    :raises ValueError: naming the option that is out of range or not finite.
+    """
+    if not (time_scale >= 0.0 and math.isfinite(time_scale)):
+        raise ValueError(f"time_scale must be finite and >= 0, got {time_scale}")
+    if not (wrench_rate_hz >= 0.0 and math.isfinite(wrench_rate_hz)):
+        raise ValueError(f"wrench_rate_hz must be finite and >= 0, got {wrench_rate_hz}")
+    if not (force_limit_n > 0.0 and math.isfinite(force_limit_n)):
+        raise ValueError(f"force_limit_n must be positive and finite, got {force_limit_n}")
+
 @dataclass(frozen=True)
 class TrialEnd:
     """What a backend hook returns when a trial ends on the robot side."""

@@ -13,6 +13,7 @@ import threading
 import time
 
 from pegimp_ros.robot.base import (
+    check_stand_in_options,
     Outcome,
     RobotBackend,
     TrialEnd,
@@ -49,12 +50,7 @@ class PhysicsBackend(RobotBackend):
     def __init__(self, seed: int = 0, time_scale: float = 0.0, wrench_rate_hz: float = 100.0,
                  force_limit_n: float = 55.0, physics: PhysicsParameters | None = None,
                  solver: SolverSettings | None = None) -> None:
-        if not (time_scale >= 0.0 and math.isfinite(time_scale)):
-            raise ValueError(f"time_scale must be finite and >= 0, got {time_scale}")
-        if not (wrench_rate_hz >= 0.0 and math.isfinite(wrench_rate_hz)):
-            raise ValueError(f"wrench_rate_hz must be finite and >= 0, got {wrench_rate_hz}")
-        if not (force_limit_n > 0.0 and math.isfinite(force_limit_n)):
-            raise ValueError(f"force_limit_n must be positive and finite, got {force_limit_n}")
+        check_stand_in_options(time_scale, wrench_rate_hz, force_limit_n)
         self.seed = int(seed)
         self.time_scale = float(time_scale)
         self.wrench_rate_hz = float(wrench_rate_hz)

@@ -23,6 +23,7 @@ from pegimp_ros.core.impedance import ImpedanceParameters
 from pegimp_ros.robot.base import Outcome
 from pegimp_ros.robot.physics.model import PhysicsParameters, SolverSettings, build_mjcf
 from pegimp_ros.robot.sim.trajectory import (
+    SimTrace,
     ALIGN_LOWER_M,
     ALIGN_S,
     APPROACH_FORCE_N,
@@ -65,20 +66,10 @@ class TrialAborted(Exception):
     """Raised inside the simulation loop when the abort event is set."""
 
 
-@dataclass
-class PhysicsTrace:
-    """One simulated trial: outcome, where it ended, and the sampled series."""
+@dataclass(frozen=True)
+class PhysicsTrace(SimTrace):
+    """A :class:`SimTrace` with the contact engine's own numbers."""
 
-    outcome: Outcome
-    final_z_m: float
-    insertion_depth_m: float
-    duration_s: float
-    end_reason: str
-    t_s: np.ndarray
-    force: np.ndarray
-    torque: np.ndarray
-    tcp_z_m: np.ndarray
-    phase_starts: tuple[float, ...]
     steps: int = 0
     #: Deepest contact penetration up to the depth decision (steps 3-7).
     max_penetration_m: float = 0.0

@@ -414,3 +414,42 @@ def test_recorded_campaign_counts_a_trial_once_the_bag_has_it(tmp_path):
         run.on_result("", TrialOutcomeReport(1, 2, Outcome.FAILURE))
         assert run.on_recorded(1, 2) is not None
         assert run.finished and run.complete and store.finished[1].attempts == 2
+
+
+def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
+    now = [0.0]
+    cfg = config(tmp_path, count=4)
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("",), 10.0, 2, clock=lambda: now[0], confirm_recording=True,
+                          confirm_timeout_s=5.0)
+        run.set_recorders(frozenset({b"recorder-1"}))
+        (first,) = run.next_dispatches_for(("",))
+        run.on_result("", TrialOutcomeReport(0, first.attempt, Outcome.SUCCESS))
+        now[0] += 60.0  # the recorder is running but has not flushed yet
+        run.on_tick()
+        assert any("waiting 60 s for the recorder" in n for n in run.notices)
+        assert run.next_dispatches_for(("",))[0].trial.trial_id == 1  # trial 0 is not re-run
+        assert run.on_recorded(0, first.attempt) is not None
+        assert store.finished[0].attempts == 1
+        # Trial 1's result came in while recorder-1 ran; recorder-1 then restarted as recorder-2.
+        run.on_result("", TrialOutcomeReport(1, 1, Outcome.FAILURE))
+        run.set_recorders(frozenset({b"recorder-2"}))
+        now[0] += 5.1
+        run.on_tick()
+        assert any("trial 1" in n and "is gone" in n for n in run.notices)
+        (again,) = run.next_dispatches_for(("",))
+        assert (again.trial.trial_id, again.attempt) == (1, 2)
+        run.on_result("", TrialOutcomeReport(1, 2, Outcome.FAILURE))
+        run.on_recorded(1, 2)
+        # Trial 2's result was missed by the live recorder: a later result is confirmed first.
+        (third,) = run.next_dispatches_for(("",))
+        run.on_result("", TrialOutcomeReport(2, third.attempt, Outcome.PARTIAL))
+        now[0] += 3.0
+        (fourth,) = run.next_dispatches_for(("",))
+        run.on_result("", TrialOutcomeReport(3, fourth.attempt, Outcome.SUCCESS))
+        assert run.on_recorded(3, fourth.attempt) is not None
+        now[0] += 3.0
+        run.on_tick()
+        assert any("trial 2" in n and "later results" in n for n in run.notices)
+        (rerun,) = run.next_dispatches_for(("",))
+        assert (rerun.trial.trial_id, rerun.attempt) == (2, 2)

@@ -203,3 +203,38 @@ def test_three_cells_under_load_bag_equals_results_repeatedly(tmp_path):
     finally:
         burner.kill()
         burner.wait()
+
+
+def test_a_stalled_recorder_delays_trials_but_runs_none_twice(tmp_path):
+    """A recorder frozen past the confirmation timeout (disk stall) is waited for, not replaced."""
+    out = tmp_path / "stalled"
+    process = subprocess.Popen(
+        cli("campaign", "--peg", "square", "--design", "uniform", "--count", "40", "--out",
+            str(out), "--no-progress", "--time-scale", "0.02"),
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
+    stopped: list[int] = []
+    try:
+        assert wait_until(lambda: len(result_ids(out)) >= 3, 120.0)
+        stopped = pids_of("recorder.yaml")
+        assert len(stopped) == 1
+        os.kill(stopped[0], signal.SIGSTOP)
+        held_at = len(result_ids(out))
+        time.sleep(15.0)  # longer than the scheduler's 10 s confirmation timeout
+        assert len(result_ids(out)) <= held_at + 1  # nothing counts while the bag is frozen
+        os.kill(stopped[0], signal.SIGCONT)
+        stopped = []
+        output, _ = process.communicate(timeout=240)
+    finally:
+        for pid in stopped:
+            os.kill(pid, signal.SIGCONT)
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    assert process.returncode == 0, output
+    ids = result_ids(out)
+    assert sorted(ids) == list(range(40))
+    attempts = collections.Counter(a.trial_id for a in read_attempt_rows(out / ATTEMPTS_FILE))
+    assert max(attempts.values()) == 1, f"trials run again: {[t for t, n in attempts.items() if n > 1]}"
+    scheduler_log = (out / "logs" / "trial_scheduler.log").read_text()
+    assert "for the recorder to confirm" in scheduler_log  # the operator is told why
+    assert "bag check: every trial of this run is in the bag" in output

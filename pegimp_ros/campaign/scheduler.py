@@ -11,8 +11,11 @@ back-off passes (1 s, doubling up to :data:`MAX_CELL_BACKOFF_S`). With ``max_out
 ends once every cell has failed without a break for that long.
 
 With ``confirm_recording``, an outcome is written only once the recorder confirms that the
-result is in the bag (:meth:`CampaignRun.on_recorded`); a result left unconfirmed for
-``confirm_timeout_s`` (the recorder died before it flushed) runs its trial again.
+result is in the bag (:meth:`CampaignRun.on_recorded`). A result left unconfirmed for
+``confirm_timeout_s`` runs its trial again only when it is lost: the recorder that was running
+when it came in is gone (died or restarted before it flushed; the node reports the recorders it
+sees with :meth:`CampaignRun.set_recorders`), or the recorder has since confirmed results that
+came in later. A recorder that is merely slow is waited for.
 """
 
 from __future__ import annotations
@@ -33,6 +36,19 @@ BUSY_BACKOFF_S: Final = 0.5
 #: First wait after an aborted attempt on a cell; doubles with every failure in a row.
 CELL_BACKOFF_S: Final = 1.0
 MAX_CELL_BACKOFF_S: Final = 30.0
+#: A result counts as missed by a live recorder once results held this much later are confirmed.
+CONFIRM_ORDER_GRACE_S: Final = 2.0
+
+
+@dataclass
+class _Held:
+    """An outcome waiting for the recorder's confirmation."""
+
+    report: TrialOutcomeReport
+    cell: str
+    since: float
+    recorders: frozenset[bytes]  # the recorders running when it came in
+    slow_notice: bool = False
 
 
 @dataclass(frozen=True)
@@ -151,9 +167,11 @@ class CampaignRun:
         self._outage_stop = False
         self.confirm_recording = confirm_recording
         self.confirm_timeout_s = confirm_timeout_s
-        #: Outcomes waiting for the recorder: (trial id, attempt) -> (report, cell, since).
-        self._held: dict[tuple[int, int], tuple[TrialOutcomeReport, str, float]] = {}
+        #: Outcomes waiting for the recorder, by (trial id, attempt).
+        self._held: dict[tuple[int, int], _Held] = {}
         self._confirmed_early: set[tuple[int, int]] = set()
+        self._recorders: frozenset[bytes] = frozenset()
+        self._last_confirmed_since = -math.inf
         #: Lines for the operator (back-off, recovery); the node logs and clears them.
         self.notices: list[str] = []
         self.progress = CampaignProgress(total=len(store.plan))
@@ -235,7 +253,7 @@ class CampaignRun:
             self._set_aside.pop(report.trial_id, None)
             key = (report.trial_id, report.attempt)
             if self.confirm_recording and key not in self._confirmed_early:
-                self._held[key] = (report, cell, self._clock())
+                self._held[key] = _Held(report, cell, self._clock(), self._recorders)
                 return None
             self._confirmed_early.discard(key)
             return self._record(trial, report.outcome.name, report, cell)
@@ -257,26 +275,42 @@ class CampaignRun:
             if trial_id in self._by_id and trial_id not in self.store.finished:
                 self._confirmed_early.add(key)  # the result itself is still on its way
             return None
+        self._last_confirmed_since = max(self._last_confirmed_since, held.since)
         for other in [k for k in self._held if k[0] == trial_id]:
             del self._held[other]
         if trial_id in self.store.finished:
             return None
-        report, cell, _ = held
         self._forget_pending(trial_id)
-        return self._record(self._by_id[trial_id], report.outcome.name, report, cell)
+        return self._record(self._by_id[trial_id], held.report.outcome.name, held.report,
+                            held.cell)
+
+    def set_recorders(self, recorders: frozenset[bytes]) -> None:
+        """The recorders running now (their confirmation publishers' ids)."""
+        self._recorders = recorders
 
     def _release_unconfirmed(self, now: float) -> None:
-        for key, (report, cell, since) in list(self._held.items()):
-            if now - since <= self.confirm_timeout_s:
+        for key, held in list(self._held.items()):
+            waited = now - held.since
+            if waited <= self.confirm_timeout_s:
+                continue
+            trial_id = key[0]
+            if not held.recorders & self._recorders:
+                reason = "the recorder that received it is gone (died or restarted)"
+            elif self._last_confirmed_since > held.since + CONFIRM_ORDER_GRACE_S:
+                reason = "the recorder confirmed later results but not this one"
+            else:
+                if not held.slow_notice:
+                    held.slow_notice = True
+                    self.notices.append(
+                        f"trial {trial_id}: waiting {waited:.0f} s for the recorder to confirm "
+                        f"its result ({held.report.outcome.name}); the recorder is still running")
                 continue
             del self._held[key]
-            trial_id = key[0]
             if trial_id in self.store.finished or any(k[0] == trial_id for k in self._held):
                 continue
             self.notices.append(
-                f"trial {trial_id}: its result ({report.outcome.name}) was not confirmed in "
-                f"the bag within {self.confirm_timeout_s:g} s (recorder restarted?); it runs "
-                "again")
+                f"trial {trial_id}: its result ({held.report.outcome.name}) was not confirmed "
+                f"in the bag within {waited:.0f} s ({reason}); it runs again")
             self._pending.appendleft(self._by_id[trial_id])
 
     def on_tick(self) -> list[ResultRow]:

@@ -12,6 +12,7 @@ trials were left without an outcome (continue with a resumed run).
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, Final, Sequence
 
@@ -138,6 +139,7 @@ class TrialScheduler(Node):
         self._recorded_sub = self.create_subscription(
             TrialResult, RECORDED_RESULTS_TOPIC, self._on_recorded, RELIABLE_QOS) \
             if confirm_recording else None
+        self._recorders_checked = -math.inf
         self._tick_timer = self.create_timer(_TICK_S, self._on_tick)
         self._status_timer = self.create_timer(self._status_period_s, self._publish_status)
         self._last_log = 0.0
@@ -280,6 +282,12 @@ class TrialScheduler(Node):
         self._dispatch()
 
     def _on_tick(self) -> None:
+        now = time.monotonic()
+        if self._recorded_sub is not None and now - self._recorders_checked >= 0.5:
+            self._recorders_checked = now
+            self.run.set_recorders(frozenset(
+                bytes(info.endpoint_gid)
+                for info in self.get_publishers_info_by_topic(RECORDED_RESULTS_TOPIC)))
         self.run.on_tick()
         self._log_notices()
         self._dispatch()

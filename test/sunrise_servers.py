@@ -17,9 +17,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from pegimp_ros.robot.sunrise import protocol as p
 
@@ -230,7 +230,7 @@ class LineClient:
             self.sock.settimeout(remaining)
             try:
                 data = self.sock.recv(65536)
-            except socket.timeout:
+            except TimeoutError:
                 raise TimeoutError("no line in time") from None
             except ConnectionResetError:
                 data = b""
@@ -247,7 +247,7 @@ class LineClient:
         while time.monotonic() < deadline:
             try:
                 data = self.sock.recv(65536)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except (ConnectionResetError, BrokenPipeError):
                 data = b""
@@ -259,7 +259,7 @@ class LineClient:
     def close(self) -> None:
         self.sock.close()
 
-    def __enter__(self) -> "LineClient":
+    def __enter__(self) -> LineClient:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -9,7 +9,12 @@ import pytest
 
 from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters, validate_array
 from pegimp_ros.learning.adaptive import (
-    AdaptiveLearner, Finished, finished_from_rows, prior_probability, random_order_trials)
+    AdaptiveLearner,
+    Finished,
+    finished_from_rows,
+    prior_probability,
+    random_order_trials,
+)
 
 
 def region_outcome(x: np.ndarray) -> str:

@@ -290,9 +290,9 @@ def test_unloadable_model_is_reported_on_stderr(txt_dir: Path, tmp_path: Path,
 def test_a_trial_that_ran_again_counts_once_in_a_bag(tmp_path: Path) -> None:
     """Two final results of one (campaign, trial) in a bag: the last one counts, as in the
     ledger; an aborted attempt is counted apart and another campaign's trial 1 stays."""
-    from pegimp_msgs.msg import TrialResult
     from rclpy.serialization import serialize_message
 
+    from pegimp_msgs.msg import TrialResult
     from pegimp_ros.analysis.table import read_bag
     from pegimp_ros.bag import BagWriter
 

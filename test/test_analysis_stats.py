@@ -12,7 +12,6 @@ from pegimp_ros.analysis import stats
 from pegimp_ros.analysis.report import plain
 from pegimp_ros.analysis.table import AnalysisInputError, TrialTable
 
-
 # Anscombe (1973), "Graphs in Statistical Analysis", The American Statistician 27(1):17-21,
 # data set I. Published fit: y = 3.00 + 0.500 x, r = 0.816 (r² = 0.667); the t statistic of the
 # slope is 4.24 on 9 degrees of freedom, two-sided p = 0.00217.

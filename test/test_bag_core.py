@@ -12,8 +12,16 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from pegimp_ros.bag import (
-    BagError, BagExistsError, BagWriter, DefinitionNotFoundError, QosProfile, message_definition,
-    parse_qos_profiles, serialize_qos_profiles, type_hash)
+    BagError,
+    BagExistsError,
+    BagWriter,
+    DefinitionNotFoundError,
+    QosProfile,
+    message_definition,
+    parse_qos_profiles,
+    serialize_qos_profiles,
+    type_hash,
+)
 from pegimp_ros.bag.msgdef import package_share_directory
 
 WRENCH = "geometry_msgs/msg/WrenchStamped"

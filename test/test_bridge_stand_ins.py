@@ -9,16 +9,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.parameter import Parameter
+from rosutil import Collector, Spinner, wait_until
+
 from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
 from pegimp_msgs.msg import TrialCommand, TrialResult
-from rclpy.parameter import Parameter
-
 from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 from pegimp_ros.core.impedance import ImpedanceParameters
 from pegimp_ros.core.paper_data import write_paper_file
 from pegimp_ros.nodes.common import RELIABLE_QOS, NodeParameterError
 from pegimp_ros.nodes.robot_bridge import RobotBridge
-from rosutil import Collector, Spinner, wait_until
 
 RECORDED = np.array([
     [100, 120, 900, 6, 8, 150, 0.2, 0.8],   # success

@@ -17,9 +17,9 @@ from pegimp_ros.campaign.designs import (
     read_design_file,
     uniform_design,
 )
-from pegimp_ros.campaign.plan import build_plan
-from pegimp_ros.campaign.scheduler import CampaignRun, TrialOutcomeReport
 from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
+from pegimp_ros.campaign.plan import build_plan
+from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
 from pegimp_ros.campaign.store import (
     ATTEMPTS_FILE,
     RESULTS_FILE,
@@ -133,7 +133,7 @@ def test_unwritable_output_directory_is_refused(tmp_path):
 # --- store ----------------------------------------------------------------------------------------
 def finish(run: CampaignRun, cell: str, outcome: Outcome = Outcome.FAILURE) -> int:
     (dispatch,) = [d for d in run.next_dispatches_for((cell,))]
-    run.on_result(cell, TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt, outcome,
+    run.on_result(cell, AttemptResult(dispatch.trial.trial_id, dispatch.attempt, outcome,
                                            backend="sim"))
     return dispatch.trial.trial_id
 
@@ -197,7 +197,7 @@ def test_aborted_attempts_are_not_outcomes_and_trial_is_set_aside(tmp_path):
         now[0] += 1.01
         (retry,) = run.next_dispatches_for(("",))
         assert retry.trial.trial_id == 0 and retry.attempt == 2
-        run.on_result("", TrialOutcomeReport(0, 2, Outcome.ABORTED, detail="connection lost"))
+        run.on_result("", AttemptResult(0, 2, Outcome.ABORTED, detail="connection lost"))
         assert 0 not in store.finished  # aborted twice: set aside, never an outcome
         now[0] += 2.01
         assert finish(run, "", Outcome.SUCCESS) == 1
@@ -212,7 +212,7 @@ def test_aborted_attempts_are_not_outcomes_and_trial_is_set_aside(tmp_path):
         run = CampaignRun(store, ("",), 10.0, max_retries=1)
         (dispatch,) = run.next_dispatches_for(("",))
         assert (dispatch.trial.trial_id, dispatch.attempt) == (0, 3)
-        run.on_result("", TrialOutcomeReport(0, 3, Outcome.PARTIAL))
+        run.on_result("", AttemptResult(0, 3, Outcome.PARTIAL))
         assert run.finished and run.complete and store.finished[0].attempts == 3
 
 
@@ -225,7 +225,7 @@ def test_unreachable_cell_backs_off_without_using_up_retries(tmp_path):
         waits = []
         for _ in range(7):  # /a's robot is unreachable: the trial never starts there
             (dispatch,) = run.next_dispatches_for(("/a",))
-            run.on_result("/a", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+            run.on_result("/a", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
                                                    Outcome.ABORTED, "robot unreachable",
                                                    started=False))
             (waiting,) = run.waiting()
@@ -237,10 +237,10 @@ def test_unreachable_cell_backs_off_without_using_up_retries(tmp_path):
         assert not store.finished and run.progress.not_run == 0  # not the trial's fault
         # /b works meanwhile; /a comes back and carries on.
         (dispatch,) = run.next_dispatches_for(("/b",))
-        run.on_result("/b", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+        run.on_result("/b", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
                                                Outcome.SUCCESS))
         (dispatch,) = run.next_dispatches_for(("/a",))
-        run.on_result("/a", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+        run.on_result("/a", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
                                                Outcome.FAILURE))
         assert run.waiting() == [] and any("/a is back" in n for n in run.notices)
         assert len(store.finished) == 2
@@ -254,7 +254,7 @@ def test_max_outage_ends_the_run_with_trials_left(tmp_path):
                           max_outage_s=20.0)
         while not run.finished:
             for dispatch in run.next_dispatches_for(("",)):
-                run.on_result("", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+                run.on_result("", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
                                                      Outcome.ABORTED, "unreachable",
                                                      started=False))
             now[0] += 0.5
@@ -269,13 +269,13 @@ def test_busy_rejection_retries_and_invalid_rejection_is_an_outcome(tmp_path):
     with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
         run = CampaignRun(store, ("",), 10.0, max_retries=0, clock=lambda: now[0])
         (dispatch,) = run.next_dispatches_for(("",))
-        run.on_result("", TrialOutcomeReport(0, dispatch.attempt, Outcome.REJECTED, "busy",
+        run.on_result("", AttemptResult(0, dispatch.attempt, Outcome.REJECTED, "busy",
                                              started=False))
         assert run.next_dispatches_for(("",)) == [] and 0 not in store.finished
         now[0] += 0.51
         (dispatch,) = run.next_dispatches_for(("",))
         assert (dispatch.trial.trial_id, dispatch.attempt) == (0, 2)
-        run.on_result("", TrialOutcomeReport(0, 2, Outcome.REJECTED, "invalid_parameters",
+        run.on_result("", AttemptResult(0, 2, Outcome.REJECTED, "invalid_parameters",
                                              started=False, invalid=True))
         assert store.finished[0].outcome == "REJECTED"
         assert finish(run, "", Outcome.FAILURE) == 1 and run.complete
@@ -287,7 +287,7 @@ def test_sample_counts_are_recorded_and_read_back(tmp_path):
         run = CampaignRun(store, ("",), 10.0, 2)
         for received in (50, 47):
             (dispatch,) = run.next_dispatches_for(("",))
-            run.on_result("", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+            run.on_result("", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
                                                  Outcome.SUCCESS, wrench_samples=received,
                                                  wrench_samples_expected=50))
     rows = read_results(Path(cfg.output_dir) / RESULTS_FILE)
@@ -305,11 +305,10 @@ def test_duplicate_ledger_row_keeps_the_first_and_warns(tmp_path, caplog):
     lines = path.read_text().splitlines(keepends=True)
     second = lines[1].replace("SUCCESS", "FAILURE")
     path.write_text("".join(lines) + second)  # trial 0 again, with another outcome
-    with caplog.at_level("WARNING"):
-        with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
-            assert store.finished[0].outcome == "SUCCESS" and sorted(store.finished) == [0, 1]
-            run = CampaignRun(store, ("",), 10.0, 2)
-            assert finish(run, "") == 2 and run.complete
+    with caplog.at_level("WARNING"), CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        assert store.finished[0].outcome == "SUCCESS" and sorted(store.finished) == [0, 1]
+        run = CampaignRun(store, ("",), 10.0, 2)
+        assert finish(run, "") == 2 and run.complete
     assert "trial 0 appears again" in caplog.text
 
 
@@ -350,7 +349,7 @@ def test_lost_result_times_out_and_retries_on_any_cell(tmp_path):
         run = CampaignRun(store, ("/a", "/b"), 1.0, max_retries=2, clock=lambda: now[0])
         dispatches = run.next_dispatches_for(("/a", "/b"))
         assert [(d.cell, d.trial.trial_id) for d in dispatches] == [("/a", 0), ("/b", 1)]
-        run.on_result("/b", TrialOutcomeReport(1, 1, Outcome.FAILURE))
+        run.on_result("/b", AttemptResult(1, 1, Outcome.FAILURE))
         now[0] = 100.0  # /a never answers
         assert run.on_tick() == []
         again = run.next_dispatches_for(("/a", "/b"))  # /a backs off after the lost result
@@ -359,9 +358,9 @@ def test_lost_result_times_out_and_retries_on_any_cell(tmp_path):
         again = run.next_dispatches_for(("/a", "/b"))
         assert [(d.cell, d.trial.trial_id, d.attempt) for d in again] == [("/a", 2, 1)]
         # The late answer of the first attempt still counts, once; the retry's is ignored.
-        assert run.on_result("/a", TrialOutcomeReport(0, 1, Outcome.SUCCESS)) is not None
-        assert run.on_result("/b", TrialOutcomeReport(0, 2, Outcome.FAILURE)) is None
-        run.on_result("/a", TrialOutcomeReport(2, 1, Outcome.FAILURE))
+        assert run.on_result("/a", AttemptResult(0, 1, Outcome.SUCCESS)) is not None
+        assert run.on_result("/b", AttemptResult(0, 2, Outcome.FAILURE)) is None
+        run.on_result("/a", AttemptResult(2, 1, Outcome.FAILURE))
         assert run.finished and sorted(store.finished) == [0, 1, 2]
         assert store.finished[0].outcome == "SUCCESS"
 
@@ -394,24 +393,24 @@ def test_recorded_campaign_counts_a_trial_once_the_bag_has_it(tmp_path):
         run = CampaignRun(store, ("",), 10.0, 2, clock=lambda: now[0], confirm_recording=True,
                           confirm_timeout_s=5.0)
         (first,) = run.next_dispatches_for(("",))
-        assert run.on_result("", TrialOutcomeReport(0, first.attempt, Outcome.SUCCESS)) is None
+        assert run.on_result("", AttemptResult(0, first.attempt, Outcome.SUCCESS)) is None
         assert 0 not in store.finished and not run.finished
         row = run.on_recorded(0, first.attempt)
         assert row is not None and store.finished[0].outcome == "SUCCESS"
         # The recorder died before flushing trial 1's result: it is never confirmed, so the
         # trial runs again (attempt 2), and that one is confirmed.
         (second,) = run.next_dispatches_for(("",))
-        run.on_result("", TrialOutcomeReport(1, second.attempt, Outcome.FAILURE))
+        run.on_result("", AttemptResult(1, second.attempt, Outcome.FAILURE))
         (third,) = run.next_dispatches_for(("",))
         assert third.trial.trial_id == 2
         run.on_recorded(2, third.attempt)  # confirmed before the result reached us
-        assert run.on_result("", TrialOutcomeReport(2, third.attempt, Outcome.PARTIAL))
+        assert run.on_result("", AttemptResult(2, third.attempt, Outcome.PARTIAL))
         now[0] += 5.1
         run.on_tick()
         assert any("not confirmed in the bag" in n for n in run.notices)
         (again,) = run.next_dispatches_for(("",))
         assert (again.trial.trial_id, again.attempt) == (1, 2)
-        run.on_result("", TrialOutcomeReport(1, 2, Outcome.FAILURE))
+        run.on_result("", AttemptResult(1, 2, Outcome.FAILURE))
         assert run.on_recorded(1, 2) is not None
         assert run.finished and run.complete and store.finished[1].attempts == 2
 
@@ -424,7 +423,7 @@ def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
                           confirm_timeout_s=5.0)
         run.set_recorders(frozenset({b"recorder-1"}))
         (first,) = run.next_dispatches_for(("",))
-        run.on_result("", TrialOutcomeReport(0, first.attempt, Outcome.SUCCESS))
+        run.on_result("", AttemptResult(0, first.attempt, Outcome.SUCCESS))
         now[0] += 60.0  # the recorder is running but has not flushed yet
         run.on_tick()
         assert any("waiting 60 s for the recorder" in n for n in run.notices)
@@ -432,21 +431,21 @@ def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
         assert run.on_recorded(0, first.attempt) is not None
         assert store.finished[0].attempts == 1
         # Trial 1's result came in while recorder-1 ran; recorder-1 then restarted as recorder-2.
-        run.on_result("", TrialOutcomeReport(1, 1, Outcome.FAILURE))
+        run.on_result("", AttemptResult(1, 1, Outcome.FAILURE))
         run.set_recorders(frozenset({b"recorder-2"}))
         now[0] += 5.1
         run.on_tick()
         assert any("trial 1" in n and "is gone" in n for n in run.notices)
         (again,) = run.next_dispatches_for(("",))
         assert (again.trial.trial_id, again.attempt) == (1, 2)
-        run.on_result("", TrialOutcomeReport(1, 2, Outcome.FAILURE))
+        run.on_result("", AttemptResult(1, 2, Outcome.FAILURE))
         run.on_recorded(1, 2)
         # Trial 2's result was missed by the live recorder: a later result is confirmed first.
         (third,) = run.next_dispatches_for(("",))
-        run.on_result("", TrialOutcomeReport(2, third.attempt, Outcome.PARTIAL))
+        run.on_result("", AttemptResult(2, third.attempt, Outcome.PARTIAL))
         now[0] += 3.0
         (fourth,) = run.next_dispatches_for(("",))
-        run.on_result("", TrialOutcomeReport(3, fourth.attempt, Outcome.SUCCESS))
+        run.on_result("", AttemptResult(3, fourth.attempt, Outcome.SUCCESS))
         assert run.on_recorded(3, fourth.attempt) is not None
         now[0] += 3.0
         run.on_tick()

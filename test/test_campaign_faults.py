@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from rosutil import wait_until
 
 from pegimp_ros.campaign.store import (
     ATTEMPTS_FILE,
@@ -26,7 +27,6 @@ from pegimp_ros.campaign.store import (
 )
 from pegimp_ros.robot.base import TrialRequest
 from pegimp_ros.robot.sim.backend import SimBackend
-from rosutil import wait_until
 
 pytestmark = pytest.mark.slow
 ENV = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -79,10 +79,10 @@ def sim_truth(directory: Path, seed: int, rate_hz: float) -> dict[int, str]:
 
 def test_whole_campaign_with_the_robot_unreachable_then_resume(tmp_path, ros_context):
     import rclpy
-    from pegimp_msgs.msg import CampaignStatus
-
-    from pegimp_ros.nodes.common import LATCHED_QOS
     from rosutil import Collector, Spinner
+
+    from pegimp_msgs.msg import CampaignStatus
+    from pegimp_ros.nodes.common import LATCHED_QOS
 
     out = tmp_path / "outage"
     port = free_port()

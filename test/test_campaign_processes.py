@@ -13,12 +13,12 @@ import sys
 from pathlib import Path
 
 import pytest
-from pegimp_msgs.msg import CampaignStatus
+from rosutil import Collector, Spinner, wait_until
 
+from pegimp_msgs.msg import CampaignStatus
 from pegimp_ros.campaign.cell import LocalCell
 from pegimp_ros.campaign.store import RESULTS_FILE, TRIALS_FILE, read_plan, read_results
 from pegimp_ros.nodes.common import LATCHED_QOS
-from rosutil import Collector, Spinner, wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -271,8 +271,8 @@ def test_ctrl_c_stops_every_node_and_resume_finishes(tmp_path):
 def test_no_command_before_the_recorder_listens_to_results(tmp_path, ros_context):
     """With result_subscribers=2 the scheduler waits for a second result subscriber."""
     import rclpy
-    from pegimp_msgs.msg import TrialCommand, TrialResult
 
+    from pegimp_msgs.msg import TrialCommand, TrialResult
     from pegimp_ros.nodes.common import RELIABLE_QOS
 
     directory = tmp_path / "gated"

@@ -10,14 +10,14 @@ import math
 
 import pytest
 from geometry_msgs.msg import WrenchStamped
-from pegimp_msgs.msg import TrialResult
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosutil import Collector, Spinner, wait_until
 
+from pegimp_msgs.msg import TrialResult
 from pegimp_ros.campaign.cell import LocalCell
 from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 from pegimp_ros.core.impedance import PARAMETER_NAMES
 from pegimp_ros.nodes.common import RELIABLE_QOS
-from rosutil import Collector, Spinner, wait_until
 
 pytestmark = pytest.mark.slow
 

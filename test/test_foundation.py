@@ -10,11 +10,11 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from rosutil import Collector, Spinner, wait_until
+
 from pegimp_msgs.msg import TrialResult
 from pegimp_msgs.srv import PredictSuccess, SuggestImpedance
-
 from pegimp_ros.nodes.common import RELIABLE_QOS
-from rosutil import Collector, Spinner, wait_until
 
 REPO = Path(__file__).resolve().parent.parent
 VENV = Path(os.environ.get("PEGIMP_VENV", REPO / ".venv"))

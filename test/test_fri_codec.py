@@ -13,8 +13,19 @@ import pytest
 
 from pegimp_ros.robot.fri import fri_messages_pb2 as pb
 from pegimp_ros.robot.fri.codec import (
-    COMMAND_MESSAGE_ID, MONITORING_MESSAGE_ID, FriDecodeError, FriSample, FriVersion, Quality,
-    SessionState, decode_command, decode_monitoring, encode_command, frame, unframe)
+    COMMAND_MESSAGE_ID,
+    MONITORING_MESSAGE_ID,
+    FriDecodeError,
+    FriSample,
+    FriVersion,
+    Quality,
+    SessionState,
+    decode_command,
+    decode_monitoring,
+    encode_command,
+    frame,
+    unframe,
+)
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures" / "fri"
 FRI_DIR = Path(__file__).resolve().parent.parent / "pegimp_ros" / "robot" / "fri"

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 from rosbags.highlevel import AnyReader
+from rosutil import Collector, Spinner, wait_until
 
 from pegimp_ros.robot.fri.codec import FriVersion
 from pegimp_ros.robot.fri.fake_robot import FakeFriRobot, sim_trial_trajectory
-from rosutil import Collector, Spinner, wait_until
 
 REPO = Path(__file__).resolve().parent.parent
 PEGIMP = [sys.executable, "-c", "import sys; from pegimp_ros.cli.main import main; sys.exit(main())"]
@@ -36,10 +36,10 @@ def _node(ros_context, **parameters):
 def _listener(ros_context):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
-    from pegimp_msgs.msg import FriState
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
+    from pegimp_msgs.msg import FriState
     from pegimp_ros.nodes.fri_monitor import STREAM_QOS
 
     node = Node("fri_listener", context=ros_context)

@@ -7,7 +7,7 @@ from pathlib import Path
 from pegimp_ros.analysis.table import read_campaign_csv
 from pegimp_ros.campaign.config import CampaignConfig
 from pegimp_ros.campaign.plan import build_plan
-from pegimp_ros.campaign.scheduler import CampaignRun, TrialOutcomeReport
+from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
 from pegimp_ros.campaign.store import CampaignStore
 from pegimp_ros.robot.base import Outcome
 
@@ -20,7 +20,7 @@ def test_incomplete_trials_are_excluded_and_counted(tmp_path: Path) -> None:
         run = CampaignRun(store, ("",), 10.0, 2)
         for count in received:
             (dispatch,) = run.next_dispatches_for(("",))
-            run.on_result("", TrialOutcomeReport(dispatch.trial.trial_id, dispatch.attempt,
+            run.on_result("", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
                                                  Outcome.SUCCESS, wrench_samples=count,
                                                  wrench_samples_expected=40))
     table = read_campaign_csv(tmp_path / "c")

@@ -11,10 +11,10 @@ import pytest
 
 pytest.importorskip("torch")
 
-from pegimp_ros.cli.main import main  # noqa: E402
-from pegimp_ros.core.impedance import renderable_bounds  # noqa: E402
-from pegimp_ros.core.paper_data import read_paper_directory, write_paper_file  # noqa: E402
-from pegimp_ros.learning.service import FeasibilityModel  # noqa: E402
+from pegimp_ros.cli.main import main
+from pegimp_ros.core.impedance import renderable_bounds
+from pegimp_ros.core.paper_data import read_paper_directory, write_paper_file
+from pegimp_ros.learning.service import FeasibilityModel
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:

@@ -9,8 +9,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from pegimp_ros.learning.paper_net import (  # noqa: E402
-    PaperNetwork, load_authors_weights, normalise, train_paper)
+from pegimp_ros.learning.paper_net import PaperNetwork, load_authors_weights, normalise, train_paper  # noqa: E402
 
 EXAMPLE = np.array([[600, 600, 800, 5, 120, 120, 0.7, 0.7]], dtype=np.float64)
 

@@ -9,13 +9,18 @@ import pytest
 
 pytest.importorskip("torch")
 
-from pegimp_ros.core.impedance import ImpedanceError, renderable_bounds  # noqa: E402
-from pegimp_ros.core.paper_data import read_paper_directory  # noqa: E402
-from pegimp_ros.learning.artifact import (  # noqa: E402
-    CARD_FILE, WEIGHTS_FILE, ModelError, ModelNotFoundError, save_model)
-from pegimp_ros.learning.metrics import score  # noqa: E402
-from pegimp_ros.learning.service import FeasibilityModel  # noqa: E402
-from pegimp_ros.learning.training import fit, train_from_source  # noqa: E402
+from pegimp_ros.core.impedance import ImpedanceError, renderable_bounds
+from pegimp_ros.core.paper_data import read_paper_directory
+from pegimp_ros.learning.artifact import (
+    CARD_FILE,
+    WEIGHTS_FILE,
+    ModelError,
+    ModelNotFoundError,
+    save_model,
+)
+from pegimp_ros.learning.metrics import score
+from pegimp_ros.learning.service import FeasibilityModel
+from pegimp_ros.learning.training import fit, train_from_source
 
 
 @pytest.fixture(scope="module")

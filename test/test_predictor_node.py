@@ -8,11 +8,11 @@ import time
 
 import numpy as np
 import pytest
-from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
-from pegimp_msgs.srv import PredictSuccess, SuggestImpedance
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 
+from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
+from pegimp_msgs.srv import PredictSuccess, SuggestImpedance
 from pegimp_ros.campaign.designs import uniform_design
 from pegimp_ros.core.impedance import PARAMETER_NAMES, ImpedanceParameters
 

@@ -6,8 +6,9 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 from rosbags.highlevel import AnyReader
@@ -181,9 +182,9 @@ def test_recorder_refuses_existing_output_directory(ros_context, tmp_path: Path,
 
 def test_play_into_a_second_recorder_gives_the_same_messages(ros_context, executor,
                                                              tmp_path: Path) -> None:
+    from geometry_msgs.msg import WrenchStamped
     from rclpy.serialization import serialize_message
 
-    from geometry_msgs.msg import WrenchStamped
     from pegimp_msgs.msg import TrialResult
     from pegimp_ros.bag import BagWriter, QosProfile
 

@@ -10,14 +10,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from rclpy.parameter import Parameter
+from rosutil import Collector, Spinner, wait_until
+
 from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
 from pegimp_msgs.msg import TrialCommand, TrialResult
-from rclpy.parameter import Parameter
-
 from pegimp_ros.core.impedance import PARAMETER_NAMES, PEGS, RENDERABLE_LIMITS, ImpedanceParameters
 from pegimp_ros.nodes.common import RELIABLE_QOS, SENSOR_QOS
 from pegimp_ros.nodes.robot_bridge import RobotBridge
-from rosutil import Collector, Spinner, wait_until
 
 GOOD = ImpedanceParameters(600, 600, 800, 5, 120, 120, 0.7, 0.7)
 

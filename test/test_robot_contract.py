@@ -8,17 +8,17 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterator
 
 import pytest
 
 from pegimp_ros.core.impedance import PARAMETER_NAMES, ImpedanceError, ImpedanceParameters
 from pegimp_ros.robot.base import (
+    BackendResult,
     ConnectionState,
     Outcome,
     RobotBackend,
-    TrialReport,
     TrialRequest,
     WrenchSample,
 )
@@ -153,7 +153,7 @@ def test_abort_ends_a_running_trial_as_aborted(make: Factory) -> None:
     thread.join(WAIT_S)
     assert not thread.is_alive()
     report = box[0]
-    assert isinstance(report, TrialReport), report
+    assert isinstance(report, BackendResult), report
     assert report.outcome is Outcome.ABORTED
     assert report.duration_s < 20.0, "aborted long before the simulated 22 s trial ended"
     if harness.server is not None:
@@ -203,7 +203,7 @@ def test_second_trial_while_busy_raises_busy(make: Factory) -> None:
         harness.backend.run_trial(TrialRequest(2, "hexagon", SETS[2]))
     harness.backend.abort()
     thread.join(WAIT_S)
-    assert isinstance(box[0], TrialReport) and box[0].outcome is Outcome.ABORTED
+    assert isinstance(box[0], BackendResult) and box[0].outcome is Outcome.ABORTED
     if harness.server is not None:
         assert harness.server.received_trials == 1
 

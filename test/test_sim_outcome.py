@@ -122,7 +122,7 @@ def test_model_probabilities_are_ordered() -> None:
     assert features(x).shape == (2000, 48)
     for peg in PEGS:
         p_success, p_partial = model.probabilities(peg, x)
-        assert np.all((0 <= p_success) & (p_success <= p_partial) & (p_partial <= 1))
+        assert np.all((p_success >= 0) & (p_success <= p_partial) & (p_partial <= 1))
 
 
 @pytest.mark.slow

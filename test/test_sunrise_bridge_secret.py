@@ -23,8 +23,8 @@ def test_bridge_reads_the_secret_from_its_secret_file_parameter(
             Parameter("backend", value="sunrise"), Parameter("port", value=server.port),
             Parameter("secret_file", value=str(secret_file))])
         try:
-            bridge._backend.connect(timeout_s=5.0)  # noqa: SLF001 - the backend the node opened
-            assert bridge._backend.connection_state is ConnectionState.CONNECTED  # noqa: SLF001
+            bridge._backend.connect(timeout_s=5.0)
+            assert bridge._backend.connection_state is ConnectionState.CONNECTED
         finally:
             bridge.destroy_node()
         assert server.connections == 1 and server.refused_handshakes == 0

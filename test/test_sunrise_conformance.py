@@ -14,21 +14,15 @@ import socket
 import subprocess
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import pytest
-
-from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, TrialRequest
-from pegimp_ros.robot.errors import RobotConnectionError
-from pegimp_ros.robot.sunrise import protocol as p
-from pegimp_ros.robot.sunrise.backend import SunriseBackend
 from sunrise_servers import (
     HAVE_JAVA,
-    FakeServer,
     TEST_SECRET,
     VALID_VALUES,
+    FakeServer,
     LineClient,
     Server,
     ServerOptions,
@@ -38,6 +32,12 @@ from sunrise_servers import (
     run_line,
     start_server,
 )
+
+from pegimp_ros.core.impedance import ImpedanceParameters
+from pegimp_ros.robot.base import Outcome, TrialRequest
+from pegimp_ros.robot.errors import RobotConnectionError
+from pegimp_ros.robot.sunrise import protocol as p
+from pegimp_ros.robot.sunrise.backend import SunriseBackend
 
 PARAMS = ImpedanceParameters(350.0, 350.0, 500.0, 20.0, 35.0, 35.0, 0.7, 0.7)
 

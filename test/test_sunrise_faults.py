@@ -9,11 +9,12 @@ import math
 import socket
 import threading
 import time
-from typing import Iterator
+from collections.abc import Iterator
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from sunrise_servers import TEST_SECRET
 
 from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,
@@ -27,7 +28,6 @@ from pegimp_ros.robot.sim.backend import SimBackend
 from pegimp_ros.robot.sunrise import protocol as p
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
 from pegimp_ros.robot.sunrise.fake_server import FakeSunriseServer
-from sunrise_servers import TEST_SECRET
 
 PARAMS = ImpedanceParameters(350.0, 350.0, 500.0, 20.0, 35.0, 35.0, 0.7, 0.7)
 RUN_OUTCOMES = (Outcome.SUCCESS, Outcome.PARTIAL, Outcome.FAILURE)
@@ -71,7 +71,7 @@ class RawServer:
         while not self._stop.is_set():
             try:
                 client, _ = self.listener.accept()
-            except socket.timeout:
+            except TimeoutError:
                 for client in clients:
                     try:
                         client.settimeout(0.0)

@@ -14,15 +14,10 @@ from __future__ import annotations
 import math
 import re
 import threading
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import pytest
-
-from pegimp_ros.core.impedance import PARAMETER_NAMES, RENDERABLE_LIMITS, ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
-from pegimp_ros.robot.sunrise import protocol as p
-from pegimp_ros.robot.sunrise.backend import SunriseBackend
 from sunrise_servers import (
     HAVE_JAVA,
     SUNRISE,
@@ -32,6 +27,11 @@ from sunrise_servers import (
     compile_java,
     run_line,
 )
+
+from pegimp_ros.core.impedance import PARAMETER_NAMES, RENDERABLE_LIMITS, ImpedanceParameters
+from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
+from pegimp_ros.robot.sunrise import protocol as p
+from pegimp_ros.robot.sunrise.backend import SunriseBackend
 
 PARAMS = ImpedanceParameters(350.0, 350.0, 500.0, 20.0, 35.0, 35.0, 0.7, 0.7)
 JAVA_SRC = SUNRISE / "src" / "pegimp" / "sunrise"

@@ -12,7 +12,7 @@ import math
 import socket
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import pytest
 
@@ -47,7 +47,7 @@ class ScriptedRobot:
         while not self._stop.is_set():
             try:
                 client, _ = self.listener.accept()
-            except socket.timeout:
+            except TimeoutError:
                 continue
             with client:
                 self._session(client)
@@ -58,7 +58,7 @@ class ScriptedRobot:
         while not self._stop.is_set():
             try:
                 data = client.recv(65536)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 return

@@ -9,10 +9,10 @@ import pytest
 
 pytest.importorskip("torch")
 
-from pegimp_ros.cli.main import main  # noqa: E402
-from pegimp_ros.core.paper_data import write_paper_file  # noqa: E402
-from pegimp_ros.learning.adaptive import draw_free_candidates, prior_probability  # noqa: E402
-from pegimp_ros.learning.service import FeasibilityModel  # noqa: E402
+from pegimp_ros.cli.main import main
+from pegimp_ros.core.paper_data import write_paper_file
+from pegimp_ros.learning.adaptive import draw_free_candidates, prior_probability
+from pegimp_ros.learning.service import FeasibilityModel
 
 
 @pytest.fixture

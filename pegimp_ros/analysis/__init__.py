@@ -4,10 +4,15 @@ ROS-free: trials come from the authors' txt files, a campaign's ``results.csv`` 
 bag (read with :mod:`rosbags`, never rclpy). Entry point: :func:`run_analysis`.
 """
 
-from pegimp_ros.analysis.table import (
-    AnalysisInputError, TrialTable, load_input, read_bag, read_campaign_csv, read_txt_input,
-)
 from pegimp_ros.analysis.report import AnalysisOptions, run_analysis
+from pegimp_ros.analysis.table import (
+    AnalysisInputError,
+    TrialTable,
+    load_input,
+    read_bag,
+    read_campaign_csv,
+    read_txt_input,
+)
 
 __all__ = [
     "AnalysisInputError", "AnalysisOptions", "TrialTable", "load_input", "read_bag",

@@ -6,7 +6,8 @@ peg are predicted successful (probability >= 0.5) or ``max_draws`` is reached.
 
 from __future__ import annotations
 
-from typing import Any, Protocol, Sequence
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 import numpy as np
 

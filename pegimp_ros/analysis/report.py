@@ -6,18 +6,22 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
 from pegimp_ros.analysis import figures, stats
-from pegimp_ros.analysis.predicted import PredictorUnavailable, SuccessPredictor, \
-    load_predictor, predicted_successes
+from pegimp_ros.analysis.predicted import (
+    PredictorUnavailable,
+    SuccessPredictor,
+    load_predictor,
+    predicted_successes,
+)
 from pegimp_ros.analysis.table import TrialTable
-from pegimp_ros.core.impedance import CATEGORIES, PARAMETER_NAMES, PEGS, ImpedanceError, \
-    category_of
+from pegimp_ros.core.impedance import CATEGORIES, PARAMETER_NAMES, PEGS, ImpedanceError, category_of
 
 RESULTS_FORMAT = "pegimp-analysis/2"
 DEFAULT_PREDICTED_SAMPLES = 1000
@@ -67,7 +71,7 @@ class Progress:
     stream: TextIO = field(default_factory=lambda: sys.stderr)
     _step: int = 0
 
-    def step(self, name: str) -> "_Step":
+    def step(self, name: str) -> _Step:
         self._step += 1
         return _Step(self, name, self._step)
 

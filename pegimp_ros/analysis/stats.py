@@ -8,8 +8,9 @@ trials, a constant column, a singular matrix).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from scipy import linalg, stats

@@ -18,16 +18,26 @@ from __future__ import annotations
 import csv
 import io
 import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Final, Iterable, Mapping
+from typing import Final
 
 import numpy as np
 
-from pegimp_ros.core.impedance import PARAMETER_NAMES, PEG_FILE_STEMS, PEGS, ImpedanceError, \
-    validate_peg
-from pegimp_ros.core.paper_data import PaperDataError, PaperTrials, peg_from_filename, \
-    read_paper_file
+from pegimp_ros.core.impedance import (
+    PARAMETER_NAMES,
+    PEG_FILE_STEMS,
+    PEGS,
+    ImpedanceError,
+    validate_peg,
+)
+from pegimp_ros.core.paper_data import (
+    PaperDataError,
+    PaperTrials,
+    peg_from_filename,
+    read_paper_file,
+)
 
 #: Outcome codes of ``pegimp_msgs/msg/TrialResult``.
 OUTCOME_CODES: Final[Mapping[str, int]] = {
@@ -87,7 +97,7 @@ class TrialTable:
         present = set(self.peg.tolist())
         return [peg for peg in PEGS if peg in present]
 
-    def select_peg(self, peg: str) -> "TrialTable":
+    def select_peg(self, peg: str) -> TrialTable:
         """The trials of one peg, or all trials for ``"all"``."""
         if peg == "all":
             return self
@@ -97,7 +107,7 @@ class TrialTable:
 
     @staticmethod
     def from_rows(pegs: Iterable[str], x: Iterable[Iterable[float]],
-                  outcomes: Iterable[int]) -> "TrialTable":
+                  outcomes: Iterable[int]) -> TrialTable:
         """Build from per-trial rows (outcome codes 1-5), counting ABORTED and REJECTED apart."""
         peg_list = list(pegs)
         x_array = np.asarray(list(x), dtype=np.float64).reshape(-1, len(PARAMETER_NAMES))
@@ -117,7 +127,7 @@ class TrialTable:
         return TrialTable(peg_array[keep], x_array[keep], codes[keep], excluded)
 
     @staticmethod
-    def from_paper(trials: PaperTrials) -> "TrialTable":
+    def from_paper(trials: PaperTrials) -> TrialTable:
         """Map the authors' success / partialSuccess labels to outcome codes."""
         outcome = np.where(trials.success, 1, np.where(trials.partial, 2, 3))
         return TrialTable(np.asarray(trials.peg, dtype="<U8"),

@@ -46,7 +46,8 @@ def import_paper(txt_dir: str | Path, out_dir: str | Path, compression: str = "z
     """
     from rclpy.serialization import serialize_message
 
-    from pegimp_msgs.msg import ImpedanceParameters, TrialCommand, TrialResult
+    from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
+    from pegimp_msgs.msg import TrialCommand, TrialResult
 
     source = Path(txt_dir)
     if not source.is_dir():
@@ -72,7 +73,7 @@ def import_paper(txt_dir: str | Path, out_dir: str | Path, compression: str = "z
             campaign = campaign_id(peg)
             for row in range(len(data)):
                 values = [float(v) for v in data.x[row]]
-                parameters = ImpedanceParameters(
+                parameters = ImpedanceParametersMsg(
                     k_x=values[0], k_y=values[1], k_z=values[2], k_a=values[3], k_b=values[4],
                     k_c=values[5], zeta_t=values[6], zeta_r=values[7])
                 command_ns = START_NS + slot * TRIAL_PERIOD_NS

@@ -15,7 +15,7 @@ import os
 import re
 import sys
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import Final
 
@@ -50,7 +50,7 @@ def _prefixes() -> list[Path]:
     return prefixes
 
 
-@lru_cache(maxsize=None)
+@cache
 def package_share_directory(package: str) -> Path:
     """Return the share directory of an installed ROS package.
 
@@ -60,8 +60,7 @@ def package_share_directory(package: str) -> Path:
     :raises DefinitionNotFoundError: the package is not installed.
     """
     if os.environ.get("AMENT_PREFIX_PATH"):
-        from ament_index_python.packages import (
-            PackageNotFoundError, get_package_share_directory)
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
         try:
             return Path(get_package_share_directory(package))
         except PackageNotFoundError:
@@ -134,7 +133,7 @@ def _full_text(root: str, extension: str, kind: str) -> str:
     return f"{SEPARATOR}\n{kind}: {root}\n" + expand(root, _MAX_DEPTH)
 
 
-@lru_cache(maxsize=None)
+@cache
 def message_definition(type_name: str) -> MessageDefinition:
     """Return the full definition of ``type_name`` (``pkg/msg/Type``) in rosbag2's layout.
 
@@ -149,7 +148,7 @@ def message_definition(type_name: str) -> MessageDefinition:
             raise msg_error from None
 
 
-@lru_cache(maxsize=None)
+@cache
 def type_hash(type_name: str) -> str:
     """Return the RIHS01 type hash of ``type_name``.
 
@@ -175,7 +174,7 @@ def type_hash(type_name: str) -> str:
 
 def computed_type_hash(type_name: str) -> str:
     """Compute the RIHS01 hash of ``type_name`` with rosbags from its definition text."""
-    from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
     definition = message_definition(type_name)
     store = get_typestore(Stores.EMPTY)

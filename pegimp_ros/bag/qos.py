@@ -7,8 +7,9 @@ same maps. Enums are words, durations ``{sec, nsec}``, every key present.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Final, Iterable, Mapping, Sequence
+from typing import Any, Final
 
 from pegimp_ros.bag.errors import BagError
 
@@ -68,7 +69,7 @@ class QosProfile:
     def from_policies(cls, *, history: str, depth: int, reliability: str, durability: str,
                       deadline_ns: int, lifespan_ns: int, liveliness: str,
                       liveliness_lease_duration_ns: int,
-                      avoid_ros_namespace_conventions: bool = False) -> "QosProfile":
+                      avoid_ros_namespace_conventions: bool = False) -> QosProfile:
         """Build a profile from policy names (any case) and durations in nanoseconds."""
         return cls(history.lower(), int(depth), reliability.lower(), durability.lower(),
                    _duration(deadline_ns), _duration(lifespan_ns), liveliness.lower(),
@@ -85,7 +86,7 @@ class QosProfile:
         return {key: values[key] for key in order}
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "QosProfile":
+    def from_dict(cls, data: Mapping[str, Any]) -> QosProfile:
         """Parse one map of a bag (words or the integers of older bags).
 
         :raises QosError: a key is missing or a value is not understood.

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import heapq
 import re
+from collections.abc import Iterable, Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final, Iterable, Iterator
+from typing import Final
 
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, make_reader
@@ -180,7 +181,7 @@ class BagReader:
         """Close the files; idempotent."""
         self._stack.close()
 
-    def __enter__(self) -> "BagReader":
+    def __enter__(self) -> BagReader:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

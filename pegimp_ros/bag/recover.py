@@ -21,7 +21,12 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from pegimp_ros.bag.errors import BagError, NotABagError
 from pegimp_ros.bag.metadata import (
-    BagInfo, FileInfo, TopicInfo, serialized_metadata, write_metadata_file)
+    BagInfo,
+    FileInfo,
+    TopicInfo,
+    serialized_metadata,
+    write_metadata_file,
+)
 from pegimp_ros.bag.reader import BagReader, is_complete, storage_files
 from pegimp_ros.bag.writer import DEFAULT_CHUNK_SIZE, LIBRARY
 
@@ -105,7 +110,7 @@ def _bag_info(directory: Path) -> BagInfo:
     topics: dict[str, TopicInfo] = {}
     files: list[FileInfo] = []
     with BagReader(directory) as reader:
-        for path, mcap in zip(reader.files, reader._readers):  # noqa: SLF001 - same package
+        for path, mcap in zip(reader.files, reader._readers):
             summary = mcap.get_summary()
             assert summary is not None
             stats = summary.statistics

@@ -9,11 +9,17 @@ from __future__ import annotations
 
 import importlib
 import re
-from functools import lru_cache
-from typing import Any, Final, Sequence
+from collections.abc import Sequence
+from functools import cache
+from typing import Any, Final
 
 from rclpy.qos import (
-    DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 
 from pegimp_ros.bag.errors import DefinitionNotFoundError
 from pegimp_ros.bag.qos import QosProfile
@@ -116,7 +122,7 @@ def play_qos(profiles: Sequence[QosProfile]) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-@lru_cache(maxsize=None)
+@cache
 def message_class(type_name: str) -> Any:
     """Import the Python class of ``pkg/msg/Type``.
 

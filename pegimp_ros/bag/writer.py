@@ -4,15 +4,22 @@ from __future__ import annotations
 
 import threading
 import warnings
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Final, Iterable, Mapping
+from typing import IO, Any, Final
 
 from mcap.writer import CompressionType, IndexType, Writer
 
 from pegimp_ros.bag.errors import BagError, BagExistsError
 from pegimp_ros.bag.metadata import (
-    ROS_DISTRO, BagInfo, FileInfo, TopicInfo, serialized_metadata, write_metadata_file)
+    ROS_DISTRO,
+    BagInfo,
+    FileInfo,
+    TopicInfo,
+    serialized_metadata,
+    write_metadata_file,
+)
 from pegimp_ros.bag.msgdef import MessageDefinition, message_definition, type_hash
 from pegimp_ros.bag.qos import QosProfile, serialize_qos_profiles
 
@@ -238,7 +245,7 @@ class BagWriter:
         if self._closed:
             raise BagError(f"bag {self.directory} is closed")
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc_info: Any) -> None:

@@ -45,9 +45,9 @@ def has_data(bag_dir: Path) -> bool:
 
 def bag_results(bag_dirs: list[Path], campaign_id: str) -> dict[int, set[str]]:
     """Outcome names per trial id of every TrialResult of ``campaign_id`` in the bags."""
-    from pegimp_msgs.msg import TrialResult
     from rclpy.serialization import deserialize_message
 
+    from pegimp_msgs.msg import TrialResult
     from pegimp_ros.bag.reader import BagReader
 
     in_bag: dict[int, set[str]] = collections.defaultdict(set)

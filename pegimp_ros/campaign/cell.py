@@ -18,9 +18,10 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final, Mapping, TextIO
+from typing import Any, Final, TextIO
 
 import yaml
 
@@ -222,7 +223,7 @@ class LocalCell:
         return {p.label: (p.stop_seconds or 0.0) for p in self.processes
                 if p.killed or (p.stop_seconds is not None and p.stop_seconds > goal_s)}
 
-    def __enter__(self) -> "LocalCell":
+    def __enter__(self) -> LocalCell:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any, Final, Mapping
+from typing import Any, Final
 
 from pegimp_ros.campaign.designs import DESIGNS
 from pegimp_ros.core.impedance import ImpedanceError, validate_peg
@@ -106,7 +107,7 @@ class CampaignConfig:
         return data
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "CampaignConfig":
+    def from_dict(cls, data: Mapping[str, Any]) -> CampaignConfig:
         known = {f.name for f in fields(cls)}
         unknown = set(data) - known
         if unknown:

@@ -14,8 +14,9 @@ from __future__ import annotations
 import csv
 import itertools
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Final, Sequence
+from typing import Final
 
 import numpy as np
 import yaml
@@ -23,8 +24,8 @@ import yaml
 from pegimp_ros.core.impedance import (
     AUTHORS_COLUMNS,
     CATEGORIES,
-    PEGS,
     PARAMETER_NAMES,
+    PEGS,
     category_grid,
     renderable_bounds,
 )

@@ -35,7 +35,7 @@ class CampaignLock:
 
     @classmethod
     def acquire(cls, directory: str | os.PathLike[str], wait_s: float = 0.0,
-                use_inherited: bool = True) -> "CampaignLock":
+                use_inherited: bool = True) -> CampaignLock:
         """Lock ``directory``, waiting up to ``wait_s`` for a holder to go away.
 
         A descriptor handed down in ``$PEGIMP_CAMPAIGN_LOCK_FD`` that refers to this directory's
@@ -82,7 +82,7 @@ class CampaignLock:
             fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
 
-    def __enter__(self) -> "CampaignLock":
+    def __enter__(self) -> CampaignLock:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

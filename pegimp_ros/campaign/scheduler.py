@@ -23,8 +23,9 @@ from __future__ import annotations
 import collections
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Final
+from typing import Final
 
 from pegimp_ros.campaign.store import AttemptRow, CampaignStore, PlannedTrial, ResultRow
 from pegimp_ros.robot.base import Outcome
@@ -44,7 +45,7 @@ CONFIRM_ORDER_GRACE_S: Final = 2.0
 class _Held:
     """An outcome waiting for the recorder's confirmation."""
 
-    report: TrialOutcomeReport
+    report: AttemptResult
     cell: str
     since: float
     recorders: frozenset[bytes]  # the recorders running when it came in
@@ -62,7 +63,7 @@ class Dispatch:
 
 
 @dataclass(frozen=True)
-class TrialOutcomeReport:
+class AttemptResult:
     """What a bridge reported for one attempt (decoupled from the message type)."""
 
     trial_id: int
@@ -232,7 +233,7 @@ class CampaignRun:
             dispatches.append(Dispatch(cell, trial, attempt, self.trial_timeout_s))
         return dispatches
 
-    def on_result(self, cell: str, report: TrialOutcomeReport) -> ResultRow | None:
+    def on_result(self, cell: str, report: AttemptResult) -> ResultRow | None:
         """Take a bridge's report; returns the row written when the trial got its outcome."""
         flight = self._in_flight.get(cell)
         current = (flight is not None and flight.trial.trial_id == report.trial_id
@@ -318,7 +319,7 @@ class CampaignRun:
         now = self._clock()
         for cell, flight in list(self._in_flight.items()):
             if now - flight.sent_at > flight_timeout(self.trial_timeout_s):
-                report = TrialOutcomeReport(
+                report = AttemptResult(
                     flight.trial.trial_id, flight.attempt, Outcome.ABORTED,
                     detail=f"no result within {flight_timeout(self.trial_timeout_s):.1f} s "
                            f"from cell {cell or '/'}")
@@ -327,7 +328,7 @@ class CampaignRun:
         self._check_outage(now)
         return []
 
-    def _retry_or_set_aside(self, trial: PlannedTrial, report: TrialOutcomeReport) -> None:
+    def _retry_or_set_aside(self, trial: PlannedTrial, report: AttemptResult) -> None:
         if report.outcome is Outcome.ABORTED and report.started:
             self._aborts[trial.trial_id] += 1
         if self._aborts[trial.trial_id] > self.max_retries:
@@ -339,7 +340,7 @@ class CampaignRun:
             return
         self._pending.appendleft(trial)
 
-    def _cell_failed(self, cell: str, report: TrialOutcomeReport) -> None:
+    def _cell_failed(self, cell: str, report: AttemptResult) -> None:
         health = self._health[cell]
         now = self._clock()
         if health.failures == 0:
@@ -379,12 +380,12 @@ class CampaignRun:
                 del self._pending[index]
                 return
 
-    def _log_attempt(self, trial: PlannedTrial, report: TrialOutcomeReport, cell: str) -> None:
+    def _log_attempt(self, trial: PlannedTrial, report: AttemptResult, cell: str) -> None:
         self.store.log_attempt(AttemptRow(trial.trial_id, report.attempt, cell or "/",
                                           report.outcome.name, report.started, report.detail,
                                           self._wall_clock()))
 
-    def _record(self, trial: PlannedTrial, outcome: str, report: TrialOutcomeReport,
+    def _record(self, trial: PlannedTrial, outcome: str, report: AttemptResult,
                 cell: str) -> ResultRow:
         row = ResultRow(
             trial_id=trial.trial_id, peg=trial.peg, parameters=trial.parameters,

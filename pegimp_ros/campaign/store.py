@@ -17,9 +17,10 @@ import io
 import logging
 import os
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Final, Iterable, TextIO
+from typing import Final, TextIO
 
 import numpy as np
 import yaml
@@ -143,7 +144,7 @@ class CampaignStore:
     # --- opening --------------------------------------------------------------------------------
     @classmethod
     def open(cls, config: CampaignConfig, make_plan: Callable[[], list[PlannedTrial]],
-             resume: bool = True) -> "CampaignStore":
+             resume: bool = True) -> CampaignStore:
         """Open (resume) or create the campaign directory of ``config``.
 
         ``make_plan()`` is called only for a new campaign; a resumed one reads its plan back.
@@ -211,7 +212,7 @@ class CampaignStore:
             if handle is not None:
                 handle.close()
 
-    def __enter__(self) -> "CampaignStore":
+    def __enter__(self) -> CampaignStore:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

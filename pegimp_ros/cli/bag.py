@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from pegimp_ros.cli.main import CommandError, plural
@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _time(ns: int) -> str:
-    return datetime.fromtimestamp(ns / 1e9, tz=timezone.utc).isoformat(timespec="milliseconds")
+    return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="milliseconds")
 
 
 def _open(path: Path):  # -> BagReader
@@ -220,7 +220,7 @@ def _wait_for_subscribers(publishers: dict, timeout_s: float) -> None:
           "playing anyway", file=sys.stderr)
 
 
-def _play_once(reader, publishers: dict, rate: float) -> int:  # noqa: ANN001
+def _play_once(reader, publishers: dict, rate: float) -> int:
     first_log: int | None = None
     start = time.monotonic()
     count = 0

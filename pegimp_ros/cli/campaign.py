@@ -200,9 +200,9 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
 
     before = set(read_results(directory / RESULTS_FILE))
 
-    from pegimp_ros.campaign.cell import CellProcessError, LocalCell
-
     import importlib.util
+
+    from pegimp_ros.campaign.cell import CellProcessError, LocalCell
 
     def available(node: str) -> bool:
         return importlib.util.find_spec(f"pegimp_ros.nodes.{node}") is not None
@@ -393,13 +393,13 @@ _CRASH_LOOP_S = 10.0
 class _Monitor:
     """A small node of the CLI process: readiness checks and the progress bar."""
 
-    def __init__(self, config: "CampaignConfig", recording: bool) -> None:
+    def __init__(self, config: CampaignConfig, recording: bool) -> None:
         import rclpy
-        from pegimp_msgs.msg import CampaignStatus
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
+        from pegimp_msgs.msg import CampaignStatus
         from pegimp_ros.nodes.common import CAMPAIGN_STATUS_TOPIC, LATCHED_QOS
 
         self.config = config

@@ -47,8 +47,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from pegimp_ros.core.paper_data import PaperDataError
     from pegimp_ros.learning.artifact import ModelError
     from pegimp_ros.learning.datasets import load_trials
-    from pegimp_ros.learning.evaluation import (
-        METHODS, cross_validate, format_table, report_metrics)
+    from pegimp_ros.learning.evaluation import METHODS, cross_validate, format_table, report_metrics
 
     try:
         trials = load_trials(args.data)

@@ -15,7 +15,12 @@ from pathlib import Path
 
 from pegimp_ros.cli.main import CommandError, plural
 from pegimp_ros.core.impedance import (
-    AUTHORS_COLUMNS, PARAMETER_NAMES, ImpedanceError, check_value, validate_peg)
+    AUTHORS_COLUMNS,
+    PARAMETER_NAMES,
+    ImpedanceError,
+    check_value,
+    validate_peg,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -13,8 +13,9 @@ Canonical order of the eight values is the authors' data order::
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import astuple, dataclass, fields
-from typing import ClassVar, Final, Mapping, Sequence
+from typing import ClassVar, Final
 
 import numpy as np
 
@@ -154,7 +155,7 @@ class ImpedanceParameters:
             object.__setattr__(self, field.name, check_value(field.name, getattr(self, field.name)))
 
     @classmethod
-    def from_sequence(cls, values: Sequence[float] | np.ndarray) -> "ImpedanceParameters":
+    def from_sequence(cls, values: Sequence[float] | np.ndarray) -> ImpedanceParameters:
         """Build from eight values in canonical (= the authors' data) order."""
         values = list(values)
         if len(values) != len(PARAMETER_NAMES):
@@ -164,7 +165,7 @@ class ImpedanceParameters:
         return cls(*values)
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, object]) -> "ImpedanceParameters":
+    def from_mapping(cls, values: Mapping[str, object]) -> ImpedanceParameters:
         """Build from a mapping with canonical or authors' column names."""
         resolved: dict[str, object] = {}
         for name, authors in zip(PARAMETER_NAMES, AUTHORS_COLUMNS):
@@ -177,7 +178,7 @@ class ImpedanceParameters:
         return cls(**resolved)  # type: ignore[arg-type]
 
     @classmethod
-    def from_message(cls, msg: object) -> "ImpedanceParameters":
+    def from_message(cls, msg: object) -> ImpedanceParameters:
         """Build from a ``pegimp_msgs/ImpedanceParameters`` (any object with the 8 attributes)."""
         return cls(*(getattr(msg, name) for name in PARAMETER_NAMES))
 

@@ -9,9 +9,10 @@ the ``PEGIMP_DATA_DIR`` environment variable, or ``../shared/data/impedance_clas
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final, Iterable
+from typing import Final
 
 import numpy as np
 
@@ -37,11 +38,11 @@ class PaperTrials:
     def __len__(self) -> int:
         return int(self.x.shape[0])
 
-    def select(self, mask: np.ndarray) -> "PaperTrials":
+    def select(self, mask: np.ndarray) -> PaperTrials:
         return PaperTrials(self.x[mask], self.success[mask], self.partial[mask], self.peg[mask])
 
     @staticmethod
-    def concatenate(parts: Iterable["PaperTrials"]) -> "PaperTrials":
+    def concatenate(parts: Iterable[PaperTrials]) -> PaperTrials:
         parts = list(parts)
         if not parts:
             return PaperTrials(np.zeros((0, 8)), np.zeros(0, bool), np.zeros(0, bool),

@@ -18,14 +18,21 @@ feature and also the score until the campaign has seen a success.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Final, Iterable, Protocol, Sequence
+from typing import Any, Final, Protocol
 
 import numpy as np
 
 from pegimp_ros.core.impedance import (
-    PARAMETER_NAMES, PEGS, ImpedanceError, draw_candidates, renderable_bounds,
-    validate_array, validate_peg)
+    PARAMETER_NAMES,
+    PEGS,
+    ImpedanceError,
+    draw_candidates,
+    renderable_bounds,
+    validate_array,
+    validate_peg,
+)
 
 GOALS: Final = ("successes", "map")
 #: Ordinal value of each outcome that carries a label; ABORTED and REJECTED carry none.

@@ -61,7 +61,7 @@ def base_card(architecture: str, name: str, pegs: tuple[str, ...], seed: int) ->
         "peg_input": architecture != "paper",
         "output": "probability of success (final TCP z below -200 mm)",
         "seed": seed,
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "torch_version": str(torch.__version__),
     }
 

@@ -10,14 +10,20 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Final, Iterable
+from typing import Final
 
 import numpy as np
 
 from pegimp_ros.core.impedance import PARAMETER_NAMES, PEG_FILE_STEMS, PEGS, validate_peg
 from pegimp_ros.core.paper_data import (
-    PaperDataError, PaperTrials, paper_file, read_paper_file, resolve_data_dir)
+    PaperDataError,
+    PaperTrials,
+    paper_file,
+    read_paper_file,
+    resolve_data_dir,
+)
 
 TRIAL_RESULT_TYPE: Final = "pegimp_msgs/msg/TrialResult"
 #: Outcome constants of ``pegimp_msgs/msg/TrialResult``.

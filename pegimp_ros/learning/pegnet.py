@@ -34,7 +34,12 @@ import torch
 from torch import nn
 
 from pegimp_ros.core.impedance import (
-    CATEGORY_BINS, PARAMETER_NAMES, PEGS, RENDERABLE_LIMITS, ImpedanceError)
+    CATEGORY_BINS,
+    PARAMETER_NAMES,
+    PEGS,
+    RENDERABLE_LIMITS,
+    ImpedanceError,
+)
 
 SEGMENTS_PER_BIN: Final = 2
 #: Parameters (canonical indices) in which the distillation teacher is non-decreasing.
@@ -167,7 +172,7 @@ class PegNet(nn.Module):
         hidden = torch.relu(torch.bmm(hidden, self.w_2) + self.b_2)
         return torch.bmm(hidden, self.w_out) + self.b_out
 
-    def train(self, mode: bool = True) -> "PegNet":
+    def train(self, mode: bool = True) -> PegNet:
         """Switch mode; drops the folded inference weights (they are rebuilt when needed)."""
         self._folded: dict[int, tuple[torch.Tensor, ...]] = {}
         return super().train(mode)

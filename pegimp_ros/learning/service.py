@@ -18,8 +18,14 @@ import numpy as np
 import torch
 
 from pegimp_ros.core.impedance import (
-    PARAMETER_NAMES, PEGS, ImpedanceError, draw_candidates, renderable_bounds,
-    validate_array, validate_peg)
+    PARAMETER_NAMES,
+    PEGS,
+    ImpedanceError,
+    draw_candidates,
+    renderable_bounds,
+    validate_array,
+    validate_peg,
+)
 from pegimp_ros.learning.artifact import ModelError, load_model
 from pegimp_ros.learning.pegnet import PegNet
 
@@ -54,7 +60,7 @@ class FeasibilityModel:
         self._pegs = tuple(network.pegs) if self._peg_aware else tuple(card.get("pegs", PEGS))
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str] | None = None) -> "FeasibilityModel":
+    def load(cls, path: str | os.PathLike[str] | None = None) -> FeasibilityModel:
         """Load a model directory or an authors' ``.pth``; ``None`` loads the shipped model.
 
         :raises ModelNotFoundError: (a ``FileNotFoundError``) if the artifact is missing.

@@ -6,11 +6,11 @@ import math
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Vector3, Wrench, WrenchStamped
+
 from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
 from pegimp_msgs.msg import TrialCommand, TrialResult
-
 from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, TrialReport, WrenchSample
+from pegimp_ros.robot.base import BackendResult, Outcome, WrenchSample
 
 
 def parameters_from_msg(msg: ImpedanceParametersMsg) -> ImpedanceParameters:
@@ -40,7 +40,7 @@ def result_for_command(command: TrialCommand, outcome: Outcome, detail: str,
     return result
 
 
-def result_from_report(command: TrialCommand, report: TrialReport, stamp: Time) -> TrialResult:
+def result_from_report(command: TrialCommand, report: BackendResult, stamp: Time) -> TrialResult:
     """The TrialResult for a finished trial."""
     result = result_for_command(command, report.outcome, report.detail, report.backend)
     result.header.stamp = stamp

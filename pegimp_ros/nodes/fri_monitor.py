@@ -25,18 +25,24 @@ from __future__ import annotations
 import collections
 import threading
 import time
-from typing import Any, Final, Sequence
+from collections.abc import Sequence
+from typing import Any, Final
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from pegimp_msgs.msg import FriState
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from builtin_interfaces.msg import Time
 
+from pegimp_msgs.msg import FriState
 from pegimp_ros.nodes.common import (
-    DIAGNOSTICS_TOPIC, NodeParameterError, ParameterSpec, declare_parameters, run_node)
+    DIAGNOSTICS_TOPIC,
+    NodeParameterError,
+    ParameterSpec,
+    declare_parameters,
+    run_node,
+)
 from pegimp_ros.robot.fri.codec import FriSample, Quality, SessionState
 from pegimp_ros.robot.fri.monitor import FriMonitor
 from pegimp_ros.robot.fri.wrench import DH, estimate_wrench

@@ -16,15 +16,16 @@ while a large suggestion is being computed.
 from __future__ import annotations
 
 import math
-from typing import Any, Final, Sequence
+from collections.abc import Sequence
+from typing import Any, Final
 
 import numpy as np
-from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
-from pegimp_msgs.srv import PredictSuccess, SuggestImpedance
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
+from pegimp_msgs.msg import ImpedanceParameters as ImpedanceParametersMsg
+from pegimp_msgs.srv import PredictSuccess, SuggestImpedance
 from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,
     ImpedanceError,

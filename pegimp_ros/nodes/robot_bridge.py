@@ -16,17 +16,18 @@ import math
 import queue
 import threading
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Final, Sequence
+from typing import Any, Final
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from pegimp_msgs.msg import TrialCommand, TrialResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.duration import Duration
 from rclpy.node import Node
 
+from pegimp_msgs.msg import TrialCommand, TrialResult
 from pegimp_ros.core.impedance import ImpedanceError, validate_peg
 from pegimp_ros.nodes.common import (
     DIAGNOSTICS_TOPIC,
@@ -141,7 +142,7 @@ class RobotBridge(Node):
         self._last_outcome = ""
         self._last_error = ""
         self._failing = False
-        self._work: "queue.Queue[TrialCommand]" = queue.Queue(maxsize=1)
+        self._work: queue.Queue[TrialCommand] = queue.Queue(maxsize=1)
         self._stopping = threading.Event()
 
         self._result_pub = self.create_publisher(TrialResult, TRIAL_RESULT_TOPIC, RELIABLE_QOS)

@@ -14,18 +14,19 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Final, Sequence
+from collections.abc import Sequence
+from typing import Any, Final
 
 import numpy as np
 import rclpy
-from pegimp_msgs.msg import CampaignStatus, TrialCommand, TrialResult
-from pegimp_msgs.srv import SuggestImpedance
 from rclpy.node import Node
 
+from pegimp_msgs.msg import CampaignStatus, TrialCommand, TrialResult
+from pegimp_msgs.srv import SuggestImpedance
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
 from pegimp_ros.campaign.plan import build_plan
-from pegimp_ros.campaign.scheduler import CampaignRun, Dispatch, TrialOutcomeReport
+from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, Dispatch
 from pegimp_ros.campaign.store import CampaignStore
 from pegimp_ros.core.impedance import PARAMETER_NAMES
 from pegimp_ros.nodes.common import (
@@ -255,7 +256,7 @@ class TrialScheduler(Node):
         except ValueError:
             self.get_logger().error(f"trial {msg.trial_id}: unknown outcome {msg.outcome}")
             return
-        row = self.run.on_result(cell, TrialOutcomeReport(
+        row = self.run.on_result(cell, AttemptResult(
             msg.trial_id, msg.attempt, outcome, msg.detail, msg.duration_s,
             msg.insertion_depth_m, msg.final_z_m, msg.backend, started=msg.trial_started,
             invalid=msg.command_invalid, wrench_samples=msg.wrench_samples,

@@ -15,8 +15,9 @@ import threading
 import time
 import warnings
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, ClassVar
+from typing import ClassVar
 
 from pegimp_ros.core.impedance import ImpedanceParameters, validate_peg
 from pegimp_ros.robot.errors import (
@@ -85,7 +86,7 @@ def check_stand_in_options(time_scale: float, wrench_rate_hz: float,
         raise ValueError(f"force_limit_n must be positive and finite, got {force_limit_n}")
 
 @dataclass(frozen=True)
-class TrialEnd:
+class RobotSideResult:
     """What a backend hook returns when a trial ends on the robot side."""
 
     outcome: Outcome
@@ -102,7 +103,7 @@ class TrialEnd:
 
 
 @dataclass(frozen=True)
-class TrialReport:
+class BackendResult:
     """The full result of one trial as reported to callers."""
 
     trial_id: int
@@ -119,9 +120,9 @@ class TrialReport:
     backend: str
     #: Samples the robot side reported streaming; equals ``wrench_samples`` when none was lost.
     expected_samples: int = 0
-    #: False when the trial never reached the robot (see :class:`TrialEnd`).
+    #: False when the trial never reached the robot (see :class:`RobotSideResult`).
     started: bool = True
-    #: True when the robot side refused the request as invalid (see :class:`TrialEnd`).
+    #: True when the robot side refused the request as invalid (see :class:`RobotSideResult`).
     invalid: bool = False
 
     @property
@@ -164,7 +165,7 @@ class RobotBackend(ABC):
 
     # --- public API -----------------------------------------------------------------------------
     def run_trial(self, request: TrialRequest,
-                  on_wrench: WrenchCallback | None = None) -> TrialReport:
+                  on_wrench: WrenchCallback | None = None) -> BackendResult:
         """Run one trial, calling ``on_wrench`` for each streamed sample, and report it.
 
         The parameter set and peg are validated again here, so an invalid set never reaches a
@@ -200,23 +201,23 @@ class RobotBackend(ABC):
                 TrialRequest(request.trial_id, peg, parameters, request.timeout_s),
                 emit, self._abort_event, started + request.timeout_s)
         except RobotUnreachableError as error:
-            end = TrialEnd(Outcome.ABORTED, f"robot unreachable: {error}",
+            end = RobotSideResult(Outcome.ABORTED, f"robot unreachable: {error}",
                            time.monotonic() - started, math.nan, math.nan, started=False)
         except RobotConnectionError as error:
-            end = TrialEnd(Outcome.ABORTED, f"connection lost: {error}",
+            end = RobotSideResult(Outcome.ABORTED, f"connection lost: {error}",
                            time.monotonic() - started, math.nan, math.nan)
         except RobotTimeoutError as error:
-            end = TrialEnd(Outcome.ABORTED, f"timeout: {error}",
+            end = RobotSideResult(Outcome.ABORTED, f"timeout: {error}",
                            time.monotonic() - started, math.nan, math.nan)
         finally:
             with self._lock:
                 self._busy = False
         if self._abort_event.is_set() and end.outcome is not Outcome.ABORTED:
-            end = TrialEnd(Outcome.ABORTED, "aborted", end.duration_s,
+            end = RobotSideResult(Outcome.ABORTED, "aborted", end.duration_s,
                            end.insertion_depth_m, end.final_z_m, end.expected_samples,
                            end.started, end.invalid)
         expected = peaks.count if end.expected_samples is None else end.expected_samples
-        return TrialReport(
+        return BackendResult(
             trial_id=request.trial_id, peg=peg, parameters=parameters, outcome=end.outcome,
             detail=end.detail, duration_s=end.duration_s,
             insertion_depth_m=end.insertion_depth_m, final_z_m=end.final_z_m,
@@ -254,7 +255,7 @@ class RobotBackend(ABC):
         self._on_abort()
         self._close()
 
-    def __enter__(self) -> "RobotBackend":
+    def __enter__(self) -> RobotBackend:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
@@ -271,7 +272,7 @@ class RobotBackend(ABC):
     # --- hooks ----------------------------------------------------------------------------------
     @abstractmethod
     def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
-                   abort_event: threading.Event, deadline: float) -> TrialEnd:
+                   abort_event: threading.Event, deadline: float) -> RobotSideResult:
         """Run the validated trial until it ends, ``abort_event`` is set or ``deadline``.
 
         ``deadline`` is a ``time.monotonic()`` value. Raise :class:`RobotConnectionError` when

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import importlib
-from typing import Any, Final, Mapping
+from collections.abc import Mapping
+from typing import Any, Final
 
 from pegimp_ros.robot.base import RobotBackend
 from pegimp_ros.robot.errors import BackendNotFoundError

@@ -12,8 +12,9 @@ import enum
 import math
 import struct
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Final, Sequence
+from typing import Final
 
 from google.protobuf.message import DecodeError, EncodeError
 
@@ -177,7 +178,7 @@ class FriSample:
     robot_time_s: float
 
     @classmethod
-    def from_message(cls, message: pb.FRIMonitoringMessage, version: FriVersion) -> "FriSample":
+    def from_message(cls, message: pb.FRIMonitoringMessage, version: FriVersion) -> FriSample:
         data = message.monitorData
         info = message.connectionInfo
         stamp = data.timestamp

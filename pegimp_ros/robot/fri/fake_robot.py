@@ -27,13 +27,22 @@ import threading
 import time
 import zlib
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Final, Sequence
+from typing import Final
 
 from pegimp_ros.robot.fri import fri_messages_pb2 as pb
 from pegimp_ros.robot.fri.codec import (
-    MAX_DATAGRAM_BYTES, MONITORING_MESSAGE_ID, NUM_JOINTS, FriDecodeError, FriVersion, Quality,
-    SessionState, decode_command, encode_monitoring)
+    MAX_DATAGRAM_BYTES,
+    MONITORING_MESSAGE_ID,
+    NUM_JOINTS,
+    FriDecodeError,
+    FriVersion,
+    Quality,
+    SessionState,
+    decode_command,
+    encode_monitoring,
+)
 
 SEND_PERIODS_MS: Final = (1, 2, 5, 10)
 #: The TrainingApp's start configuration q0, rad.
@@ -168,7 +177,7 @@ class FakeFriRobot:
         self._reorder_slot: bytes | None = None
 
     # -- lifecycle ------------------------------------------------------------------------
-    def start(self) -> "FakeFriRobot":
+    def start(self) -> FakeFriRobot:
         self._set_state(SessionState.MONITORING_WAIT)
         self._thread = threading.Thread(target=self._loop, name="fake-fri", daemon=True)
         self._thread.start()
@@ -191,7 +200,7 @@ class FakeFriRobot:
             self._socket.close()
         return self.stats
 
-    def __enter__(self) -> "FakeFriRobot":
+    def __enter__(self) -> FakeFriRobot:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -371,7 +380,7 @@ class FakeFriRobot:
             sock.settimeout(max(wait, 1e-5))
             try:
                 datagram, _peer = sock.recvfrom(MAX_DATAGRAM_BYTES)
-            except (socket.timeout, BlockingIOError):
+            except (TimeoutError, BlockingIOError):
                 continue
             except OSError:
                 # ICMP port unreachable from a client that is not listening yet.
@@ -385,7 +394,7 @@ class FakeFriRobot:
             while True:
                 try:
                     datagram, _peer = sock.recvfrom(MAX_DATAGRAM_BYTES)
-                except (BlockingIOError, socket.timeout):
+                except (TimeoutError, BlockingIOError):
                     return
                 except OSError:
                     continue

@@ -24,12 +24,19 @@ from __future__ import annotations
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Callable, Final
+from typing import Final
 
 from pegimp_ros.robot.fri.codec import (
-    MAX_DATAGRAM_BYTES, FriDecodeError, FriSample, FriVersion, SessionState, decode_monitoring,
-    encode_command)
+    MAX_DATAGRAM_BYTES,
+    FriDecodeError,
+    FriSample,
+    FriVersion,
+    SessionState,
+    decode_monitoring,
+    encode_command,
+)
 
 DEFAULT_PORT: Final = 30200
 SampleCallback = Callable[[FriSample], None]
@@ -82,7 +89,7 @@ class FriMonitor:
         self._closed = False
 
     # -- lifecycle ------------------------------------------------------------------------
-    def start(self) -> "FriMonitor":
+    def start(self) -> FriMonitor:
         """Bind the socket and start the reply thread; raises OSError when the port is taken."""
         if self._socket is not None or self._closed:
             raise RuntimeError("an FriMonitor starts once")
@@ -117,7 +124,7 @@ class FriMonitor:
         if self._socket is not None:
             self._socket.close()
 
-    def __enter__(self) -> "FriMonitor":
+    def __enter__(self) -> FriMonitor:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -145,7 +152,7 @@ class FriMonitor:
         while not self._stop.is_set():
             try:
                 datagram, peer = sock.recvfrom(MAX_DATAGRAM_BYTES)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError as error:
                 if self._stop.is_set():

@@ -16,7 +16,8 @@ preferred whenever the controller sends it.
 from __future__ import annotations
 
 import math
-from typing import Final, Sequence
+from collections.abc import Sequence
+from typing import Final
 
 import numpy as np
 

@@ -13,13 +13,13 @@ import threading
 import time
 
 from pegimp_ros.robot.base import (
-    check_stand_in_options,
     Outcome,
     RobotBackend,
-    TrialEnd,
+    RobotSideResult,
     TrialRequest,
     WrenchCallback,
     WrenchSample,
+    check_stand_in_options,
 )
 from pegimp_ros.robot.errors import RobotTimeoutError
 from pegimp_ros.robot.physics.engine import PHASES, PegCell, PhysicsTrace, TrialAborted
@@ -72,7 +72,7 @@ class PhysicsBackend(RobotBackend):
                                            self.force_limit_n)
 
     def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
-                   abort_event: threading.Event, deadline: float) -> TrialEnd:
+                   abort_event: threading.Event, deadline: float) -> RobotSideResult:
         started = time.monotonic()
         cell = self._cell(request.peg)
         rng = trial_rng(self.seed, request.peg, request.trial_id, request.parameters)
@@ -105,7 +105,7 @@ class PhysicsBackend(RobotBackend):
         except TrialAborted as aborted:
             sim_t = float(aborted.args[0])
             z = cell.tip_z()
-            return TrialEnd(Outcome.ABORTED, f"aborted at simulated t={sim_t:.2f} s",
+            return RobotSideResult(Outcome.ABORTED, f"aborted at simulated t={sim_t:.2f} s",
                             sim_t, max(0.0, Z_ENTRY - z), z)
         except _Deadline as late:
             raise RobotTimeoutError(
@@ -113,16 +113,16 @@ class PhysicsBackend(RobotBackend):
                 f"simulated t={late.sim_t:.2f} s") from None
         # Free motion at the end of the lift is appended in closed form; stream the rest.
         if abort_event.is_set():
-            return TrialEnd(Outcome.ABORTED, "aborted during the lift", trace.duration_s,
+            return RobotSideResult(Outcome.ABORTED, "aborted during the lift", trace.duration_s,
                             trace.insertion_depth_m, trace.final_z_m)
         flush(math.inf)
         if self.time_scale > 0.0:
             due = started + trace.duration_s * self.time_scale
             now = time.monotonic()
             if due > now and abort_event.wait(min(due, deadline) - now):
-                return TrialEnd(Outcome.ABORTED, "aborted at the end of the lift",
+                return RobotSideResult(Outcome.ABORTED, "aborted at the end of the lift",
                                 trace.duration_s, trace.insertion_depth_m, trace.final_z_m)
-        return TrialEnd(trace.outcome,
+        return RobotSideResult(trace.outcome,
                         f"{trace.outcome.name.lower()}: final z {trace.final_z_m * 1000:.1f} mm, "
                         f"insertion ended by {trace.end_reason}",
                         trace.duration_s, trace.insertion_depth_m, trace.final_z_m)

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Final, Iterator
+from typing import Final
 
 import mujoco
 import numpy as np
@@ -23,7 +24,6 @@ from pegimp_ros.core.impedance import ImpedanceParameters
 from pegimp_ros.robot.base import Outcome
 from pegimp_ros.robot.physics.model import PhysicsParameters, SolverSettings, build_mjcf
 from pegimp_ros.robot.sim.trajectory import (
-    SimTrace,
     ALIGN_LOWER_M,
     ALIGN_S,
     APPROACH_FORCE_N,
@@ -45,6 +45,7 @@ from pegimp_ros.robot.sim.trajectory import (
     Z_PARTIAL,
     Z_SUCCESS,
     Z_SURFACE,
+    SimTrace,
 )
 
 PHASES: Final = ("approach", "slide", "pause", "align", "insert", "hold", "lift")

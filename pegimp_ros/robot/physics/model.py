@@ -9,8 +9,9 @@ by ``tilt_deg`` about the entry centre. Pure numpy/string code: MuJoCo is import
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
-from typing import Final, Mapping
+from typing import Final
 
 from pegimp_ros.robot.sim.trajectory import Z_BOTTOM, Z_ENTRY, Z_SURFACE
 
@@ -59,7 +60,7 @@ class PhysicsParameters:
     peg_oversize_m: float = 0.0
     sine_rot_damping: float = 0.7
 
-    def with_(self, **changes: float) -> "PhysicsParameters":
+    def with_(self, **changes: float) -> PhysicsParameters:
         return replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
@@ -97,7 +98,7 @@ def _peg_geoms(peg: str, apothem: float) -> str:
     if peg == "square":
         return (f'<geom name="peg" type="box" size="{apothem:.7f} {apothem:.7f} '
                 f'{half:.6f}" pos="0 0 {half:.6f}" class="peg"/>')
-    return f'<geom name="peg" type="mesh" mesh="peg_mesh" class="peg"/>'
+    return '<geom name="peg" type="mesh" mesh="peg_mesh" class="peg"/>'
 
 
 def _peg_mesh(peg: str, apothem: float) -> str:

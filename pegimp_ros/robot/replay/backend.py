@@ -14,7 +14,7 @@ import math
 import os
 import threading
 
-from pegimp_ros.robot.base import Outcome, TrialEnd, TrialRequest, WrenchCallback
+from pegimp_ros.robot.base import Outcome, RobotSideResult, TrialRequest, WrenchCallback
 from pegimp_ros.robot.replay.data import RecordedTrial, ReplayData
 from pegimp_ros.robot.sim.backend import SimBackend, trial_rng
 from pegimp_ros.robot.sim.trajectory import SimTrace, simulate
@@ -67,12 +67,12 @@ class ReplayBackend(SimBackend):
                         self.force_limit_n, final_z_m=final_z)
 
     def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
-                   abort_event: threading.Event, deadline: float) -> TrialEnd:
+                   abort_event: threading.Event, deadline: float) -> RobotSideResult:
         found = self.next_recorded(request)
         if found is None:
             # Final for this data: the set can never run here, so a campaign records it as
             # REJECTED (not a trial, never retried) instead of waiting for it.
-            return TrialEnd(Outcome.REJECTED,
+            return RobotSideResult(Outcome.REJECTED,
                             f"{NOT_IN_DATA}: {request.parameters} on {request.peg}",
                             0.0, math.nan, math.nan, expected_samples=0, started=False,
                             invalid=True)
@@ -90,5 +90,5 @@ class ReplayBackend(SimBackend):
             return end
         if count == 1:
             return end
-        return TrialEnd(end.outcome, f"{end.detail} (recorded trial {index + 1} of {count})",
+        return RobotSideResult(end.outcome, f"{end.detail} (recorded trial {index + 1} of {count})",
                         end.duration_s, end.insertion_depth_m, end.final_z_m)

@@ -60,7 +60,7 @@ class ReplayData:
             self._trials.setdefault((str(peg), self.key(row)), []).append(trial)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> "ReplayData":
+    def load(cls, path: str | os.PathLike[str]) -> ReplayData:
         """Read a campaign directory (``results.csv``), a bag, or authors' files.
 
         :raises ReplayDataError: naming the path and what is wrong.
@@ -82,7 +82,7 @@ class ReplayData:
         return cls(trials.x, trials.peg, outcomes, str(path))
 
     @classmethod
-    def _from_campaign(cls, directory: Path) -> "ReplayData":
+    def _from_campaign(cls, directory: Path) -> ReplayData:
         from pegimp_ros.campaign.store import read_results
 
         try:

@@ -17,13 +17,13 @@ import numpy as np
 
 from pegimp_ros.core.impedance import PEGS, ImpedanceParameters, validate_peg
 from pegimp_ros.robot.base import (
-    check_stand_in_options,
     Outcome,
     RobotBackend,
-    TrialEnd,
+    RobotSideResult,
     TrialRequest,
     WrenchCallback,
     WrenchSample,
+    check_stand_in_options,
 )
 from pegimp_ros.robot.errors import RobotTimeoutError
 from pegimp_ros.robot.sim.model import OutcomeModel, load_model
@@ -84,7 +84,7 @@ class SimBackend(RobotBackend):
                         self.force_limit_n)
 
     def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
-                   abort_event: threading.Event, deadline: float) -> TrialEnd:
+                   abort_event: threading.Event, deadline: float) -> RobotSideResult:
         started = time.monotonic()
         trace = self.simulate(request)
         samples = list(zip(trace.t_s.tolist(), map(tuple, trace.force.tolist()),
@@ -116,16 +116,16 @@ class SimBackend(RobotBackend):
             now = time.monotonic()
             if due > now and abort_event.wait(min(due, deadline) - now):
                 return self._aborted(trace, trace.duration_s, samples, start_index)
-        return TrialEnd(trace.outcome,
+        return RobotSideResult(trace.outcome,
                         f"{trace.outcome.name.lower()}: final z {trace.final_z_m * 1000:.1f} mm, "
                         f"insertion ended by {trace.end_reason}",
                         trace.duration_s, trace.insertion_depth_m, trace.final_z_m)
 
     @staticmethod
-    def _aborted(trace: SimTrace, sim_t: float, samples: list[tuple], emitted: int) -> TrialEnd:
+    def _aborted(trace: SimTrace, sim_t: float, samples: list[tuple], emitted: int) -> RobotSideResult:
         phase = _PHASES[max(0, int(np.searchsorted(trace.phase_starts, sim_t, side="right")) - 1)
                         ] if sim_t < trace.duration_s else "end"
         z = samples[emitted - 1][3] if emitted > 0 else math.nan
         depth = max(0.0, Z_ENTRY - z) if math.isfinite(z) else math.nan
-        return TrialEnd(Outcome.ABORTED, f"aborted at simulated t={sim_t:.2f} s ({phase})",
+        return RobotSideResult(Outcome.ABORTED, f"aborted at simulated t={sim_t:.2f} s ({phase})",
                         sim_t, depth, z)

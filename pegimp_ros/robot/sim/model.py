@@ -10,9 +10,10 @@ them here needs numpy only. Partial success includes success, so ``p_partial >= 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final, Mapping
+from typing import Any, Final
 
 import numpy as np
 
@@ -109,7 +110,7 @@ class OutcomeModel:
         return p_success, p_partial
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], path: Path | None = None) -> "OutcomeModel":
+    def from_dict(cls, data: Mapping[str, Any], path: Path | None = None) -> OutcomeModel:
         """Build from the parsed YAML document.
 
         :raises SimModelError: wrong format, feature list or missing peg.

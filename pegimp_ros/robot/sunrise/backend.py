@@ -24,7 +24,7 @@ from pegimp_ros.robot.base import (
     ConnectionState,
     Outcome,
     RobotBackend,
-    TrialEnd,
+    RobotSideResult,
     TrialRequest,
     WrenchCallback,
 )
@@ -152,7 +152,7 @@ class SunriseBackend(RobotBackend):
 
     # --- RobotBackend hooks ---------------------------------------------------------------------
     def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
-                   abort_event: threading.Event, deadline: float) -> TrialEnd:
+                   abort_event: threading.Event, deadline: float) -> RobotSideResult:
         started = time.monotonic()
         rid = self._new_id()
         robot_timeout = min(request.timeout_s, p.MAX_TRIAL_TIMEOUT_S)
@@ -163,7 +163,7 @@ class SunriseBackend(RobotBackend):
         self._active_rid = rid
         try:
             if abort_event.is_set():
-                return TrialEnd(Outcome.ABORTED, "aborted before start", 0.0, math.nan, math.nan)
+                return RobotSideResult(Outcome.ABORTED, "aborted before start", 0.0, math.nan, math.nan)
             self._send_bytes(line)
             return self._await_result(request, rid, emit, abort_event, deadline, started)
         finally:
@@ -185,7 +185,7 @@ class SunriseBackend(RobotBackend):
 
     # --- trial ----------------------------------------------------------------------------------
     def _await_result(self, request: TrialRequest, rid: int, emit: WrenchCallback,
-                      abort_event: threading.Event, deadline: float, started: float) -> TrialEnd:
+                      abort_event: threading.Event, deadline: float, started: float) -> RobotSideResult:
         samples = 0
         accepted = False
         abort_until: float | None = None
@@ -196,7 +196,7 @@ class SunriseBackend(RobotBackend):
                     abort_until = now + self.read_timeout_s
                     self._send_abort(rid)
                 if abort_until is not None and now >= abort_until:
-                    return TrialEnd(Outcome.ABORTED,
+                    return RobotSideResult(Outcome.ABORTED,
                                     f"aborted; no RESULT from {self.address} within "
                                     f"{self.read_timeout_s:g} s", now - started, math.nan,
                                     math.nan, started=accepted)
@@ -233,19 +233,19 @@ class SunriseBackend(RobotBackend):
             raise
 
     def _error_end(self, request: TrialRequest, error: p.Error, accepted: bool, samples: int,
-                   duration_s: float) -> TrialEnd:
+                   duration_s: float) -> RobotSideResult:
         """An ``ERROR`` for the running request: before ``ACCEPTED`` it never started."""
         reason = f"{error.code}: {error.text}"
         if not accepted and samples == 0:
-            return TrialEnd(Outcome.REJECTED,
+            return RobotSideResult(Outcome.REJECTED,
                             f"robot refused trial {request.trial_id}: {reason}", duration_s,
                             math.nan, math.nan, started=False,
                             invalid=error.code in ("invalid_parameters", "bad_request"))
         # It ran (the robot accepted it): a motion failure or internal error mid-trial.
-        return TrialEnd(Outcome.ABORTED, f"robot error during trial {request.trial_id}: "
+        return RobotSideResult(Outcome.ABORTED, f"robot error during trial {request.trial_id}: "
                                          f"{reason}", duration_s, math.nan, math.nan)
 
-    def _trial_end(self, result: p.Result, samples: int) -> TrialEnd:
+    def _trial_end(self, result: p.Result, samples: int) -> RobotSideResult:
         detail = (f"{result.outcome}; break={result.break_condition}; "
                   f"rot_damping={result.rot_damping}")
         if result.detail:
@@ -253,7 +253,7 @@ class SunriseBackend(RobotBackend):
         if result.samples != samples:
             _LOG.warning("robot reported %d wrench samples, %d received", result.samples, samples)
             detail += f"; wrench samples incomplete: {samples} of {result.samples} received"
-        return TrialEnd(Outcome[result.outcome.upper()], detail, result.duration_s,
+        return RobotSideResult(Outcome[result.outcome.upper()], detail, result.duration_s,
                         result.insertion_depth_m, result.final_z_m,
                         expected_samples=result.samples)
 

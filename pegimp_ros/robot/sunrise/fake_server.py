@@ -21,7 +21,7 @@ import threading
 import time
 from typing import Final
 
-from pegimp_ros.robot.base import Outcome, TrialReport, TrialRequest, WrenchSample
+from pegimp_ros.robot.base import BackendResult, Outcome, TrialRequest, WrenchSample
 from pegimp_ros.robot.errors import RobotError
 from pegimp_ros.robot.sim.backend import SimBackend
 from pegimp_ros.robot.sunrise import protocol as p
@@ -125,7 +125,7 @@ class FakeSunriseServer:
         self._stopped = False
 
     # --- lifecycle ------------------------------------------------------------------------------
-    def start(self) -> "FakeSunriseServer":
+    def start(self) -> FakeSunriseServer:
         """Bind, listen and serve in a background thread; returns ``self``."""
         if self._listener is not None:
             raise RuntimeError("server already started")
@@ -169,7 +169,7 @@ class FakeSunriseServer:
 
     close = stop
 
-    def __enter__(self) -> "FakeSunriseServer":
+    def __enter__(self) -> FakeSunriseServer:
         return self.start() if self._listener is None else self
 
     def __exit__(self, *exc_info: object) -> None:
@@ -223,7 +223,7 @@ class FakeSunriseServer:
             incoming.close()
 
     # --- slot -----------------------------------------------------------------------------------
-    def _claim_slot(self, trial: "_Trial") -> bool:
+    def _claim_slot(self, trial: _Trial) -> bool:
         with self._slot_lock:
             owner = self._slot
             if owner is None:
@@ -238,7 +238,7 @@ class FakeSunriseServer:
                 return True
         return False
 
-    def _release_slot(self, trial: "_Trial") -> None:
+    def _release_slot(self, trial: _Trial) -> None:
         with self._slot_lock:
             if self._slot is trial:
                 self._slot = None
@@ -260,7 +260,7 @@ class FakeSunriseServer:
         return None
 
     # --- trial ----------------------------------------------------------------------------------
-    def _run_trial(self, trial: "_Trial") -> None:
+    def _run_trial(self, trial: _Trial) -> None:
         with self._slot_lock:
             self._running += 1
             self.max_concurrent_trials = max(self.max_concurrent_trials, self._running)
@@ -272,7 +272,7 @@ class FakeSunriseServer:
             trial.finishing.set()
             self._release_slot(trial)  # the only place the slot is freed, by its owner
 
-    def _run_trial_body(self, trial: "_Trial") -> None:
+    def _run_trial_body(self, trial: _Trial) -> None:
         session, run = trial.session, trial.run
         rid = run.request_id
         pending: list[bytes] = []
@@ -314,7 +314,7 @@ class FakeSunriseServer:
         if trial.abort.is_set():
             return  # the session ended before the motion started: nothing runs
         try:
-            report: TrialReport = self._sim.run_trial(request, on_wrench)
+            report: BackendResult = self._sim.run_trial(request, on_wrench)
         except RobotError as error:
             flush()
             trial.finishing.set()
@@ -346,7 +346,7 @@ class FakeSunriseServer:
 class _Trial:
     """One accepted trial; owns the slot from acceptance until its RESULT was written."""
 
-    def __init__(self, server: FakeSunriseServer, session: "_Session", run: p.RunTrial) -> None:
+    def __init__(self, server: FakeSunriseServer, session: _Session, run: p.RunTrial) -> None:
         self.session = session
         self.run = run
         self.abort = threading.Event()

@@ -13,9 +13,10 @@ import math
 import os
 import re
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Final, Mapping, Union
+from typing import Final, Union
 
 from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,

@@ -133,7 +133,8 @@ def test_setup_twice_second_run_changes_nothing():
     for step in ("requirements up to date", "pegimp_msgs up to date", "pegimp_ros up to date"):
         assert step in second.stdout
     after = _venv_snapshot()
-    changed = sorted(path for path in set(before) | set(after) if before.get(path) != after.get(path))
+    changed = sorted(path for path in set(before) | set(after)
+                     if before.get(path) != after.get(path))
     assert not changed, f"second set-up run changed {changed[:5]}"
 
 
@@ -180,8 +181,8 @@ def test_colcon_builds_both_packages_from_a_clone(tmp_path):
     assert (install / "pegimp_ros" / "share" / "ament_index" / "resource_index" / "packages"
             / "pegimp_ros").is_file()
     assert (install / "pegimp_ros" / "share" / "pegimp_ros" / "package.xml").is_file()
-    site = install / "pegimp_msgs" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" \
-        / "site-packages"
+    python = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    site = install / "pegimp_msgs" / "lib" / python / "site-packages"
     probe = subprocess.run(
         [sys.executable, "-c", "import pegimp_msgs.msg, sys; "
          "print(pegimp_msgs.msg.TrialResult.__module__); print(pegimp_msgs.__file__)"],

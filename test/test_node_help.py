@@ -33,8 +33,8 @@ def _check(completed: subprocess.CompletedProcess[str], node: str, cwd: Path) ->
     out = completed.stdout
     assert out.startswith(f"usage: {node}"), out[:200]
     for spec in _specs(node):
-        line = next((l for l in out.splitlines() if l.strip().startswith(f"{spec.name}  (")),
-                    None)
+        line = next((text for text in out.splitlines()
+                     if text.strip().startswith(f"{spec.name}  (")), None)
         assert line is not None, f"{node}: parameter {spec.name} not listed"
         assert "default" in line
         if spec.choices:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
@@ -143,28 +143,3 @@ def write_metadata_file(directory: Path, info: BagInfo) -> Path:
                          encoding="utf-8")
     temporary.replace(path)
     return path
-
-
-def read_metadata_file(directory: Path) -> dict[str, Any]:
-    """Return the ``rosbag2_bagfile_information`` map of ``directory/metadata.yaml``.
-
-    :raises NotABagError: missing, unreadable or without the expected top-level key.
-    """
-    from pegimp_ros.bag.errors import NotABagError
-
-    path = directory / METADATA_FILE
-    try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise NotABagError(f"cannot read {path}: {error.strerror or error}") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise NotABagError(f"{path} is not valid YAML: {error}") from None
-    if not isinstance(document, dict) or not isinstance(
-            document.get("rosbag2_bagfile_information"), dict):
-        raise NotABagError(f"{path} has no rosbag2_bagfile_information map")
-    return document["rosbag2_bagfile_information"]
-
-
-def topics_from_metadata(info: Mapping[str, Any]) -> Sequence[Mapping[str, Any]]:
-    """Return the topic entries of a metadata map (empty when absent)."""
-    return list(info.get("topics_with_message_count") or [])

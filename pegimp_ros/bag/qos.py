@@ -27,8 +27,6 @@ _DURABILITY_INT: Final = {0: "system_default", 1: "transient_local", 2: "volatil
                           3: "unknown", 4: "best_available"}
 _LIVELINESS_INT: Final = {0: "system_default", 1: "automatic", 3: "manual_by_topic",
                           4: "unknown", 5: "best_available"}
-#: rmw's infinite duration (2**63 - 1 ns) as rosbag2 writes it.
-INFINITE_NS: Final = 2**63 - 1
 _NS: Final = 1_000_000_000
 
 

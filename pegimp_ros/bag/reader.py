@@ -112,7 +112,7 @@ class BagReader:
                     raise NotABagError(
                         f"{file} was not closed properly (recording killed?); run "
                         f"`pegimp bag recover {file.parent}` first")
-                stream = self._stack.enter_context(open(file, "rb"))
+                stream = self._stack.enter_context(open(file, "rb"))  # noqa: SIM115 - the stack closes it
                 reader = make_reader(stream)
                 try:
                     header = reader.get_header()

@@ -36,8 +36,8 @@ try:  # the errors a torn chunk can raise while it is decompressed
     _DECOMPRESS_ERRORS: tuple[type[BaseException], ...] = (zstandard.ZstdError,)
 except ImportError:  # pragma: no cover - zstandard ships with mcap
     _DECOMPRESS_ERRORS = ()
-_TORN: Final = (McapError, EOFError, struct.error, ValueError, UnicodeDecodeError,
-                *_DECOMPRESS_ERRORS)
+_TORN: Final[tuple[type[BaseException], ...]] = (
+    McapError, EOFError, struct.error, ValueError, UnicodeDecodeError, *_DECOMPRESS_ERRORS)
 
 
 @dataclass
@@ -61,10 +61,6 @@ class RecoveryReport:
     @property
     def messages(self) -> int:
         return sum(f.messages for f in self.files)
-
-    @property
-    def recovered_any(self) -> bool:
-        return any(not f.was_complete for f in self.files)
 
 
 def _rebuild(source: Path, target: Path) -> tuple[int, str]:

@@ -151,10 +151,8 @@ def qos_compatible(subscription: QoSProfile, offered: QoSProfile) -> bool:
     if (subscription.reliability == ReliabilityPolicy.RELIABLE
             and offered.reliability != ReliabilityPolicy.RELIABLE):
         return False
-    if (subscription.durability == DurabilityPolicy.TRANSIENT_LOCAL
-            and offered.durability != DurabilityPolicy.TRANSIENT_LOCAL):
-        return False
-    return True
+    return not (subscription.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                and offered.durability != DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def describe_qos(qos: QoSProfile) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import warnings
 from collections.abc import Iterable, Mapping
@@ -111,7 +112,7 @@ class BagWriter:
     def _open_file(self) -> None:
         name = f"{self.directory.name}_{len(self._files)}.mcap"
         try:
-            stream = open(self.directory / name, "xb")
+            stream = open(self.directory / name, "xb")  # noqa: SIM115 - closed with its file
         except OSError as error:
             raise BagError(f"cannot create {self.directory / name}: {error.strerror}") from None
         writer = Writer(stream, chunk_size=self._chunk_size, compression=self._compression_type,
@@ -255,7 +256,5 @@ class BagWriter:
         if not self._closed:
             warnings.warn(f"BagWriter for {self.directory} was never closed", ResourceWarning,
                           stacklevel=1)
-            try:
+            with contextlib.suppress(Exception):  # a finaliser must not raise
                 self.close()
-            except Exception:  # noqa: BLE001 - finaliser must not raise
-                pass

@@ -1,7 +1,8 @@
 """Reading the authors' published data files (``parameters_<peg>.txt``).
 
 Format: tab separated, CRLF, a header ``k_x k_y k_z k_A k_B k_C damp_t damp_r success
-partialSuccess`` with a trailing tab, numbers as Java ``Double.toString``, labels ``true``/``false``.
+partialSuccess`` with a trailing tab, numbers as Java ``Double.toString``, labels
+``true``/``false``.
 The data are never part of this project: they are read from a directory given by the user,
 the ``PEGIMP_DATA_DIR`` environment variable, or ``../shared/data/impedance_classification``.
 """

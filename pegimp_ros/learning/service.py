@@ -11,6 +11,7 @@ The ``predictor`` node wraps :class:`FeasibilityModel`::
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
 
@@ -33,6 +34,11 @@ from pegimp_ros.learning.pegnet import PegNet
 SUGGEST_BATCH: Final = 20_000
 #: Threads torch uses for inference (the cell PC and CI have two cores).
 INFERENCE_THREADS: Final = 2
+
+
+def unknown_peg_message(peg: str, known: Sequence[str]) -> str:
+    """The one-line error for a peg that a model was not trained on, naming the ones it was."""
+    return f"unknown peg {peg!r}; this model knows {', '.join(known)}"
 
 
 @dataclass(frozen=True)
@@ -79,6 +85,10 @@ class FeasibilityModel:
     def pegs(self) -> tuple[str, ...]:
         return self._pegs
 
+    def peg_error(self, peg: str) -> str:
+        """``""`` when this model knows ``peg``, else the one-line reason it cannot answer."""
+        return "" if peg in self._pegs else unknown_peg_message(peg, self._pegs)
+
     @property
     def architecture(self) -> str:
         return str(self._card["architecture"])
@@ -99,7 +109,7 @@ class FeasibilityModel:
         else:
             validate_peg(peg)
             if peg not in self._pegs:
-                raise ImpedanceError(f"unknown peg {peg!r}; this model knows {', '.join(self._pegs)}")
+                raise ImpedanceError(unknown_peg_message(peg, self._pegs))
         x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != len(PARAMETER_NAMES):
             raise ImpedanceError(f"expected an array of shape (n, 8), got {x.shape}")

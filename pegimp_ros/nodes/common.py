@@ -213,8 +213,9 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     With ``until``, spinning ends once it returns True (after ``linger_s`` more, so that last
     messages reach their subscribers). With ``drain_s``, a stop signal is followed by up to
     that much more spinning, so that messages already delivered are handled (a recorder
-    writes them); a node with a ``drain_progress()`` counter stops draining once it is still. A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while
-    spinning) is printed as one line and gives exit code 2; a clean stop gives 0.
+    writes them); a node with a ``drain_progress()`` counter stops draining once it is still.
+    A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while spinning) is
+    printed as one line and gives exit code 2; a clean stop gives 0.
     ``destroy_node()`` runs in every case, while the context is still valid. ``exit_code()``
     gives the code of a clean stop (default 0). When started by ``pegimp campaign``, the node
     ends when that process dies (:func:`watch_parent`) and exits without interpreter teardown
@@ -237,6 +238,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
 
     signal.signal(signal.SIGTERM, on_sigterm)
     watch_parent()
+    fatal: tuple[type[Exception], ...] = (NodeParameterError, *fatal_errors)
     code: int | None = None
     try:
         node = make_node()
@@ -259,7 +261,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             spinner.shutdown(timeout_sec=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (NodeParameterError, *fatal_errors) as error:
+    except fatal as error:
         print(f"[ERROR] {error}", file=sys.stderr)
         code = 2
     finally:

@@ -157,6 +157,7 @@ class FriMonitorNode(Node):
             self._external_pub.publish(external)
             wrench = WrenchStamped()
             wrench.header.stamp = stamp
+            force: tuple[float, ...]
             if len(sample.external_force) == 6:
                 force = sample.external_force
                 wrench.header.frame_id = self._measured_frame

@@ -91,9 +91,9 @@ class Predictor(Node):
         if count > self._max_batch:
             response.request_error = f"batch of {count} sets exceeds max_batch {self._max_batch}"
             return response
-        if request.peg not in self.model.pegs:
-            response.request_error = (f"unknown peg {request.peg!r}; this model knows "
-                                      f"{', '.join(self.model.pegs)}")
+        peg_error = self.model.peg_error(request.peg)
+        if peg_error:
+            response.request_error = peg_error
             return response
         x = _rows(request.parameters)
         valid = validate_array(x)
@@ -118,9 +118,9 @@ class Predictor(Node):
     def _on_suggest(self, request: SuggestImpedance.Request,
                     response: SuggestImpedance.Response) -> SuggestImpedance.Response:
         response.model_id = self.model.model_id
-        if request.peg not in self.model.pegs:
-            response.error = (f"unknown peg {request.peg!r}; this model knows "
-                              f"{', '.join(self.model.pegs)}")
+        peg_error = self.model.peg_error(request.peg)
+        if peg_error:
+            response.error = peg_error
             return response
         if not 1 <= request.count <= self._max_suggest:
             response.error = f"count must lie in 1..{self._max_suggest}, got {request.count}"

@@ -23,6 +23,8 @@ from typing import Any, Final
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from pegimp_ros.bag.errors import BagError, DefinitionNotFoundError
@@ -155,11 +157,6 @@ class RecorderNode(Node):
         """Messages recorded per topic so far."""
         return dict(self._counts)
 
-    @property
-    def flushed_counts(self) -> dict[str, int]:
-        """Messages per topic that were on disk at the last flush."""
-        return dict(self._flushed)
-
     def drain_progress(self) -> int:
         """Messages recorded so far (lets a stopping node drain its queues until still)."""
         return sum(self._counts.values())
@@ -200,8 +197,7 @@ class RecorderNode(Node):
         self.qos_adapted[topic] = reason
         # The new subscription first, then the old one goes: nothing is missed in between.
         old = self._recording[topic]
-        self._recording[topic] = self.create_subscription(
-            self._types[topic][1], topic, self._make_callback(topic), qos, raw=True)
+        self._recording[topic] = self._raw_subscription(self._types[topic][1], topic, qos)
         self._subscription_qos[topic] = qos
         self.destroy_subscription(old)
         self._publish_diagnostics()
@@ -227,9 +223,15 @@ class RecorderNode(Node):
         qos = subscription_qos(offered)
         self._types[topic] = (type_name, msg_type)
         self._subscription_qos[topic] = qos
-        self._recording[topic] = self.create_subscription(
-            msg_type, topic, self._make_callback(topic), qos, raw=True)
+        self._recording[topic] = self._raw_subscription(msg_type, topic, qos)
         self.get_logger().info(f"recording {topic} ({type_name})")
+
+    def _raw_subscription(self, msg_type: Any, topic: str, qos: QoSProfile) -> Subscription:
+        """Subscribe to serialized messages of ``topic``; the callback gets the message info."""
+        return self.create_subscription(
+            msg_type, topic,
+            self._make_callback(topic),  # type: ignore[arg-type]  # rclpy also takes (msg, info)
+            qos, raw=True)
 
     def _make_callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
         counts = self._counts

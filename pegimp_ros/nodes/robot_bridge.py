@@ -324,7 +324,8 @@ class RobotBridge(Node):
             }
             failing = self._failing
         level = {ConnectionState.CONNECTED: DiagnosticStatus.OK,
-                 ConnectionState.CONNECTING: DiagnosticStatus.WARN}.get(state, DiagnosticStatus.ERROR)
+                 ConnectionState.CONNECTING: DiagnosticStatus.WARN}.get(
+                     state, DiagnosticStatus.ERROR)
         message = state.value
         if not self._worker.is_alive() and not self._stopping.is_set():
             level, message = DiagnosticStatus.ERROR, "trial worker stopped; no trial can run"

@@ -12,6 +12,7 @@ trials were left without an outcome (continue with a resumed run).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
@@ -132,7 +133,7 @@ class TrialScheduler(Node):
                                         RELIABLE_QOS) for cell in self.config.cells}
         self._result_subs = [
             self.create_subscription(TrialResult, _topic(cell, TRIAL_RESULT_TOPIC),
-                                     lambda msg, cell=cell: self._on_result(cell, msg),
+                                     functools.partial(self._on_result, cell),
                                      RELIABLE_QOS)
             for cell in self.config.cells]
         self._status_pub = self.create_publisher(CampaignStatus, CAMPAIGN_STATUS_TOPIC,

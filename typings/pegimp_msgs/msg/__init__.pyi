@@ -7,7 +7,6 @@ from typing import Final
 from geometry_msgs.msg import Wrench
 from std_msgs.msg import Header
 
-
 class CampaignStatus:
     header: Header
     campaign_id: str
@@ -62,7 +61,6 @@ class CampaignStatus:
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
 
-
 class FriState:
     IDLE: Final = 0
     MONITORING_WAIT: Final = 1
@@ -113,7 +111,6 @@ class FriState:
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
 
-
 class ImpedanceParameters:
     k_x: float
     k_y: float
@@ -139,7 +136,6 @@ class ImpedanceParameters:
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
 
-
 class TrialCommand:
     header: Header
     campaign_id: str
@@ -162,7 +158,6 @@ class TrialCommand:
     @classmethod
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
-
 
 class TrialResult:
     SUCCESS: Final = 1

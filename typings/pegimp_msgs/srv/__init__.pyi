@@ -8,7 +8,6 @@ from service_msgs.msg import ServiceEventInfo
 
 from pegimp_msgs.msg import ImpedanceParameters
 
-
 class PredictSuccess_Request:
     peg: str
     @property
@@ -24,7 +23,6 @@ class PredictSuccess_Request:
     @classmethod
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
-
 
 class PredictSuccess_Response:
     @property
@@ -54,7 +52,6 @@ class PredictSuccess_Response:
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
 
-
 class PredictSuccess_Event:
     info: ServiceEventInfo
     @property
@@ -76,7 +73,6 @@ class PredictSuccess_Event:
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
 
-
 class SuggestImpedance_Request:
     peg: str
     count: int
@@ -93,7 +89,6 @@ class SuggestImpedance_Request:
     @classmethod
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
-
 
 class SuggestImpedance_Response:
     @property
@@ -118,7 +113,6 @@ class SuggestImpedance_Response:
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
 
-
 class SuggestImpedance_Event:
     info: ServiceEventInfo
     @property
@@ -140,12 +134,10 @@ class SuggestImpedance_Event:
     def get_fields_and_field_types(cls) -> dict[str, str]: ...
     def __eq__(self, other: object) -> bool: ...
 
-
 class PredictSuccess:
     Request: TypeAlias = PredictSuccess_Request
     Response: TypeAlias = PredictSuccess_Response
     Event: TypeAlias = PredictSuccess_Event
-
 
 class SuggestImpedance:
     Request: TypeAlias = SuggestImpedance_Request

@@ -6,10 +6,9 @@ what a subscriber received from the same publishers during the campaign.
 
 from __future__ import annotations
 
-import math
-
 import pytest
 from geometry_msgs.msg import WrenchStamped
+from helpers import same_float
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosutil import Collector, Spinner, wait_until
 
@@ -20,10 +19,6 @@ from pegimp_ros.core.impedance import PARAMETER_NAMES
 from pegimp_ros.nodes.common import RELIABLE_QOS
 
 pytestmark = pytest.mark.slow
-
-
-def same_float(a: float, b: float) -> bool:
-    return (math.isnan(a) and math.isnan(b)) or a == b
 
 
 def test_campaign_bag_holds_what_was_published(tmp_path, ros_context):

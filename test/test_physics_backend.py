@@ -14,10 +14,11 @@ import time
 
 import numpy as np
 import pytest
+from helpers import unchecked
 
 pytest.importorskip("mujoco")
 
-from pegimp_ros.core.impedance import PARAMETER_NAMES, ImpedanceError, ImpedanceParameters
+from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters
 from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
 from pegimp_ros.robot.errors import BackendClosedError, RobotBusyError
 from pegimp_ros.robot.physics.backend import PhysicsBackend
@@ -31,13 +32,6 @@ SOFT_Z = ImpedanceParameters(600.0, 600.0, 60.0, 100.0, 100.0, 100.0, 0.5, 0.5)
 SETS = [STIFF, SOFT_Z,
         ImpedanceParameters(100.0, 120.0, 900.0, 6.0, 8.0, 150.0, 0.2, 0.8),
         ImpedanceParameters(200.0, 250.0, 300.0, 7.0, 9.0, 10.0, 0.3, 0.3)]
-
-
-def unchecked(values: list[float]) -> ImpedanceParameters:
-    obj = object.__new__(ImpedanceParameters)
-    for name, value in zip(PARAMETER_NAMES, values):
-        object.__setattr__(obj, name, value)
-    return obj
 
 
 @pytest.fixture()

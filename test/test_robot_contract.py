@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import pytest
+from helpers import unchecked
 
 from pegimp_ros.core.impedance import PARAMETER_NAMES, ImpedanceError, ImpedanceParameters
 from pegimp_ros.robot.base import (
@@ -35,14 +36,6 @@ SETS = [
     ImpedanceParameters(1000.0, 50.0, 50.0, 200.0, 5.0, 10.0, 0.9, 0.1),
     ImpedanceParameters(200.0, 250.0, 300.0, 7.0, 9.0, 10.0, 0.3, 0.3),
 ]
-
-
-def unchecked(values: list[float]) -> ImpedanceParameters:
-    """An ImpedanceParameters that skipped validation (a caller bypassing the value object)."""
-    obj = object.__new__(ImpedanceParameters)
-    for name, value in zip(PARAMETER_NAMES, values):
-        object.__setattr__(obj, name, value)
-    return obj
 
 
 @dataclass

@@ -12,6 +12,7 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from helpers import unchecked
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sunrise_servers import TEST_SECRET
@@ -44,13 +45,6 @@ def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return int(probe.getsockname()[1])
-
-
-def unchecked(values: list[float]) -> ImpedanceParameters:
-    obj = object.__new__(ImpedanceParameters)
-    for name, value in zip(PARAMETER_NAMES, values):
-        object.__setattr__(obj, name, value)
-    return obj
 
 
 class RawServer:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from helpers import same_float as _same
+from helpers import unchecked as _unchecked
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,18 +22,6 @@ from pegimp_ros.robot.errors import ProtocolError
 from pegimp_ros.robot.sunrise import protocol as p
 
 VALID = ImpedanceParameters(350.0, 350.0, 500.0, 20.0, 35.0, 35.0, 0.7, 0.7)
-
-
-def _unchecked(values: list[float]) -> ImpedanceParameters:
-    """Build an ImpedanceParameters bypassing validation (to prove the encoder checks again)."""
-    obj = object.__new__(ImpedanceParameters)
-    for name, value in zip(PARAMETER_NAMES, values):
-        object.__setattr__(obj, name, value)
-    return obj
-
-
-def _same(a: float, b: float) -> bool:
-    return (math.isnan(a) and math.isnan(b)) or a == b
 
 
 # --- strategies ---------------------------------------------------------------------------------

@@ -202,6 +202,23 @@ def _drain(spinner: Executor, node: Node, limit_s: float) -> None:
             return
 
 
+def _spin(spinner: Executor, node: Node, until: Callable[[], bool] | None, linger_s: float,
+          drain_s: float) -> None:
+    """Spin until ``until()`` (then ``linger_s`` more) or a stop signal (then drain)."""
+    try:
+        # Short waits, never an unbounded spin(): a signal is handled only when the main
+        # thread is back in Python, and a node without timers would never be.
+        while until is None or not until():
+            spinner.spin_once(timeout_sec=0.1)
+        if until is not None:
+            end = time.monotonic() + linger_s
+            while time.monotonic() < end:
+                spinner.spin_once(timeout_sec=0.05)
+    except KeyboardInterrupt:
+        _drain(spinner, node, drain_s)
+        raise
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
@@ -245,18 +262,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         spinner = make_executor() if make_executor is not None else SingleThreadedExecutor()
         spinner.add_node(node)
         try:
-            try:
-                # Short waits, never an unbounded spin(): a signal is handled only when the
-                # main thread is back in Python, and a node without timers would never be.
-                while until is None or not until():
-                    spinner.spin_once(timeout_sec=0.1)
-                if until is not None:
-                    end = time.monotonic() + linger_s
-                    while time.monotonic() < end:
-                        spinner.spin_once(timeout_sec=0.05)
-            except KeyboardInterrupt:
-                _drain(spinner, node, drain_s)
-                raise
+            _spin(spinner, node, until, linger_s, drain_s)
         finally:
             spinner.shutdown(timeout_sec=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -137,8 +137,9 @@ def test_committed_generated_module_matches_the_proto(tmp_path: Path) -> None:
     pytest.importorskip("grpc_tools", reason="grpcio-tools (requirements.txt) not installed")
     result = subprocess.run(
         [sys.executable, "-m", "grpc_tools.protoc", f"-I{FRI_DIR}", f"--python_out={tmp_path}",
-         str(FRI_DIR / "fri_messages.proto")], capture_output=True, text=True, timeout=60)
+         f"--pyi_out={tmp_path}", str(FRI_DIR / "fri_messages.proto")],
+        capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
-    assert (tmp_path / "fri_messages_pb2.py").read_text() == \
-        (FRI_DIR / "fri_messages_pb2.py").read_text(), \
-        "fri_messages_pb2.py is stale: regenerate it (command in fri_messages.proto)"
+    for name in ("fri_messages_pb2.py", "fri_messages_pb2.pyi"):
+        assert (tmp_path / name).read_text() == (FRI_DIR / name).read_text(), \
+            f"{name} is stale: regenerate it (command in fri_messages.proto)"

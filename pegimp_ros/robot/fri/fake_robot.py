@@ -239,8 +239,8 @@ class FakeFriRobot:
         data.timestamp.sec = int(now)
         data.timestamp.nanosec = int((now % 1.0) * 1e9)
         connection = message.connectionInfo
-        connection.sessionState = int(self.state)
-        connection.quality = int(self.quality)
+        connection.sessionState = pb.FRISessionState.Value(self.state.name)
+        connection.quality = pb.FRIConnectionQuality.Value(self.quality.name)
         connection.sendPeriod = self.send_period_ms
         connection.receiveMultiplier = self.receive_multiplier
         ipo = message.ipoData

@@ -8,6 +8,8 @@ wrench bookkeeping, and the rule that a lost connection ends a trial as ABORTED,
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import enum
 import logging
 import math
@@ -71,7 +73,6 @@ class WrenchSample:
     tcp_z_m: float = math.nan
 
 
-
 def check_stand_in_options(time_scale: float, wrench_rate_hz: float,
                            force_limit_n: float) -> None:
     """Check the options every simulated stand-in (sim, replay, physics) shares.
@@ -84,6 +85,7 @@ def check_stand_in_options(time_scale: float, wrench_rate_hz: float,
         raise ValueError(f"wrench_rate_hz must be finite and >= 0, got {wrench_rate_hz}")
     if not (force_limit_n > 0.0 and math.isfinite(force_limit_n)):
         raise ValueError(f"force_limit_n must be positive and finite, got {force_limit_n}")
+
 
 @dataclass(frozen=True)
 class RobotSideResult:
@@ -135,6 +137,41 @@ WrenchCallback = Callable[[WrenchSample], None]
 
 
 @dataclass
+class Pacer:
+    """Paces a simulated stand-in (sim, replay, physics) against wall time for one trial.
+
+    Simulated time is released at ``time_scale`` wall seconds per simulated second, counted
+    from ``started`` (``time.monotonic()``, default: when the pacer is made); 0 means as fast as
+    possible.
+    """
+
+    request: TrialRequest
+    time_scale: float
+    abort_event: threading.Event
+    #: ``time.monotonic()`` value at which the trial's time limit passes.
+    deadline: float
+    started: float = field(default_factory=time.monotonic)
+
+    def wait_until(self, sim_t: float) -> bool:
+        """Wait until simulated time ``sim_t`` is due, at most until the deadline.
+
+        :returns: True when the abort event was set during the wait.
+        """
+        if self.time_scale <= 0.0:
+            return False
+        due = self.started + sim_t * self.time_scale
+        now = time.monotonic()
+        return due > now and self.abort_event.wait(min(due, self.deadline) - now)
+
+    def check_deadline(self, sim_t: float) -> None:
+        """:raises RobotTimeoutError: the trial's time limit has passed (at simulated ``sim_t``)."""
+        if time.monotonic() > self.deadline:
+            raise RobotTimeoutError(
+                f"trial {self.request.trial_id} passed its {self.request.timeout_s:g} s limit at "
+                f"simulated t={sim_t:.2f} s")
+
+
+@dataclass
 class _PeakTracker:
     force: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     torque: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -147,6 +184,20 @@ class _PeakTracker:
                 self.force[axis] = sample.force[axis]
             if abs(sample.torque[axis]) > abs(self.torque[axis]):
                 self.torque[axis] = sample.torque[axis]
+
+
+def _validated(request: TrialRequest) -> TrialRequest:
+    """``request`` with its parameter set, peg and time limit checked again.
+
+    :raises pegimp_ros.core.impedance.ImpedanceError: invalid parameters or peg.
+    :raises InvalidRequestError: a time limit that is not positive and finite.
+    """
+    parameters = ImpedanceParameters.from_sequence(request.parameters.as_tuple())
+    peg = validate_peg(request.peg)
+    timeout_s = request.timeout_s
+    if not (isinstance(timeout_s, (int, float)) and timeout_s > 0.0 and math.isfinite(timeout_s)):
+        raise InvalidRequestError(f"timeout_s must be positive and finite, got {timeout_s}")
+    return TrialRequest(request.trial_id, peg, parameters, timeout_s)
 
 
 class RobotBackend(ABC):
@@ -176,18 +227,8 @@ class RobotBackend(ABC):
         :raises RobotBusyError: a trial is already running.
         :raises BackendClosedError: the backend was closed.
         """
-        parameters = ImpedanceParameters.from_sequence(request.parameters.as_tuple())
-        peg = validate_peg(request.peg)
-        if not (isinstance(request.timeout_s, (int, float)) and request.timeout_s > 0.0
-                and math.isfinite(request.timeout_s)):
-            raise InvalidRequestError(f"timeout_s must be positive and finite, got {request.timeout_s}")
-        with self._lock:
-            if self._closed:
-                raise BackendClosedError(f"{self.name} backend is closed")
-            if self._busy:
-                raise RobotBusyError(f"{self.name} backend is already running a trial")
-            self._busy = True
-            self._abort_event.clear()
+        checked = _validated(request)
+        self._claim()
         peaks = _PeakTracker()
 
         def emit(sample: WrenchSample) -> None:
@@ -195,36 +236,51 @@ class RobotBackend(ABC):
             if on_wrench is not None:
                 on_wrench(sample)
 
-        started = time.monotonic()
         try:
-            end = self._run_trial(
-                TrialRequest(request.trial_id, peg, parameters, request.timeout_s),
-                emit, self._abort_event, started + request.timeout_s)
-        except RobotUnreachableError as error:
-            end = RobotSideResult(Outcome.ABORTED, f"robot unreachable: {error}",
-                           time.monotonic() - started, math.nan, math.nan, started=False)
-        except RobotConnectionError as error:
-            end = RobotSideResult(Outcome.ABORTED, f"connection lost: {error}",
-                           time.monotonic() - started, math.nan, math.nan)
-        except RobotTimeoutError as error:
-            end = RobotSideResult(Outcome.ABORTED, f"timeout: {error}",
-                           time.monotonic() - started, math.nan, math.nan)
+            end = self._run_hook(checked, emit)
         finally:
             with self._lock:
                 self._busy = False
         if self._abort_event.is_set() and end.outcome is not Outcome.ABORTED:
-            end = RobotSideResult(Outcome.ABORTED, "aborted", end.duration_s,
-                           end.insertion_depth_m, end.final_z_m, end.expected_samples,
-                           end.started, end.invalid)
+            end = dataclasses.replace(end, outcome=Outcome.ABORTED, detail="aborted")
         expected = peaks.count if end.expected_samples is None else end.expected_samples
         return BackendResult(
-            trial_id=request.trial_id, peg=peg, parameters=parameters, outcome=end.outcome,
-            detail=end.detail, duration_s=end.duration_s,
+            trial_id=checked.trial_id, peg=checked.peg, parameters=checked.parameters,
+            outcome=end.outcome, detail=end.detail, duration_s=end.duration_s,
             insertion_depth_m=end.insertion_depth_m, final_z_m=end.final_z_m,
             peak_force=(peaks.force[0], peaks.force[1], peaks.force[2]),
             peak_torque=(peaks.torque[0], peaks.torque[1], peaks.torque[2]),
             wrench_samples=peaks.count, backend=self.name, expected_samples=expected,
             started=end.started, invalid=end.invalid)
+
+    def _claim(self) -> None:
+        """Take the one trial slot and clear a previous abort.
+
+        :raises BackendClosedError: the backend was closed.
+        :raises RobotBusyError: a trial is already running.
+        """
+        with self._lock:
+            if self._closed:
+                raise BackendClosedError(f"{self.name} backend is closed")
+            if self._busy:
+                raise RobotBusyError(f"{self.name} backend is already running a trial")
+            self._busy = True
+            self._abort_event.clear()
+
+    def _run_hook(self, request: TrialRequest, emit: WrenchCallback) -> RobotSideResult:
+        """The hook's result, with a lost link or a timeout turned into an ABORTED end."""
+        started = time.monotonic()
+        try:
+            return self._run_trial(request, emit, self._abort_event, started + request.timeout_s)
+        except RobotUnreachableError as error:
+            return RobotSideResult(Outcome.ABORTED, f"robot unreachable: {error}",
+                                   time.monotonic() - started, math.nan, math.nan, started=False)
+        except RobotConnectionError as error:
+            return RobotSideResult(Outcome.ABORTED, f"connection lost: {error}",
+                                   time.monotonic() - started, math.nan, math.nan)
+        except RobotTimeoutError as error:
+            return RobotSideResult(Outcome.ABORTED, f"timeout: {error}",
+                                   time.monotonic() - started, math.nan, math.nan)
 
     def abort(self) -> None:
         """Ask the running trial (if any) to stop; it then reports ABORTED. Safe from any thread."""
@@ -264,10 +320,9 @@ class RobotBackend(ABC):
     def __del__(self) -> None:
         if not self._closed:
             warnings.warn(f"{type(self).__name__} was never closed", ResourceWarning, stacklevel=2)
-            try:
+            # Nothing can be reported from a finaliser.
+            with contextlib.suppress(Exception):
                 self.close()
-            except Exception:  # noqa: BLE001 - nothing can be reported from a finaliser
-                pass
 
     # --- hooks ----------------------------------------------------------------------------------
     @abstractmethod
@@ -279,8 +334,8 @@ class RobotBackend(ABC):
         the link is lost and :class:`RobotTimeoutError` when the deadline passes.
         """
 
-    def _on_abort(self) -> None:
+    def _on_abort(self) -> None:  # noqa: B027 - optional hook, nothing to do by default
         """Forward an abort to the robot side (optional hook; called from any thread)."""
 
-    def _close(self) -> None:
+    def _close(self) -> None:  # noqa: B027 - optional hook, nothing to release by default
         """Release the backend's resources (called once)."""

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 from pegimp_ros.robot.base import (
     Outcome,
+    Pacer,
     RobotBackend,
     RobotSideResult,
     TrialRequest,
@@ -21,17 +21,10 @@ from pegimp_ros.robot.base import (
     WrenchSample,
     check_stand_in_options,
 )
-from pegimp_ros.robot.errors import RobotTimeoutError
-from pegimp_ros.robot.physics.engine import PHASES, PegCell, PhysicsTrace, TrialAborted
+from pegimp_ros.robot.physics.engine import PegCell, PhysicsTrace, TrialAborted
 from pegimp_ros.robot.physics.model import PhysicsParameters, SolverSettings
 from pegimp_ros.robot.sim.backend import trial_rng
-from pegimp_ros.robot.sim.trajectory import Z_ENTRY
-
-
-class _Deadline(Exception):
-    def __init__(self, sim_t: float) -> None:
-        super().__init__(sim_t)
-        self.sim_t = sim_t
+from pegimp_ros.robot.sim.trajectory import PHASES, Z_ENTRY
 
 
 class PhysicsBackend(RobotBackend):
@@ -73,31 +66,26 @@ class PhysicsBackend(RobotBackend):
 
     def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
                    abort_event: threading.Event, deadline: float) -> RobotSideResult:
-        started = time.monotonic()
+        pacer = Pacer(request, self.time_scale, abort_event, deadline)
         cell = self._cell(request.peg)
         rng = trial_rng(self.seed, request.peg, request.trial_id, request.parameters)
-
-        emitted = [0]
+        emitted = 0
 
         def flush(until_t: float) -> None:
             # Stream the samples simulated so far (up to until_t), each exactly once.
+            nonlocal emitted
             samples = cell.samples
-            while emitted[0] < len(samples.t) and samples.t[emitted[0]] <= until_t:
-                i = emitted[0]
-                w = samples.wrench[i]
-                emit(WrenchSample(samples.t[i], (w[0], w[1], w[2]), (w[5], w[4], w[3]),
-                                  samples.z[i]))
-                emitted[0] += 1
+            while emitted < len(samples.t) and samples.t[emitted] <= until_t:
+                w = samples.wrench[emitted]
+                emit(WrenchSample(samples.t[emitted], (w[0], w[1], w[2]), (w[5], w[4], w[3]),
+                                  samples.z[emitted]))
+                emitted += 1
 
         def on_chunk(sim_t: float) -> None:
             flush(sim_t)
-            if self.time_scale > 0.0:
-                due = started + sim_t * self.time_scale
-                now = time.monotonic()
-                if due > now and abort_event.wait(min(due, deadline) - now):
-                    raise TrialAborted(sim_t)
-            if time.monotonic() > deadline:
-                raise _Deadline(sim_t)
+            if pacer.wait_until(sim_t):
+                raise TrialAborted(sim_t)
+            pacer.check_deadline(sim_t)
 
         try:
             trace = cell.run(request.parameters, rng, self.wrench_rate_hz, self.force_limit_n,
@@ -106,26 +94,16 @@ class PhysicsBackend(RobotBackend):
             sim_t = float(aborted.args[0])
             z = cell.tip_z()
             return RobotSideResult(Outcome.ABORTED, f"aborted at simulated t={sim_t:.2f} s",
-                            sim_t, max(0.0, Z_ENTRY - z), z)
-        except _Deadline as late:
-            raise RobotTimeoutError(
-                f"trial {request.trial_id} passed its {request.timeout_s:g} s limit at "
-                f"simulated t={late.sim_t:.2f} s") from None
+                                   sim_t, max(0.0, Z_ENTRY - z), z)
         # Free motion at the end of the lift is appended in closed form; stream the rest.
         if abort_event.is_set():
             return RobotSideResult(Outcome.ABORTED, "aborted during the lift", trace.duration_s,
-                            trace.insertion_depth_m, trace.final_z_m)
+                                   trace.insertion_depth_m, trace.final_z_m)
         flush(math.inf)
-        if self.time_scale > 0.0:
-            due = started + trace.duration_s * self.time_scale
-            now = time.monotonic()
-            if due > now and abort_event.wait(min(due, deadline) - now):
-                return RobotSideResult(Outcome.ABORTED, "aborted at the end of the lift",
-                                trace.duration_s, trace.insertion_depth_m, trace.final_z_m)
-        return RobotSideResult(trace.outcome,
-                        f"{trace.outcome.name.lower()}: final z {trace.final_z_m * 1000:.1f} mm, "
-                        f"insertion ended by {trace.end_reason}",
-                        trace.duration_s, trace.insertion_depth_m, trace.final_z_m)
+        if pacer.wait_until(trace.duration_s):
+            return RobotSideResult(Outcome.ABORTED, "aborted at the end of the lift",
+                                   trace.duration_s, trace.insertion_depth_m, trace.final_z_m)
+        return trace.robot_side_result()
 
     def _close(self) -> None:
         self._cells.clear()

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from typing import Final
 
@@ -48,7 +48,6 @@ from pegimp_ros.robot.sim.trajectory import (
     SimTrace,
 )
 
-PHASES: Final = ("approach", "slide", "pause", "align", "insert", "hold", "lift")
 #: Step 3 starts this far from the hole centre (world x, y): the slide path ends above the hole.
 SLIDE_START_XY: Final = (0.012, 0.016)
 #: Position-controlled motion (steps 1-4) rendered as a stiff impedance.
@@ -110,6 +109,61 @@ class _Samples:
         self.next_t = (math.floor(t * self.rate_hz + 1e-9) + 1.0) / self.rate_hz
 
 
+@dataclass
+class _Stepper:
+    """Steps one trial's MuJoCo state a control period at a time and keeps its running numbers."""
+
+    cell: PegCell
+    samples: _Samples
+    #: Simulated time at which the contact simulation starts (end of the free approach).
+    t0: float
+    control_dt: float
+    #: MuJoCo steps per control period.
+    n_sub: int
+    #: Smoothing factor of the contact-force low-pass per control period.
+    alpha: float
+    #: Simulated time since ``t0``.
+    t: float = 0.0
+    steps: int = 0
+    #: Deepest contact penetration so far.
+    penetration_m: float = 0.0
+    #: Low-passed contact force (world x, y, z) that the break conditions test.
+    force_filtered: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    next_chunk_t: float = CHUNK_S
+
+    @property
+    def now(self) -> float:
+        """Simulated time since the trial started."""
+        return self.t0 + self.t
+
+    def advance(self, setpoint: np.ndarray, sine: float = 0.0) -> None:
+        """One control period towards ``setpoint`` (with ``sine`` Nm about A); samples it."""
+        model, data = self.cell.model, self.cell.data
+        data.ctrl[:6] = setpoint
+        data.ctrl[6] = sine
+        mujoco.mj_step(model, data, self.n_sub)
+        self.t += self.control_dt
+        self.steps += self.n_sub
+        wrench = data.qfrc_constraint[:6].copy()
+        self.force_filtered += (wrench[:3] - self.force_filtered) * self.alpha
+        if data.ncon:
+            penetration = -float(np.min(data.contact.dist[:data.ncon]))
+            if penetration > self.penetration_m:
+                self.penetration_m = penetration
+        self.samples.offer(self.t0 + self.t, wrench, self.cell.tip_z())
+
+    def chunk_due(self) -> bool:
+        """True once every ``CHUNK_S`` simulated seconds: time to yield."""
+        if self.t >= self.next_chunk_t:
+            self.next_chunk_t += CHUNK_S
+            return True
+        return False
+
+
+def _stiffness(params: ImpedanceParameters) -> tuple[float, ...]:
+    return (params.k_x, params.k_y, params.k_z, params.k_a, params.k_b, params.k_c)
+
+
 class PegCell:
     """A compiled MuJoCo model of one peg's cell, reused across trials (reset per trial)."""
 
@@ -156,37 +210,70 @@ class PegCell:
             abort_event: threading.Event | None = None) -> PhysicsTrace:
         """Simulate one trial. ``on_chunk(sim_t)`` is called every ``CHUNK_S`` simulated seconds
         (pacing, deadline checks); a set ``abort_event`` raises :class:`TrialAborted`."""
-        for _ in self._run(parameters, rng, wrench_rate_hz, force_limit_n):
+        for sim_t in self._run(parameters, rng, wrench_rate_hz, force_limit_n):
             if abort_event is not None and abort_event.is_set():
-                raise TrialAborted(self._last_t)
+                raise TrialAborted(sim_t)
             if on_chunk is not None:
-                on_chunk(self._last_t)
+                on_chunk(sim_t)
         return self._trace
 
-    def _run(self, p: ImpedanceParameters, rng: np.random.Generator, rate: float,
-             force_limit_n: float) -> Iterator[None]:
-        m, d, phys, solver = self.model, self.data, self.physics, self.solver
-        mujoco.mj_resetData(m, d)
-        dt = m.opt.timestep
-        n_sub = solver.control_period_steps
-        control_dt = dt * n_sub
-        tilt = math.radians(phys.tilt_deg)
-        # Taught hole frame: true hole entry centre and axis, plus the seeded teaching error.
-        err_xy = rng.normal(0.0, phys.pose_error_m, size=2)
-        err_bc = np.radians(rng.normal(0.0, phys.angle_error_deg, size=2))
-        taught_tip = np.array([err_xy[0], err_xy[1], Z_ENTRY - ALIGN_LOWER_M])
-        # Hole axis tilted about world x by `tilt`: ZYX angles (A, B, C) = (0, 0, tilt).
-        taught_angles = np.array([0.0, err_bc[0], tilt + err_bc[1]])
+    def _run(self, params: ImpedanceParameters, rng: np.random.Generator, rate: float,
+             force_limit_n: float) -> Iterator[float]:
+        """The trial, phase by phase (Algorithm-1 steps); yields at each chunk's end."""
+        mujoco.mj_resetData(self.model, self.data)
+        align_to = self._taught_setpoint(rng)
         samples = _Samples(rate)
         self.samples = samples
-        state = {"t": 0.0, "steps": 0, "pen": 0.0, "filt": np.zeros(3),
-                 "alpha": 1.0 - math.exp(-control_dt / FORCE_FILTER_S)}
-        self._last_t = 0.0
-        phase_starts: list[float] = []
+        control_dt = self.model.opt.timestep * self.solver.control_period_steps
+        t0 = self._free_approach(samples, control_dt)
+        run = _Stepper(self, samples, t0, control_dt, self.solver.control_period_steps,
+                       alpha=1.0 - math.exp(-control_dt / FORCE_FILTER_S))
+        phase_starts = [0.0, t0]
+        setpoint = yield from self._slide(run)
+        phase_starts.append(run.now)
+        yield from self._hold(run, setpoint, PAUSE_S)
+        phase_starts.append(run.now)
+        setpoint = yield from self._align(run, params, setpoint, align_to)
+        phase_starts.append(run.now)
+        end_reason = yield from self._insert(run, params, setpoint, force_limit_n)
+        # Step 7: hold (joint impedance, 400 Nm/rad): stiff hold about the pose reached.
+        phase_starts.append(run.now)
+        self._set_gains(HOLD_GAINS, (0.7,) * 6)
+        setpoint = self.data.qpos[:6].copy()
+        yield from self._hold(run, setpoint, HOLD_S)
+        # Step 8: the depth rule on the TCP z.
+        final_z = self.tip_z()
+        decided_penetration_m = run.penetration_m
+        phase_starts.append(run.now)
+        duration = yield from self._lift(run, setpoint)
+        phase_starts.append(duration)
+        wrench_arr = np.asarray(samples.wrench, dtype=float).reshape(-1, 6)
+        # Report the external wrench on the peg: force in world axes; torque about the
+        # compliance centre's A (z), B (y), C (x) joint axes, reordered to x, y, z.
+        torque = wrench_arr[:, [5, 4, 3]]
+        self._trace = PhysicsTrace(
+            outcome=classify(final_z), final_z_m=final_z,
+            insertion_depth_m=max(0.0, Z_ENTRY - final_z), duration_s=duration,
+            end_reason=end_reason, t_s=np.asarray(samples.t, dtype=float),
+            force=wrench_arr[:, :3].copy(), torque=torque.copy(),
+            tcp_z_m=np.asarray(samples.z, dtype=float), phase_starts=tuple(phase_starts),
+            steps=run.steps, max_penetration_m=decided_penetration_m,
+            lift_penetration_m=run.penetration_m)
 
-        # Steps 1-2 (ptp to q0, 20 mm down): free motion in position control, zero contact force.
-        phase_starts += [0.0]
-        start_tip = np.array([SLIDE_START_XY[0], SLIDE_START_XY[1], Z_ABOVE])
+    def _taught_setpoint(self, rng: np.random.Generator) -> np.ndarray:
+        """Joint set point of the taught hole frame lowered 6 mm: the true hole entry centre
+        and axis plus the seeded teaching error."""
+        err_xy = rng.normal(0.0, self.physics.pose_error_m, size=2)
+        err_bc = np.radians(rng.normal(0.0, self.physics.angle_error_deg, size=2))
+        taught_tip = np.array([err_xy[0], err_xy[1], Z_ENTRY - ALIGN_LOWER_M])
+        # Hole axis tilted about world x by `tilt`: ZYX angles (A, B, C) = (0, 0, tilt).
+        tilt = math.radians(self.physics.tilt_deg)
+        taught_angles = np.array([0.0, err_bc[0], tilt + err_bc[1]])
+        return self._centre_from_tip(taught_tip, taught_angles)
+
+    def _free_approach(self, samples: _Samples, control_dt: float) -> float:
+        """Steps 1-2 (ptp to q0, 20 mm down): free motion in position control, zero contact
+        force, sampled in closed form; puts the peg at the slide start. Returns the end time."""
         free_s = PTP_S + DOWN_S
         zero = np.zeros(6)
         t_free = 0.0
@@ -195,143 +282,105 @@ class PegCell:
                 1.0 - _min_jerk((t_free - PTP_S) / DOWN_S))
             samples.offer(t_free, zero, z)
             t_free += control_dt
-        t0 = free_s
-        d.qpos[:6] = self._centre_from_tip(start_tip, np.zeros(3))
-        d.ctrl[:6] = d.qpos[:6]
-        mujoco.mj_forward(m, d)
-        samples.offer(t0, zero, self.tip_z())
+        start_tip = np.array([SLIDE_START_XY[0], SLIDE_START_XY[1], Z_ABOVE])
+        self.data.qpos[:6] = self._centre_from_tip(start_tip, np.zeros(3))
+        self.data.ctrl[:6] = self.data.qpos[:6]
+        mujoco.mj_forward(self.model, self.data)
+        samples.offer(free_s, zero, self.tip_z())
+        return free_s
 
-        def advance(setpoint: np.ndarray, sine: float = 0.0) -> np.ndarray:
-            d.ctrl[:6] = setpoint
-            d.ctrl[6] = sine
-            mujoco.mj_step(m, d, n_sub)
-            state["t"] += control_dt
-            state["steps"] += n_sub
-            wrench = d.qfrc_constraint[:6].copy()
-            state["filt"] += (wrench[:3] - state["filt"]) * state["alpha"]
-            if d.ncon:
-                pen = -float(np.min(d.contact.dist[:d.ncon]))
-                if pen > state["pen"]:
-                    state["pen"] = pen
-            samples.offer(t0 + state["t"], wrench, self.tip_z())
-            return wrench
-
-        def chunk_due(mark: list[float]) -> bool:
-            if state["t"] >= mark[0]:
-                mark[0] += CHUNK_S
-                self._last_t = t0 + state["t"]
-                return True
-            return False
-
-        mark = [CHUNK_S]
-        # Step 3: slide to contact in position control, stop at 10 N resultant force.
-        phase_starts.append(t0)
+    def _slide(self, run: _Stepper) -> Generator[float, None, np.ndarray]:
+        """Step 3: slide to contact in position control, stop at 10 N resultant force.
+        Returns the set point reached."""
         self._set_gains(POSITION_GAINS, (1.0,) * 6)
         slide = np.array([SLIDE_XY_M[0], SLIDE_XY_M[1], SLIDE_Z_M])
         slide_s = float(np.linalg.norm(slide)) / SLIDE_SPEED
         t_phase = 0.0
-        setpoint = d.qpos[:6].copy()
+        setpoint = self.data.qpos[:6].copy()
         start_set = setpoint.copy()
         while t_phase < slide_s:
-            t_phase += control_dt
+            t_phase += run.control_dt
             setpoint = start_set.copy()
             setpoint[:3] += slide * min(t_phase / slide_s, 1.0)
-            advance(setpoint)
-            if float(np.linalg.norm(state["filt"])) >= APPROACH_FORCE_N:
+            run.advance(setpoint)
+            if float(np.linalg.norm(run.force_filtered)) >= APPROACH_FORCE_N:
                 break
-            if chunk_due(mark):
-                yield
-        # Step 4: pause, set point held.
-        phase_starts.append(t0 + state["t"])
-        end_pause = state["t"] + PAUSE_S
-        while state["t"] < end_pause - 1e-12:
-            advance(setpoint)
-            if chunk_due(mark):
-                yield
-        # Step 5: align in Cartesian impedance with the trial's gains; the set point starts at the
-        # commanded pose and moves (min-jerk) to the taught frame lowered 6 mm.
-        phase_starts.append(t0 + state["t"])
-        k = (p.k_x, p.k_y, p.k_z, p.k_a, p.k_b, p.k_c)
-        self._set_gains(k, (p.zeta_t,) * 3 + (p.zeta_r,) * 3)
+            if run.chunk_due():
+                yield run.now
+        return setpoint
+
+    def _hold(self, run: _Stepper, setpoint: np.ndarray,
+              seconds: float) -> Generator[float, None, None]:
+        """Steps 4 and 7: ``setpoint`` held for ``seconds`` with the gains already set."""
+        end = run.t + seconds
+        while run.t < end - 1e-12:
+            run.advance(setpoint)
+            if run.chunk_due():
+                yield run.now
+
+    def _align(self, run: _Stepper, params: ImpedanceParameters, setpoint: np.ndarray,
+               align_to: np.ndarray) -> Generator[float, None, np.ndarray]:
+        """Step 5: align in Cartesian impedance with the trial's gains; the set point starts at
+        the commanded pose and moves (min-jerk) to ``align_to``. Returns the set point reached."""
+        self._set_gains(_stiffness(params), (params.zeta_t,) * 3 + (params.zeta_r,) * 3)
         align_from = setpoint.copy()
-        align_to = self._centre_from_tip(taught_tip, taught_angles)
         t_phase = 0.0
         while t_phase < ALIGN_S - 1e-12:
-            t_phase += control_dt
+            t_phase += run.control_dt
             setpoint = align_from + (align_to - align_from) * _min_jerk(t_phase / ALIGN_S)
-            advance(setpoint)
-            if chunk_due(mark):
-                yield
-        # Step 6: insertion, set point 90 mm down along world z at 8 mm/s, 0.6 Nm sine about A,
-        # rotational damping = the Sunrise default (the app never sets it for the sine mode).
-        phase_starts.append(t0 + state["t"])
-        self._set_gains(k, (p.zeta_t,) * 3 + (phys.sine_rot_damping,) * 3)
+            run.advance(setpoint)
+            if run.chunk_due():
+                yield run.now
+        return setpoint
+
+    def _insert(self, run: _Stepper, params: ImpedanceParameters, setpoint: np.ndarray,
+                force_limit_n: float) -> Generator[float, None, str]:
+        """Step 6: insertion, set point 90 mm down along world z at 8 mm/s, 0.6 Nm sine about A,
+        rotational damping = the Sunrise default (the app never sets it for the sine mode).
+        Returns what ended it."""
+        self._set_gains(_stiffness(params),
+                        (params.zeta_t,) * 3 + (self.physics.sine_rot_damping,) * 3)
         insert_from = setpoint.copy()
         insert_s = INSERT_TRAVEL_M / INSERT_SPEED
-        t_phase = 0.0
-        end_reason = "end of the 90 mm path"
         omega = 2.0 * math.pi * SINE_HZ
+        t_phase = 0.0
         while t_phase < insert_s - 1e-12:
-            t_phase += control_dt
+            t_phase += run.control_dt
             setpoint = insert_from.copy()
             setpoint[2] -= INSERT_SPEED * t_phase
-            advance(setpoint, SINE_TORQUE_NM * math.sin(omega * t_phase))
-            axis = d.xmat[self._peg_body].reshape(3, 3)[:, 2]
-            if float(state["filt"] @ axis) >= force_limit_n:
-                end_reason = f"force along tool z >= {force_limit_n:g} N"
-                break
-            if chunk_due(mark):
-                yield
-        # Step 7: hold (joint impedance, 400 Nm/rad): stiff hold about the pose reached.
-        phase_starts.append(t0 + state["t"])
-        self._set_gains(HOLD_GAINS, (0.7,) * 6)
-        setpoint = d.qpos[:6].copy()
-        end_hold = state["t"] + HOLD_S
-        while state["t"] < end_hold - 1e-12:
-            advance(setpoint)
-            if chunk_due(mark):
-                yield
-        # Step 8: the depth rule on the TCP z.
-        final_z = self.tip_z()
-        outcome = classify(final_z)
-        decided_pen = state["pen"]
-        # Step 9: lift 175 mm in 3 s with TrainingApp's lift impedance; simulated while the peg is
-        # near the part, closed-form free motion once it is 5 mm clear of the surface.
-        phase_starts.append(t0 + state["t"])
+            run.advance(setpoint, SINE_TORQUE_NM * math.sin(omega * t_phase))
+            axis = self.data.xmat[self._peg_body].reshape(3, 3)[:, 2]
+            if float(run.force_filtered @ axis) >= force_limit_n:
+                return f"force along tool z >= {force_limit_n:g} N"
+            if run.chunk_due():
+                yield run.now
+        return "end of the 90 mm path"
+
+    def _lift(self, run: _Stepper, setpoint: np.ndarray) -> Generator[float, None, float]:
+        """Step 9: lift 175 mm in 3 s with TrainingApp's lift impedance; simulated while the peg
+        is near the part, closed-form free motion once it is 5 mm clear of the surface.
+        Returns the trial's duration."""
         self._set_gains(LIFT_GAINS, (0.7,) * 6)
         lift_from = setpoint.copy()
         t_phase = 0.0
         while t_phase < LIFT_S - 1e-12:
-            t_phase += control_dt
+            t_phase += run.control_dt
             setpoint = lift_from.copy()
             setpoint[2] += LIFT_M * _min_jerk(t_phase / LIFT_S)
-            advance(setpoint)
-            if self.tip_z() > Z_SURFACE + 0.005 and d.ncon == 0:
+            run.advance(setpoint)
+            if self.tip_z() > Z_SURFACE + 0.005 and self.data.ncon == 0:
                 break
-            if chunk_due(mark):
-                yield
-        lag = self.tip_z() - (lift_from[2] - phys.compliance_offset_m
-                              + LIFT_M * _min_jerk(t_phase / LIFT_S))
-        t_free = state["t"]
+            if run.chunk_due():
+                yield run.now
+        offset = self.physics.compliance_offset_m
+        lag = self.tip_z() - (lift_from[2] - offset + LIFT_M * _min_jerk(t_phase / LIFT_S))
+        zero = np.zeros(6)
+        t_free = run.t
         lift_end = t_free - t_phase + LIFT_S
         while t_free < lift_end - 1e-12:
-            t_free += control_dt
-            t_phase += control_dt
+            t_free += run.control_dt
+            t_phase += run.control_dt
             z = lift_from[2] + LIFT_M * _min_jerk(t_phase / LIFT_S) + lag * math.exp(
-                -(t_free - state["t"]) / 0.05) - phys.compliance_offset_m
-            samples.offer(t0 + t_free, zero, z)
-        duration = t0 + max(t_free, state["t"])
-        phase_starts.append(duration)
-        wrench_arr = np.asarray(samples.wrench, dtype=float).reshape(-1, 6)
-        # Report the external wrench on the peg: force in world axes; torque about the
-        # compliance centre's A (z), B (y), C (x) joint axes, reordered to x, y, z.
-        torque = wrench_arr[:, [5, 4, 3]]
-        self._trace = PhysicsTrace(
-            outcome=outcome, final_z_m=final_z,
-            insertion_depth_m=max(0.0, Z_ENTRY - final_z), duration_s=duration,
-            end_reason=end_reason, t_s=np.asarray(samples.t, dtype=float),
-            force=wrench_arr[:, :3].copy(), torque=torque.copy(),
-            tcp_z_m=np.asarray(samples.z, dtype=float), phase_starts=tuple(phase_starts),
-            steps=state["steps"], max_penetration_m=decided_pen,
-            lift_penetration_m=state["pen"])
-        self._last_t = duration
+                -(t_free - run.t) / 0.05) - offset
+            run.samples.offer(run.t0 + t_free, zero, z)
+        return run.t0 + max(t_free, run.t)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import os
 import threading
-import time
 from typing import Final
 
 import numpy as np
@@ -18,6 +17,7 @@ import numpy as np
 from pegimp_ros.core.impedance import PEGS, ImpedanceParameters, validate_peg
 from pegimp_ros.robot.base import (
     Outcome,
+    Pacer,
     RobotBackend,
     RobotSideResult,
     TrialRequest,
@@ -25,13 +25,11 @@ from pegimp_ros.robot.base import (
     WrenchSample,
     check_stand_in_options,
 )
-from pegimp_ros.robot.errors import RobotTimeoutError
 from pegimp_ros.robot.sim.model import OutcomeModel, load_model
-from pegimp_ros.robot.sim.trajectory import Z_ENTRY, SimTrace, simulate
+from pegimp_ros.robot.sim.trajectory import PHASES, Z_ENTRY, SimTrace, simulate
 
 #: Simulated seconds streamed between two pacing/abort/deadline checks.
 CHUNK_S: Final = 0.05
-_PHASES: Final = ("approach", "slide", "pause", "align", "insert", "hold", "lift")
 
 
 def trial_rng(seed: int, peg: str, trial_id: int,
@@ -51,6 +49,13 @@ def draw_outcome(model: OutcomeModel, peg: str, parameters: ImpedanceParameters,
     if u < p_partial[0]:
         return Outcome.PARTIAL
     return Outcome.FAILURE
+
+
+def _wrench_samples(trace: SimTrace) -> list[WrenchSample]:
+    """The trace's series as the samples a trial streams."""
+    return [WrenchSample(t, (f[0], f[1], f[2]), (q[0], q[1], q[2]), z)
+            for t, f, q, z in zip(trace.t_s.tolist(), trace.force.tolist(),
+                                  trace.torque.tolist(), trace.tcp_z_m.tolist())]
 
 
 class SimBackend(RobotBackend):
@@ -85,47 +90,33 @@ class SimBackend(RobotBackend):
 
     def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
                    abort_event: threading.Event, deadline: float) -> RobotSideResult:
-        started = time.monotonic()
+        pacer = Pacer(request, self.time_scale, abort_event, deadline)
         trace = self.simulate(request)
-        samples = list(zip(trace.t_s.tolist(), map(tuple, trace.force.tolist()),
-                           map(tuple, trace.torque.tolist()), trace.tcp_z_m.tolist()))
+        samples = _wrench_samples(trace)
         chunk_ends = np.arange(CHUNK_S, trace.duration_s + CHUNK_S, CHUNK_S)
         bounds = np.searchsorted(trace.t_s, chunk_ends, side="left").tolist() if samples else []
         start_index = 0
         for chunk, sim_t in enumerate(chunk_ends.tolist()):
-            if self.time_scale > 0.0:
-                # Pace: chunk k is released once its simulated start time has passed.
-                due = started + (sim_t - CHUNK_S) * self.time_scale
-                now = time.monotonic()
-                if due > now:
-                    if abort_event.wait(min(due, deadline) - now):
-                        return self._aborted(trace, sim_t - CHUNK_S, samples, start_index)
-            if abort_event.is_set():
-                return self._aborted(trace, sim_t - CHUNK_S, samples, start_index)
-            if time.monotonic() > deadline:
-                raise RobotTimeoutError(
-                    f"trial {request.trial_id} passed its {request.timeout_s:g} s limit at "
-                    f"simulated t={sim_t - CHUNK_S:.2f} s")
+            chunk_start = sim_t - CHUNK_S
+            # Pace: chunk k is released once its simulated start time has passed.
+            if pacer.wait_until(chunk_start) or abort_event.is_set():
+                return self._aborted(trace, chunk_start, samples, start_index)
+            pacer.check_deadline(chunk_start)
             if samples:
                 stop = bounds[chunk]
                 for index in range(start_index, stop):
-                    emit(WrenchSample(*samples[index]))
+                    emit(samples[index])
                 start_index = stop
-        if self.time_scale > 0.0:
-            due = started + trace.duration_s * self.time_scale
-            now = time.monotonic()
-            if due > now and abort_event.wait(min(due, deadline) - now):
-                return self._aborted(trace, trace.duration_s, samples, start_index)
-        return RobotSideResult(trace.outcome,
-                        f"{trace.outcome.name.lower()}: final z {trace.final_z_m * 1000:.1f} mm, "
-                        f"insertion ended by {trace.end_reason}",
-                        trace.duration_s, trace.insertion_depth_m, trace.final_z_m)
+        if pacer.wait_until(trace.duration_s):
+            return self._aborted(trace, trace.duration_s, samples, start_index)
+        return trace.robot_side_result()
 
     @staticmethod
-    def _aborted(trace: SimTrace, sim_t: float, samples: list[tuple], emitted: int) -> RobotSideResult:
-        phase = _PHASES[max(0, int(np.searchsorted(trace.phase_starts, sim_t, side="right")) - 1)
-                        ] if sim_t < trace.duration_s else "end"
-        z = samples[emitted - 1][3] if emitted > 0 else math.nan
+    def _aborted(trace: SimTrace, sim_t: float, samples: list[WrenchSample],
+                 emitted: int) -> RobotSideResult:
+        phase = PHASES[max(0, int(np.searchsorted(trace.phase_starts, sim_t, side="right")) - 1)
+                       ] if sim_t < trace.duration_s else "end"
+        z = samples[emitted - 1].tcp_z_m if emitted > 0 else math.nan
         depth = max(0.0, Z_ENTRY - z) if math.isfinite(z) else math.nan
         return RobotSideResult(Outcome.ABORTED, f"aborted at simulated t={sim_t:.2f} s ({phase})",
-                        sim_t, depth, z)
+                               sim_t, depth, z)

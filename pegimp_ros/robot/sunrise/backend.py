@@ -8,6 +8,7 @@ sends ``RUN``/``ABORT`` and consumes the lines of its trial from a queue. See
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import math
@@ -40,6 +41,8 @@ from pegimp_ros.robot.sunrise import protocol as p
 _LOG = logging.getLogger(__name__)
 _POLL_S: Final = 0.05
 _RECV_BYTES: Final = 65536
+#: An address from ``socket.getaddrinfo`` (IPv4, IPv6).
+_SocketAddress = tuple[str, int] | tuple[str, int, int, int] | tuple[int, bytes]
 
 
 @dataclass(frozen=True)
@@ -163,7 +166,8 @@ class SunriseBackend(RobotBackend):
         self._active_rid = rid
         try:
             if abort_event.is_set():
-                return RobotSideResult(Outcome.ABORTED, "aborted before start", 0.0, math.nan, math.nan)
+                return RobotSideResult(Outcome.ABORTED, "aborted before start", 0.0, math.nan,
+                                       math.nan)
             self._send_bytes(line)
             return self._await_result(request, rid, emit, abort_event, deadline, started)
         finally:
@@ -185,7 +189,8 @@ class SunriseBackend(RobotBackend):
 
     # --- trial ----------------------------------------------------------------------------------
     def _await_result(self, request: TrialRequest, rid: int, emit: WrenchCallback,
-                      abort_event: threading.Event, deadline: float, started: float) -> RobotSideResult:
+                      abort_event: threading.Event, deadline: float,
+                      started: float) -> RobotSideResult:
         samples = 0
         accepted = False
         abort_until: float | None = None
@@ -283,7 +288,7 @@ class SunriseBackend(RobotBackend):
         """
         limit = min(deadline, time.monotonic() + self.connect_timeout_s + 1.0)
         with self._cond:
-            if self._state is ConnectionState.CONNECTED:
+            if self._connected():
                 return
             attempts = self._attempts
             self._wake.set()
@@ -293,7 +298,7 @@ class SunriseBackend(RobotBackend):
                     raise RobotUnreachableTimeoutError(
                         f"no connection to the Sunrise app at {self.address} in time")
                 self._cond.wait(remaining)
-            if self._state is ConnectionState.CONNECTED:
+            if self._connected():
                 return
             if self._stop.is_set():
                 raise RobotUnreachableError(f"sunrise backend for {self.address} is closing")
@@ -302,6 +307,10 @@ class SunriseBackend(RobotBackend):
             raise RobotUnreachableTimeoutError(str(error))
         raise RobotUnreachableError(str(error) if error is not None else
                                     f"cannot reach the Sunrise app at {self.address}")
+
+    def _connected(self) -> bool:
+        """True while the link is up (read under ``_cond``; the I/O thread changes it)."""
+        return self._state is ConnectionState.CONNECTED
 
     def _send_bytes(self, data: bytes) -> None:
         with self._cond:
@@ -312,10 +321,9 @@ class SunriseBackend(RobotBackend):
             try:
                 sock.sendall(data)
             except OSError as error:
-                try:
-                    sock.shutdown(socket.SHUT_RDWR)  # wakes the reader, which closes the socket
-                except OSError:
-                    pass
+                # Wakes the reader, which closes the socket.
+                with contextlib.suppress(OSError):
+                    sock.shutdown(socket.SHUT_RDWR)
                 raise RobotConnectionError(
                     f"sending to the Sunrise app at {self.address} failed: {error}") from error
 
@@ -381,60 +389,76 @@ class SunriseBackend(RobotBackend):
         family, kind, proto, _, sockaddr = infos[0]
         sock = socket.socket(family, kind, proto)
         try:
-            sock.setblocking(False)
-            code = sock.connect_ex(sockaddr)
-            if code not in (0, errno.EINPROGRESS, errno.EWOULDBLOCK):
-                raise OSError(code, os.strerror(code))
-            while code != 0:
-                self._wait_io(sock, deadline, writable=True, what="connection")
-                code = sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
-                if code:
-                    raise OSError(code, os.strerror(code))
-                break
-            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            sock.settimeout(self.read_timeout_s)
+            self._connect(sock, sockaddr, deadline)
             sock.sendall(p.encode(p.Hello(secret=self._secret)))
             reader = p.LineReader()
-            while True:
-                line = reader.next_line()
-                if line is not None:
-                    break
-                self._wait_io(sock, deadline, writable=False, what="WELCOME")
-                data = sock.recv(_RECV_BYTES)
-                if not data:
-                    raise RobotConnectionError(
-                        f"the Sunrise app at {self.address} closed the connection during the "
-                        f"handshake")
-                reader.feed(data)
-            message = p.decode(line)
-            if isinstance(message, p.Error):
-                raise RobotConnectionError(
-                    f"the Sunrise app at {self.address} refused the handshake: "
-                    f"{message.code}: {message.text}")
-            if not isinstance(message, p.Welcome):
-                raise RobotConnectionError(
-                    f"the Sunrise app at {self.address} answered HELLO with {line[:80]!r}")
-            if message.version != p.PROTOCOL_VERSION:
-                raise RobotConnectionError(
-                    f"the Sunrise app at {self.address} speaks protocol {message.version}, "
-                    f"this client {p.PROTOCOL_VERSION}")
-            self.server_app = message.app
+            self.server_app = self._welcome_app(self._read_handshake_line(sock, reader, deadline))
             return sock, reader
         except BaseException as error:
             sock.close()
-            if isinstance(error, RobotError):
+            translated = self._open_error(error)
+            if translated is None:
                 raise
-            if isinstance(error, p.MalformedLineError):
+            raise translated from error
+
+    def _connect(self, sock: socket.socket, sockaddr: _SocketAddress, deadline: float) -> None:
+        """Non-blocking TCP connect, waited for until ``deadline``; then the socket options."""
+        sock.setblocking(False)
+        code = sock.connect_ex(sockaddr)
+        if code not in (0, errno.EINPROGRESS, errno.EWOULDBLOCK):
+            raise OSError(code, os.strerror(code))
+        if code != 0:
+            self._wait_io(sock, deadline, writable=True, what="connection")
+            code = sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
+            if code:
+                raise OSError(code, os.strerror(code))
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.settimeout(self.read_timeout_s)
+
+    def _read_handshake_line(self, sock: socket.socket, reader: p.LineReader,
+                             deadline: float) -> str:
+        """The first line the server sends (its answer to HELLO)."""
+        while True:
+            line = reader.next_line()
+            if line is not None:
+                return line
+            self._wait_io(sock, deadline, writable=False, what="WELCOME")
+            data = sock.recv(_RECV_BYTES)
+            if not data:
                 raise RobotConnectionError(
-                    f"bad handshake from the Sunrise app at {self.address}: {error}") from error
-            if isinstance(error, socket.timeout):
-                raise RobotTimeoutError(
-                    f"the Sunrise app at {self.address} did not answer in time") from error
-            if isinstance(error, OSError):
-                raise RobotConnectionError(
-                    f"cannot reach the Sunrise app at {self.address}: "
-                    f"{error.strerror or error}") from error
-            raise
+                    f"the Sunrise app at {self.address} closed the connection during the "
+                    f"handshake")
+            reader.feed(data)
+
+    def _welcome_app(self, line: str) -> str:
+        """The server application named by a WELCOME of this protocol version."""
+        message = p.decode(line)
+        if isinstance(message, p.Error):
+            raise RobotConnectionError(
+                f"the Sunrise app at {self.address} refused the handshake: "
+                f"{message.code}: {message.text}")
+        if not isinstance(message, p.Welcome):
+            raise RobotConnectionError(
+                f"the Sunrise app at {self.address} answered HELLO with {line[:80]!r}")
+        if message.version != p.PROTOCOL_VERSION:
+            raise RobotConnectionError(
+                f"the Sunrise app at {self.address} speaks protocol {message.version}, "
+                f"this client {p.PROTOCOL_VERSION}")
+        return message.app
+
+    def _open_error(self, error: BaseException) -> RobotError | None:
+        """The backend error a failed connection attempt reports (None: ``error`` itself)."""
+        if isinstance(error, RobotError):
+            return None
+        if isinstance(error, p.MalformedLineError):
+            return RobotConnectionError(
+                f"bad handshake from the Sunrise app at {self.address}: {error}")
+        if isinstance(error, socket.timeout):
+            return RobotTimeoutError(f"the Sunrise app at {self.address} did not answer in time")
+        if isinstance(error, OSError):
+            return RobotConnectionError(
+                f"cannot reach the Sunrise app at {self.address}: {error.strerror or error}")
+        return None
 
     def _wait_io(self, sock: socket.socket, deadline: float, writable: bool, what: str) -> None:
         """Wait until ``sock`` is readable/writable, polling the stop flag."""
@@ -448,10 +472,12 @@ class SunriseBackend(RobotBackend):
                     f"{self.connect_timeout_s:g} s")
             timeout = min(remaining, _POLL_S)
             if writable:
-                ready = select.select([], [sock], [sock], timeout)[1:]
+                _, writers, failed = select.select([], [sock], [sock], timeout)
+                ready = bool(writers or failed)
             else:
-                ready = select.select([sock], [], [], timeout)[:1]
-            if any(ready):
+                readers, _, _ = select.select([sock], [], [], timeout)
+                ready = bool(readers)
+            if ready:
                 return
 
     def _serve(self, sock: socket.socket, reader: p.LineReader) -> str:

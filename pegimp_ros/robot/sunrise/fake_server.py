@@ -11,6 +11,7 @@ and oversized lines, a silent handshake) are constructor options.
 
 from __future__ import annotations
 
+import contextlib
 import hmac
 import logging
 import math
@@ -31,6 +32,8 @@ _POLL_S: Final = 0.05
 _FLUSH_SAMPLES: Final = 64
 _SEND_QUEUE_ITEMS: Final = 4096
 _SEND_BUFFER_BYTES: Final = 16384
+#: Why a session ended when the client closed it (also logged when the server stops).
+_CLIENT_CLOSED: Final = "closed by the client"
 #: Garbage lines the server sends when ``garbage_every`` is set (malformed, not oversized).
 GARBAGE_LINES: Final = (b"GARBAGE !!\n", b"W 1 not numbers at all\n", b"\xff\xfe\x00binary\n",
                         b"RESULT 1 maybe\n", b"\n")
@@ -275,72 +278,97 @@ class FakeSunriseServer:
     def _run_trial_body(self, trial: _Trial) -> None:
         session, run = trial.session, trial.run
         rid = run.request_id
-        pending: list[bytes] = []
-        state = {"sent": 0, "pending": 0, "broken": False}
-
-        def flush() -> None:
-            if pending and not state["broken"]:
-                if session.send(b"".join(pending)):
-                    state["sent"] += state["pending"]
-                else:
-                    state["broken"] = True
-                    self._sim.abort()
-            pending.clear()
-            state["pending"] = 0
-
-        def on_wrench(sample: WrenchSample) -> None:
-            if state["broken"] or trial.abort.is_set():
-                self._sim.abort()
-                return
-            pending.append(p.encode(p.Wrench(rid, sample)))
-            state["pending"] += 1
-            count = state["sent"] + state["pending"]
-            if self.garbage_every and count % self.garbage_every == 0:
-                pending.append(GARBAGE_LINES[(count // self.garbage_every) % len(GARBAGE_LINES)])
-            if self.oversized_every and count % self.oversized_every == 0:
-                pending.append(b"W " + b"9" * (2 * p.MAX_LINE_BYTES) + b"\n")
-            if self.drop_after_samples is not None and count >= self.drop_after_samples:
-                flush()
-                session.flush(self.write_timeout_s)
-                state["broken"] = True
-                self.dropped_connections += 1
-                session.close("dropped on purpose (fault injection)")
-                self._sim.abort()
-                return
-            if self.time_scale > 0.0 or len(pending) >= _FLUSH_SAMPLES:
-                flush()
-
+        stream = _WrenchStream(self, trial)
         request = TrialRequest(run.trial_id, run.peg, run.parameters, run.timeout_s)
         if trial.abort.is_set():
             return  # the session ended before the motion started: nothing runs
         try:
-            report: BackendResult = self._sim.run_trial(request, on_wrench)
+            report: BackendResult = self._sim.run_trial(request, stream.on_wrench)
         except RobotError as error:
-            flush()
+            stream.flush()
             trial.finishing.set()
             session.send(p.encode(p.Error(rid, "internal", p.sanitize_text(str(error)))),
                          wait_s=self.write_timeout_s)
             return
-        flush()
+        stream.flush()
         trial.finishing.set()
-        if state["broken"] or session.closed:
+        if stream.broken or session.closed:
             return
         outcome = report.outcome
-        if outcome is Outcome.ABORTED:
-            fired = "timeout" if report.detail.startswith("timeout") else "abort"
-        elif "force limit" in report.detail:
-            fired = "insert_force_55N"
-        else:
-            fired = "none"  # the insertion ran its full path
         self.completed_trials += 1
         self.outcomes[run.trial_id] = outcome.name.lower()
         session.send(p.encode(p.Result(
             request_id=rid, outcome=outcome.name.lower(),
             insertion_depth_m=report.insertion_depth_m, final_z_m=report.final_z_m,
-            duration_s=report.duration_s, samples=state["sent"], rot_damping=self.rot_damping,
-            break_condition=fired, detail=p.sanitize_text(f"sim seed {self.seed}: "
-                                                          f"{report.detail}"))),
+            duration_s=report.duration_s, samples=stream.sent, rot_damping=self.rot_damping,
+            break_condition=_break_condition(report),
+            detail=p.sanitize_text(f"sim seed {self.seed}: {report.detail}"))),
             wait_s=self.write_timeout_s)
+
+
+def _break_condition(report: BackendResult) -> str:
+    """The RESULT's break condition: what ended the insertion."""
+    if report.outcome is Outcome.ABORTED:
+        return "timeout" if report.detail.startswith("timeout") else "abort"
+    if "force limit" in report.detail:
+        return "insert_force_55N"
+    return "none"  # the insertion ran its full path
+
+
+class _WrenchStream:
+    """Streams one trial's wrench samples to its session in batches, with the injected faults."""
+
+    def __init__(self, server: FakeSunriseServer, trial: _Trial) -> None:
+        self.server = server
+        self.trial = trial
+        #: Samples written to the session.
+        self.sent = 0
+        #: True once the session failed or was dropped on purpose: nothing more is sent.
+        self.broken = False
+        self._pending: list[bytes] = []
+        self._pending_samples = 0
+
+    def flush(self) -> None:
+        if self._pending and not self.broken:
+            if self.trial.session.send(b"".join(self._pending)):
+                self.sent += self._pending_samples
+            else:
+                self.broken = True
+                self.server._sim.abort()
+        self._pending.clear()
+        self._pending_samples = 0
+
+    def on_wrench(self, sample: WrenchSample) -> None:
+        server, session = self.server, self.trial.session
+        if self.broken or self.trial.abort.is_set():
+            server._sim.abort()
+            return
+        self._pending.append(p.encode(p.Wrench(self.trial.run.request_id, sample)))
+        self._pending_samples += 1
+        count = self.sent + self._pending_samples
+        if server.garbage_every and count % server.garbage_every == 0:
+            self._pending.append(
+                GARBAGE_LINES[(count // server.garbage_every) % len(GARBAGE_LINES)])
+        if server.oversized_every and count % server.oversized_every == 0:
+            self._pending.append(b"W " + b"9" * (2 * p.MAX_LINE_BYTES) + b"\n")
+        if server.drop_after_samples is not None and count >= server.drop_after_samples:
+            self.flush()
+            session.flush(server.write_timeout_s)
+            self.broken = True
+            server.dropped_connections += 1
+            session.close("dropped on purpose (fault injection)")
+            server._sim.abort()
+            return
+        if server.time_scale > 0.0 or len(self._pending) >= _FLUSH_SAMPLES:
+            self.flush()
+
+
+class _SessionEnd(Exception):
+    """Ends a session from inside its reader, with the reason to log."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
 
 
 class _Trial:
@@ -389,14 +417,17 @@ class _Session:
         session closes when the queue is full."""
         if self.closed:
             return False
-        done = threading.Event() if wait_s is not None else None
+        if wait_s is None:
+            return self._enqueue(data, None)
+        done = threading.Event()
+        return self._enqueue(data, done) and done.wait(wait_s + 0.5) and not self.closed
+
+    def _enqueue(self, data: bytes, done: threading.Event | None) -> bool:
         try:
             self._queue.put_nowait((data, done))
         except queue.Full:
             self.close("send queue full (the client stopped reading)")
             return False
-        if done is not None:
-            return done.wait(wait_s + 0.5) and not self.closed
         return True
 
     def flush(self, wait_s: float) -> bool:
@@ -454,101 +485,133 @@ class _Session:
             trial.abort.set()
             if self.server._slot is trial:
                 self.server._sim.abort()
-        try:
+        with contextlib.suppress(OSError):
             self.sock.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
         self.sock.close()
         _LOG.info("client session ended: %s", reason)
 
     # --- reading --------------------------------------------------------------------------------
     def _read_loop(self) -> None:
-        server = self.server
-        reason = "closed by the client"
-        reader = p.LineReader()
+        reason = _CLIENT_CLOSED
         try:
-            try:
-                self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SEND_BUFFER_BYTES)
-                # The timeout bounds every sendall of the writer; reads wait in select instead.
-                self.sock.settimeout(server.write_timeout_s)
-            except OSError as error:  # closed meanwhile (server stopping)
-                reason = f"socket setup failed: {error}"
-                return
-            started = time.monotonic()
-            greeted = False
-            last_valid = started
-            while not self.closed and not server._stop.is_set():
-                try:
-                    ready = select.select([self.sock], [], [], _POLL_S)[0]
-                    data = self.sock.recv(65536) if ready else None
-                except (OSError, ValueError) as error:
-                    reason = f"receive failed: {error}"
-                    break
-                if data == b"":
-                    break
-                if data:
-                    reader.feed(data)
-                while not self.closed:
-                    if not greeted:
-                        try:
-                            line = reader.next_line()
-                        except p.MalformedLineError as error:
-                            self.ending = True
-                            self.send(p.encode(p.Error(0, "handshake", str(error))),
-                                      wait_s=server.write_timeout_s)
-                            server.refused_handshakes += 1
-                            reason = "bad first line"
-                            return
-                        if line is None:
-                            break
-                        if not server.answer_handshake:
-                            continue
-                        refusal = server._check_hello(line)
-                        if refusal is not None:
-                            self.ending = True
-                            self.send(p.encode(refusal), wait_s=server.write_timeout_s)
-                            server.refused_handshakes += 1
-                            reason = f"handshake refused: {refusal.code}"
-                            return
-                        greeted = True
-                        server.connections += 1
-                        last_valid = time.monotonic()
-                        self.send(p.encode(p.Welcome(server.app_name, p.PROTOCOL_VERSION)))
-                        continue
-                    try:
-                        line = reader.next_line()
-                    except p.MalformedLineError as error:
-                        server.protocol_errors += 1
-                        code = "line_too_long" if isinstance(error, p.LineTooLongError) \
-                            else "bad_request"
-                        self.send(p.encode(p.Error(0, code, p.sanitize_text(str(error)))))
-                        continue
-                    if line is None:
-                        break
-                    if server.delay_s > 0.0 and server._stop.wait(server.delay_s):
-                        return
-                    if self._handle(line):
-                        last_valid = time.monotonic()
-                now = time.monotonic()
-                if not greeted and now - started > server.handshake_timeout_s:
-                    self.ending = True
-                    self.send(p.encode(p.Error(
-                        0, "handshake", f"no HELLO within {server.handshake_timeout_s:g} s")),
-                        wait_s=server.write_timeout_s)
-                    reason = "no HELLO in time"
-                    return
-                if greeted and now - last_valid > server.client_timeout_s:
-                    reason = f"no valid line from the client for {server.client_timeout_s:g} s"
-                    _LOG.warning("%s; dropping it", reason)
-                    return
-                started_write = self._write_started
-                if started_write is not None and now - started_write > server.write_timeout_s:
-                    reason = (f"a send blocked for more than {server.write_timeout_s:g} s "
-                              f"(the client stopped reading)")
-                    return
+            self._configure_socket()
+            self._serve_client()
+        except _SessionEnd as end:
+            reason = end.reason
         finally:
             self.close(reason)
+
+    def _configure_socket(self) -> None:
+        try:
+            self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SEND_BUFFER_BYTES)
+            # The timeout bounds every sendall of the writer; reads wait in select instead.
+            self.sock.settimeout(self.server.write_timeout_s)
+        except OSError as error:  # closed meanwhile (server stopping)
+            raise _SessionEnd(f"socket setup failed: {error}") from None
+
+    def _serve_client(self) -> None:
+        """Read and answer lines until the client leaves, the server stops or a watchdog fires
+        (then :class:`_SessionEnd` says why)."""
+        server = self.server
+        reader = p.LineReader()
+        started = time.monotonic()
+        greeted = False
+        last_valid = started
+        while not self.closed and not server._stop.is_set():
+            data = self._receive()
+            if data == b"":
+                return
+            if data:
+                reader.feed(data)
+            if not greeted:
+                greeted_at = self._read_hello(reader)
+                if greeted_at is not None:
+                    greeted, last_valid = True, greeted_at
+            if greeted:
+                valid_at = self._read_requests(reader)
+                if valid_at is not None:
+                    last_valid = valid_at
+            self._check_watchdogs(started, greeted, last_valid)
+
+    def _receive(self) -> bytes | None:
+        """What arrived within one poll period: None when nothing, ``b""`` when the client
+        closed the connection."""
+        try:
+            ready = select.select([self.sock], [], [], _POLL_S)[0]
+            return self.sock.recv(65536) if ready else None
+        except (OSError, ValueError) as error:
+            raise _SessionEnd(f"receive failed: {error}") from None
+
+    def _read_hello(self, reader: p.LineReader) -> float | None:
+        """Answer the handshake from the lines received so far: when the client was greeted,
+        or None while no valid ``HELLO`` has come."""
+        server = self.server
+        while not self.closed:
+            try:
+                line = reader.next_line()
+            except p.MalformedLineError as error:
+                self.ending = True
+                self.send(p.encode(p.Error(0, "handshake", str(error))),
+                          wait_s=server.write_timeout_s)
+                server.refused_handshakes += 1
+                raise _SessionEnd("bad first line") from None
+            if line is None:
+                return None
+            if not server.answer_handshake:
+                continue
+            refusal = server._check_hello(line)
+            if refusal is not None:
+                self.ending = True
+                self.send(p.encode(refusal), wait_s=server.write_timeout_s)
+                server.refused_handshakes += 1
+                raise _SessionEnd(f"handshake refused: {refusal.code}")
+            server.connections += 1
+            greeted_at = time.monotonic()
+            self.send(p.encode(p.Welcome(server.app_name, p.PROTOCOL_VERSION)))
+            return greeted_at
+        return None
+
+    def _read_requests(self, reader: p.LineReader) -> float | None:
+        """Answer the complete lines received so far: when the last valid one was handled, or
+        None when there was none."""
+        server = self.server
+        valid_at: float | None = None
+        while not self.closed:
+            try:
+                line = reader.next_line()
+            except p.MalformedLineError as error:
+                server.protocol_errors += 1
+                code = "line_too_long" if isinstance(error, p.LineTooLongError) \
+                    else "bad_request"
+                self.send(p.encode(p.Error(0, code, p.sanitize_text(str(error)))))
+                continue
+            if line is None:
+                break
+            if server.delay_s > 0.0 and server._stop.wait(server.delay_s):
+                raise _SessionEnd(_CLIENT_CLOSED)
+            if self._handle(line):
+                valid_at = time.monotonic()
+        return valid_at
+
+    def _check_watchdogs(self, started: float, greeted: bool, last_valid: float) -> None:
+        """:raises _SessionEnd: no HELLO in time, the client silent too long, or a send stuck."""
+        server = self.server
+        now = time.monotonic()
+        if not greeted and now - started > server.handshake_timeout_s:
+            self.ending = True
+            self.send(p.encode(p.Error(
+                0, "handshake", f"no HELLO within {server.handshake_timeout_s:g} s")),
+                wait_s=server.write_timeout_s)
+            raise _SessionEnd("no HELLO in time")
+        if greeted and now - last_valid > server.client_timeout_s:
+            reason = f"no valid line from the client for {server.client_timeout_s:g} s"
+            _LOG.warning("%s; dropping it", reason)
+            raise _SessionEnd(reason)
+        started_write = self._write_started
+        if started_write is not None and now - started_write > server.write_timeout_s:
+            raise _SessionEnd(f"a send blocked for more than {server.write_timeout_s:g} s "
+                              f"(the client stopped reading)")
 
     def _handle(self, line: str) -> bool:
         """Answer one line; True if it was a valid request (it feeds the watchdog)."""

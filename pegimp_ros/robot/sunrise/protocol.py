@@ -16,7 +16,7 @@ from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Final, Union
+from typing import Final, TypeAlias
 
 from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,
@@ -111,9 +111,9 @@ def load_secret(secret_file: str | os.PathLike[str] | None = None,
                 environ: Mapping[str, str] | None = None) -> str:
     """The shared secret of the Sunrise channel, never from a command line.
 
-    Taken from ``secret_file`` if given, else from the file named by ``$PEGIMP_SUNRISE_SECRET_FILE``,
-    else from ``$PEGIMP_SUNRISE_SECRET``; a file's first line counts, surrounding white space
-    removed.
+    Taken from ``secret_file`` if given, else from the file named by
+    ``$PEGIMP_SUNRISE_SECRET_FILE``, else from ``$PEGIMP_SUNRISE_SECRET``; a file's first line
+    counts, surrounding white space removed.
 
     :raises SecretError: none configured, the file cannot be read, or the value is unusable.
     """
@@ -232,7 +232,8 @@ class Error:
     text: str = ""
 
 
-Message = Union[Hello, Welcome, RunTrial, Accepted, Wrench, Result, Abort, Ok, Ping, Pong, Error]
+Message: TypeAlias = (Hello | Welcome | RunTrial | Accepted | Wrench | Result | Abort | Ok | Ping
+                      | Pong | Error)
 
 
 # --- field helpers ------------------------------------------------------------------------------
@@ -319,41 +320,11 @@ def encode(message: Message) -> bytes:
 
 def _encode_fields(message: Message) -> str:
     if isinstance(message, RunTrial):
-        if not isinstance(message.parameters, ImpedanceParameters):
-            raise ImpedanceError("RUN needs an ImpedanceParameters value")
-        # Validate again: a value object is immutable, but this is the last gate before a socket.
-        parameters = ImpedanceParameters.from_sequence(message.parameters.as_tuple())
-        peg = validate_peg(message.peg)
-        timeout = float(message.timeout_s)
-        if not (0.0 < timeout <= MAX_TRIAL_TIMEOUT_S):
-            raise ValueError(f"timeout_s must be in (0, {MAX_TRIAL_TIMEOUT_S:g}], got {timeout}")
-        values = " ".join(_fmt_num(v, n) for n, v in zip(PARAMETER_NAMES, parameters.as_tuple()))
-        return (f"RUN {_fmt_id(message.request_id, 'request_id')} "
-                f"{_fmt_id(message.trial_id, 'trial_id', 0, MAX_TRIAL_ID)} {peg} "
-                f"{_fmt_num(timeout, 'timeout_s')} {values}")
+        return _encode_run(message)
     if isinstance(message, Wrench):
-        s = message.sample
-        fields = [_fmt_num(s.t_s, "t_s")]
-        fields += [_fmt_meas(v, "force") for v in s.force]
-        fields += [_fmt_meas(v, "torque") for v in s.torque]
-        fields.append(_fmt_meas(s.tcp_z_m, "tcp_z_m"))
-        return f"W {_fmt_id(message.request_id, 'request_id')} {' '.join(fields)}"
+        return _encode_wrench(message)
     if isinstance(message, Result):
-        if message.outcome not in OUTCOMES:
-            raise ValueError(f"outcome must be one of {', '.join(OUTCOMES)}, got "
-                             f"{message.outcome!r}")
-        if message.rot_damping not in ROT_DAMPING_MODES:
-            raise ValueError(f"rot_damping must be one of {', '.join(ROT_DAMPING_MODES)}")
-        text = message.detail
-        if not _PRINTABLE.match(text):
-            raise ValueError("detail must be printable ASCII")
-        line = (f"RESULT {_fmt_id(message.request_id, 'request_id')} {message.outcome} "
-                f"{_fmt_meas(message.insertion_depth_m, 'insertion_depth_m')} "
-                f"{_fmt_meas(message.final_z_m, 'final_z_m')} "
-                f"{_fmt_num(message.duration_s, 'duration_s')} "
-                f"{_fmt_id(message.samples, 'samples', 0, MAX_TRIAL_ID)} {message.rot_damping} "
-                f"{_fmt_token(message.break_condition, 'break_condition')}")
-        return f"{line} {text}" if text else line
+        return _encode_result(message)
     if isinstance(message, Error):
         if message.code not in ERROR_CODES:
             raise ValueError(f"error code must be one of {', '.join(ERROR_CODES)}")
@@ -380,11 +351,58 @@ def _encode_fields(message: Message) -> str:
     raise TypeError(f"not a protocol message: {message!r}")
 
 
+def _encode_run(message: RunTrial) -> str:
+    if not isinstance(message.parameters, ImpedanceParameters):
+        raise ImpedanceError("RUN needs an ImpedanceParameters value")
+    # Validate again: a value object is immutable, but this is the last gate before a socket.
+    parameters = ImpedanceParameters.from_sequence(message.parameters.as_tuple())
+    peg = validate_peg(message.peg)
+    timeout = float(message.timeout_s)
+    if not (0.0 < timeout <= MAX_TRIAL_TIMEOUT_S):
+        raise ValueError(f"timeout_s must be in (0, {MAX_TRIAL_TIMEOUT_S:g}], got {timeout}")
+    values = " ".join(_fmt_num(v, n) for n, v in zip(PARAMETER_NAMES, parameters.as_tuple()))
+    return (f"RUN {_fmt_id(message.request_id, 'request_id')} "
+            f"{_fmt_id(message.trial_id, 'trial_id', 0, MAX_TRIAL_ID)} {peg} "
+            f"{_fmt_num(timeout, 'timeout_s')} {values}")
+
+
+def _encode_wrench(message: Wrench) -> str:
+    sample = message.sample
+    fields = [_fmt_num(sample.t_s, "t_s")]
+    fields += [_fmt_meas(v, "force") for v in sample.force]
+    fields += [_fmt_meas(v, "torque") for v in sample.torque]
+    fields.append(_fmt_meas(sample.tcp_z_m, "tcp_z_m"))
+    return f"W {_fmt_id(message.request_id, 'request_id')} {' '.join(fields)}"
+
+
+def _encode_result(message: Result) -> str:
+    if message.outcome not in OUTCOMES:
+        raise ValueError(f"outcome must be one of {', '.join(OUTCOMES)}, got "
+                         f"{message.outcome!r}")
+    if message.rot_damping not in ROT_DAMPING_MODES:
+        raise ValueError(f"rot_damping must be one of {', '.join(ROT_DAMPING_MODES)}")
+    text = message.detail
+    if not _PRINTABLE.match(text):
+        raise ValueError("detail must be printable ASCII")
+    line = (f"RESULT {_fmt_id(message.request_id, 'request_id')} {message.outcome} "
+            f"{_fmt_meas(message.insertion_depth_m, 'insertion_depth_m')} "
+            f"{_fmt_meas(message.final_z_m, 'final_z_m')} "
+            f"{_fmt_num(message.duration_s, 'duration_s')} "
+            f"{_fmt_id(message.samples, 'samples', 0, MAX_TRIAL_ID)} {message.rot_damping} "
+            f"{_fmt_token(message.break_condition, 'break_condition')}")
+    return f"{line} {text}" if text else line
+
+
 # --- decoding -----------------------------------------------------------------------------------
 _FIELD_COUNTS: Final = {
     "HELLO": 3, "WELCOME": 3, "RUN": 13, "ACCEPTED": 3, "W": 10, "ABORT": 3,
     "OK": 2, "PING": 2, "PONG": 2,
 }
+
+
+#: Messages that carry only a request id, by verb.
+_ID_ONLY: Final[dict[str, type[Ok] | type[Ping] | type[Pong]]] = {
+    "OK": Ok, "PING": Ping, "PONG": Pong}
 
 
 def decode(line: str | bytes) -> Message:
@@ -438,7 +456,7 @@ def decode(line: str | bytes) -> Message:
         return Wrench(rid, WrenchSample(t_s, (v[0], v[1], v[2]), (v[3], v[4], v[5]), v[6]))
     if verb == "ABORT":
         return Abort(rid, _parse_int(fields[2], "run_id", MAX_REQUEST_ID, 1, rid))
-    return {"OK": Ok, "PING": Ping, "PONG": Pong}[verb](rid)
+    return _ID_ONLY[verb](rid)
 
 
 def decode_request(line: str) -> Message:

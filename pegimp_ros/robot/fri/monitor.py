@@ -37,6 +37,7 @@ from pegimp_ros.robot.fri.codec import (
     decode_monitoring,
     encode_command,
 )
+from pegimp_ros.robot.fri.fri_messages_pb2 import FRIMonitoringMessage
 
 DEFAULT_PORT: Final = 30200
 SampleCallback = Callable[[FriSample], None]
@@ -62,6 +63,35 @@ class MonitorStats:
     peer: tuple[str, int] | None = None
     #: Last few reply latencies (receive to send), seconds.
     reply_latencies_s: tuple[float, ...] = field(default=(), repr=False)
+
+
+@dataclass
+class _Link:
+    """What the reply loop remembers between datagrams of one controller session."""
+
+    #: Sequence counter of our own command messages.
+    own_counter: int = 0
+    #: Monitoring messages since the last reply (reply every ``receive_multiplier``).
+    since_reply: int = 0
+    #: Sequence counter of the last in-order datagram (None: none yet in this session).
+    last_incoming: int | None = None
+    #: Framing of the session (None: not locked yet).
+    framed: bool | None = None
+    #: ``time.perf_counter()`` of the last valid datagram.
+    last_valid: float = 0.0
+
+    def count_sequence(self, counter: int) -> tuple[int, int]:
+        """``(missed, out_of_order)`` for a datagram with sequence ``counter``."""
+        missed = out_of_order = 0
+        if self.last_incoming is not None:
+            step = (counter - self.last_incoming) & 0xFFFFFFFF
+            if step == 0 or step > 0x7FFFFFFF:
+                out_of_order = 1
+            else:
+                missed = step - 1
+        if not out_of_order:
+            self.last_incoming = counter
+        return missed, out_of_order
 
 
 class FriMonitor:
@@ -144,11 +174,7 @@ class FriMonitor:
     def _loop(self) -> None:
         sock = self._socket
         assert sock is not None
-        own_counter = 0
-        since_reply = 0
-        last_incoming: int | None = None
-        framed: bool | None = None
-        last_valid = 0.0
+        link = _Link()
         while not self._stop.is_set():
             try:
                 datagram, peer = sock.recvfrom(MAX_DATAGRAM_BYTES)
@@ -157,78 +183,97 @@ class FriMonitor:
             except OSError as error:
                 if self._stop.is_set():
                     return
-                self._bump(last_error=f"receive failed: {error}")
+                self._note_error(f"receive failed: {error}")
                 continue
             received_at = time.perf_counter()
-            try:
-                message, version = decode_monitoring(datagram)
-                if framed is not None and version.framed != framed and \
-                        received_at - last_valid < self._relock_after_s:
-                    raise FriDecodeError(
-                        f"FRI {version.value} datagram in a session of framing "
-                        f"{'2.7' if framed else '1.x/2.5'}")
-            except FriDecodeError as error:
-                with self._lock:
-                    self._stats = replace(self._stats, received=self._stats.received + 1,
-                                          decode_errors=self._stats.decode_errors + 1,
-                                          last_error=str(error))
+            decoded = self._decode(datagram, received_at, link)
+            if decoded is None:
                 continue
-            if framed is None or received_at - last_valid >= self._relock_after_s:
-                last_incoming = None
-            framed = version.framed
-            last_valid = received_at
+            message, version = decoded
             sample = FriSample.from_message(message, version)
-            missed = out_of_order = 0
-            if last_incoming is not None:
-                step = (sample.sequence_counter - last_incoming) & 0xFFFFFFFF
-                if step == 0 or step > 0x7FFFFFFF:
-                    out_of_order = 1
-                else:
-                    missed = step - 1
-            if not out_of_order:
-                last_incoming = sample.sequence_counter
-            refused = 0
-            replied = 0
-            latency = None
-            if sample.session_state.commanding:
-                refused = 1
-                since_reply = 0
-            elif sample.session_state is not SessionState.IDLE:
-                since_reply += 1
-                if since_reply >= max(1, sample.receive_multiplier):
-                    since_reply = 0
-                    own_counter += 1
-                    echo = (sample.commanded_position
-                            if version is FriVersion.V1 and sample.commanded_position else None)
-                    reply = encode_command(own_counter, sample.sequence_counter, version, echo)
-                    try:
-                        sock.sendto(reply, peer)
-                        replied = 1
-                        latency = time.perf_counter() - received_at
-                    except OSError as error:
-                        self._bump(last_error=f"send failed: {error}")
-            with self._lock:
-                s = self._stats
-                self._stats = replace(
-                    s, received=s.received + 1, replied=s.replied + replied,
-                    refused_commanding=s.refused_commanding + refused,
-                    missed_incoming=s.missed_incoming + missed,
-                    out_of_order=s.out_of_order + out_of_order,
-                    version=version, session_state=sample.session_state, peer=peer,
-                    last_error=("refused to reply in " + sample.session_state.name
-                                if refused else s.last_error))
-                if latency is not None and self._keep_latencies:
-                    self._latencies.append(latency)
-                    if len(self._latencies) > self._keep_latencies:
-                        del self._latencies[:len(self._latencies) - self._keep_latencies]
-                self._latest = sample
-                self._latest_time = time.monotonic()
-            if self._on_sample is not None:
-                try:
-                    self._on_sample(sample)
-                except Exception as error:  # a consumer's bug must not stop the replies
-                    self._bump(last_error=f"sample callback failed: {error!r}")
+            missed, out_of_order = link.count_sequence(sample.sequence_counter)
+            refused = int(sample.session_state.commanding)
+            latency = self._reply(sock, peer, sample, link, received_at)
+            self._record(sample, peer, missed, out_of_order, refused, latency)
+            self._deliver(sample)
 
-    def _bump(self, **changes: object) -> None:
+    def _decode(self, datagram: bytes, received_at: float,
+                link: _Link) -> tuple[FRIMonitoringMessage, FriVersion] | None:
+        """The datagram's message and version, or None (counted) when it is no valid one or
+        switches framing inside a session; a valid one (re)locks the link."""
+        try:
+            message, version = decode_monitoring(datagram)
+            if link.framed is not None and version.framed != link.framed and \
+                    received_at - link.last_valid < self._relock_after_s:
+                raise FriDecodeError(
+                    f"FRI {version.value} datagram in a session of framing "
+                    f"{'2.7' if link.framed else '1.x/2.5'}")
+        except FriDecodeError as error:
+            with self._lock:
+                self._stats = replace(self._stats, received=self._stats.received + 1,
+                                      decode_errors=self._stats.decode_errors + 1,
+                                      last_error=str(error))
+            return None
+        if link.framed is None or received_at - link.last_valid >= self._relock_after_s:
+            link.last_incoming = None
+        link.framed = version.framed
+        link.last_valid = received_at
+        return message, version
+
+    def _reply(self, sock: socket.socket, peer: tuple[str, int], sample: FriSample, link: _Link,
+               received_at: float) -> float | None:
+        """Answer a monitoring-only sample every ``receive_multiplier`` messages; the reply's
+        latency in seconds, or None when no reply was sent (commanding states get none)."""
+        if sample.session_state.commanding:
+            link.since_reply = 0
+            return None
+        if sample.session_state is SessionState.IDLE:
+            return None
+        link.since_reply += 1
+        if link.since_reply < max(1, sample.receive_multiplier):
+            return None
+        link.since_reply = 0
+        link.own_counter += 1
+        version = sample.version
+        echo = (sample.commanded_position
+                if version is FriVersion.V1 and sample.commanded_position else None)
+        reply = encode_command(link.own_counter, sample.sequence_counter, version, echo)
+        try:
+            sock.sendto(reply, peer)
+        except OSError as error:
+            self._note_error(f"send failed: {error}")
+            return None
+        return time.perf_counter() - received_at
+
+    def _record(self, sample: FriSample, peer: tuple[str, int], missed: int, out_of_order: int,
+                refused: int, latency: float | None) -> None:
+        """Count one valid datagram and keep it as the latest sample."""
         with self._lock:
-            self._stats = replace(self._stats, **changes)  # type: ignore[arg-type]
+            stats = self._stats
+            self._stats = replace(
+                stats, received=stats.received + 1,
+                replied=stats.replied + int(latency is not None),
+                refused_commanding=stats.refused_commanding + refused,
+                missed_incoming=stats.missed_incoming + missed,
+                out_of_order=stats.out_of_order + out_of_order,
+                version=sample.version, session_state=sample.session_state, peer=peer,
+                last_error=("refused to reply in " + sample.session_state.name
+                            if refused else stats.last_error))
+            if latency is not None and self._keep_latencies:
+                self._latencies.append(latency)
+                if len(self._latencies) > self._keep_latencies:
+                    del self._latencies[:len(self._latencies) - self._keep_latencies]
+            self._latest = sample
+            self._latest_time = time.monotonic()
+
+    def _deliver(self, sample: FriSample) -> None:
+        if self._on_sample is None:
+            return
+        try:
+            self._on_sample(sample)
+        except Exception as error:  # noqa: BLE001 - a consumer's bug must not stop the replies
+            self._note_error(f"sample callback failed: {error!r}")
+
+    def _note_error(self, message: str) -> None:
+        with self._lock:
+            self._stats = replace(self._stats, last_error=message)

@@ -30,7 +30,7 @@ NUM_JOINTS: Final = 7
 _U32: Final = struct.Struct("<I")
 
 
-class FriVersion(str, enum.Enum):
+class FriVersion(enum.StrEnum):
     """The FRI message layout a datagram uses."""
 
     V1 = "1.x"        #: bare protobuf; sends commandedJointPosition

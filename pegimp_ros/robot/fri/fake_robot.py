@@ -20,6 +20,7 @@ reaches EXCELLENT after one full window of good replies.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import random
 import socket
@@ -193,10 +194,8 @@ class FakeFriRobot:
             started = self._thread is not None
             self._set_state(SessionState.IDLE)
             if started:
-                try:
+                with contextlib.suppress(OSError):
                     self._socket.sendto(self._message(self._counter + 1, 0.0), self.client)
-                except OSError:
-                    pass
             self._socket.close()
         return self.stats
 
@@ -370,10 +369,8 @@ class FakeFriRobot:
                     next_send = now + self.period_s
             for due, datagram in [h for h in self._held if h[0] <= now]:
                 self._held.remove((due, datagram))
-                try:
+                with contextlib.suppress(OSError):
                     sock.sendto(datagram, self.client)
-                except OSError:
-                    pass
             wait = next_send - time.perf_counter()
             if wait <= 0:
                 continue

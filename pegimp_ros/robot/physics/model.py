@@ -147,30 +147,35 @@ def _hole_geoms(peg: str) -> str:
     return "\n        ".join(out)
 
 
+#: The six joints at the compliance centre (name, type, axis): slides x, y, z carry it; hinges
+#: A (z), B (y), C (x) nest as KUKA's ZYX angles.
+_JOINTS: Final = (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"), ("z", "slide", "0 0 1"),
+                  ("a", "hinge", "0 0 1"), ("b", "hinge", "0 1 0"), ("c", "hinge", "1 0 0"))
+
+
+def _joint_chain_open(physics: PhysicsParameters) -> str:
+    """The opening tags of the nested joint bodies; the armature is the apparent mass/inertia."""
+    tags = []
+    for name, kind, axis in _JOINTS:
+        armature = physics.mass_kg if kind == "slide" else physics.inertia_kgm2
+        tags.append(
+            f'<body name="j{name}"><inertial pos="0 0 0" mass="1e-4" diaginertia="1e-8 1e-8 1e-8"/>'
+            f'<joint name="{name}" type="{kind}" axis="{axis}" armature="{armature:.6f}" '
+            f'damping="0"/>')
+    return "".join(tags)
+
+
 def build_mjcf(peg: str, physics: PhysicsParameters, solver: SolverSettings) -> str:
     """The MJCF text of one peg's cell. Impedance gains are set per trial by the engine."""
-    m, inertia = physics.mass_kg, physics.inertia_kgm2
     peg_apothem = PEG_APOTHEM_M + physics.peg_oversize_m
     tilt = physics.tilt_deg
     off = physics.compliance_offset_m
     friction = f"{physics.friction:.4f} {physics.torsional_friction:.6f} 0.0001"
     solref = f"{physics.contact_timeconst_s:.6f} 1"
-    joints = []
-    for name, kind, axis in (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"),
-                             ("z", "slide", "0 0 1"), ("a", "hinge", "0 0 1"),
-                             ("b", "hinge", "0 1 0"), ("c", "hinge", "1 0 0")):
-        armature = m if kind == "slide" else inertia
-        joints.append((name, kind, axis, armature))
-    # Chain: slides carry the compliance centre; hinges A (z), B (y), C (x) nest as KUKA's ZYX.
-    chain_open = []
-    for name, kind, axis, armature in joints:
-        chain_open.append(
-            f'<body name="j{name}"><inertial pos="0 0 0" mass="1e-4" diaginertia="1e-8 1e-8 1e-8"/>'
-            f'<joint name="{name}" type="{kind}" axis="{axis}" armature="{armature:.6f}" '
-            f'damping="0"/>')
+    chain_open = _joint_chain_open(physics)
+    chain_close = "</body>" * len(_JOINTS)
     actuators = "\n    ".join(
-        f'<position name="p{name}" joint="{name}" kp="1" kv="0.1"/>'
-        for name, _, _, _ in joints)
+        f'<position name="p{name}" joint="{name}" kp="1" kv="0.1"/>' for name, _, _ in _JOINTS)
     return f"""<mujoco model="pegimp_{peg}">
   <compiler angle="degree" autolimits="true"/>
   <option timestep="{solver.timestep_s}" gravity="0 0 0" integrator="implicitfast"
@@ -194,12 +199,12 @@ def build_mjcf(peg: str, physics: PhysicsParameters, solver: SolverSettings) -> 
         {_hole_geoms(peg)}
     </body>
     <body name="base" pos="0 0 0">
-      {''.join(chain_open)}
+      {chain_open}
         <body name="peg" pos="0 0 {-off:.6f}">
           <site name="tip" pos="0 0 0"/>
           {_peg_geoms(peg, peg_apothem)}
         </body>
-      {'</body>' * len(joints)}
+      {chain_close}
     </body>
   </worldbody>
   <actuator>

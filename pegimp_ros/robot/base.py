@@ -19,7 +19,7 @@ import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, Self
 
 from pegimp_ros.core.impedance import ImpedanceParameters, validate_peg
 from pegimp_ros.robot.errors import (
@@ -311,7 +311,7 @@ class RobotBackend(ABC):
         self._on_abort()
         self._close()
 
-    def __enter__(self) -> RobotBackend:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

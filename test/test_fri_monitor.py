@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -20,7 +21,8 @@ from pegimp_ros.robot.fri.monitor import FriMonitor
 from pegimp_ros.robot.fri.wrench import estimate_wrench, flange_jacobian
 
 REPO = Path(__file__).resolve().parent.parent
-PEGIMP = [sys.executable, "-c", "import sys; from pegimp_ros.cli.main import main; sys.exit(main())"]
+PEGIMP = [sys.executable, "-c",
+          "import sys; from pegimp_ros.cli.main import main; sys.exit(main())"]
 
 
 def _wait(predicate, timeout_s: float = 10.0) -> bool:
@@ -163,7 +165,7 @@ def test_fake_fri_command_prints_a_summary_and_rejects_bad_arguments() -> None:
     assert bad.returncode == 2 and "not a UDP port" in bad.stderr
 
 
-@pytest.mark.skipif(not (__import__("shutil").which("javac") and __import__("shutil").which("java")),
+@pytest.mark.skipif(not (shutil.which("javac") and shutil.which("java")),
                     reason="javac/java not found: a JDK is needed to compile sunrise/")
 def test_java_fri_settings_accept_the_sdk_ports_and_refuse_bad_values(tmp_path: Path) -> None:
     sources = sorted((REPO / "sunrise" / "src").rglob("*.java"))

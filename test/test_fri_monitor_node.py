@@ -18,7 +18,8 @@ from pegimp_ros.robot.fri.codec import FriVersion
 from pegimp_ros.robot.fri.fake_robot import FakeFriRobot, sim_trial_trajectory
 
 REPO = Path(__file__).resolve().parent.parent
-PEGIMP = [sys.executable, "-c", "import sys; from pegimp_ros.cli.main import main; sys.exit(main())"]
+PEGIMP = [sys.executable, "-c",
+          "import sys; from pegimp_ros.cli.main import main; sys.exit(main())"]
 JOINTS = [f"lbr_A{i}" for i in range(1, 8)]
 
 

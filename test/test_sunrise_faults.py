@@ -171,9 +171,9 @@ def test_server_that_never_answers_the_handshake_times_out() -> None:
 def test_wrong_answer_to_hello_is_a_connection_error() -> None:
     raw = RawServer(b"ERROR 0 version this server speaks pegimp protocol 7\n")
     try:
-        with backend_for(raw.port, reconnect_backoff_s=(5.0, 5.0)) as backend:
-            with pytest.raises(RobotConnectionError, match="refused the handshake: version"):
-                backend.connect(timeout_s=3.0)
+        with (backend_for(raw.port, reconnect_backoff_s=(5.0, 5.0)) as backend,
+              pytest.raises(RobotConnectionError, match="refused the handshake: version")):
+            backend.connect(timeout_s=3.0)
     finally:
         raw.close()
 

@@ -211,7 +211,8 @@ def test_a_fault_at_any_step_stops_there_stops_the_sampler_and_bounds_the_lift(
     if fault == "fail":
         assert lift == "lift=skipped"  # a controller fault: the arm holds where it stopped
     elif step == "ptp" or lift == "lift=0":
-        assert lift == "lift=0" and step in ("ptp", "approach")  # the start pose was not reached: nothing to lift
+        # The start pose was not reached: nothing to lift.
+        assert lift == "lift=0" and step in ("ptp", "approach")
     else:
         down_mm = (start_z - min(z)) * 1000.0
         lifted = float(lift.split("=")[1])

@@ -159,99 +159,132 @@ def analyse(table: TrialTable, options: AnalysisOptions,
     groups = list(_groups(table))
 
     with progress.step("success rates (Table I)"):
-        excluded_all = {"aborted": 0, "rejected": 0}
-        if any(c.get("incomplete") for c in table.excluded.values()):
-            excluded_all["incomplete"] = 0  # trials with lost wrench samples (results.csv)
-        excluded: dict[str, dict[str, int]] = {}
-        rates: dict[str, Any] = {}
-        for peg, part in groups:
-            trials, successes = len(part), int(part.success.sum())
-            reached = int(part.success_or_partial.sum())
-            rates[peg] = {"trials": trials, "successes": successes,
-                          "partials": reached - successes, "failures": trials - reached,
-                          "rate": successes / trials if trials else None,
-                          "success_or_partial_rate": reached / trials if trials else None}
-            if peg != "all":
-                counts = table.excluded.get(peg, {"aborted": 0, "rejected": 0})
-                excluded[peg] = {key: counts.get(key, 0) for key in excluded_all}
-                for key in excluded_all:
-                    excluded_all[key] += excluded[peg][key]
-        for peg, counts in table.excluded.items():
-            if peg not in excluded:  # a peg whose trials were all aborted or rejected
-                excluded[peg] = dict(counts)
-                for key in excluded_all:
-                    excluded_all[key] += counts.get(key, 0)
-        excluded["all"] = excluded_all
-        results["success_rate"] = rates
-        results["excluded"] = excluded
+        results["success_rate"] = _success_rates(groups)
+        results["excluded"] = _excluded_counts(table)
         results["category_successes"] = {peg: category_successes(part) for peg, part in groups}
-
     with progress.step("histogram fits (Fig. 4)"):
-        fits: dict[str, Any] = {}
-        for peg, part in groups:
-            extra["hist"][peg] = {}
-            fits[peg] = {}
-            for column, name in enumerate(PARAMETER_NAMES):
-                fit = stats.histogram_fit(part.x[:, column], part.success, options.bins)
-                extra["hist"][peg][name] = fit
-                fits[peg][name] = fit.as_dict()
-        results["histogram_fits"] = fits
-
+        results["histogram_fits"] = _histogram_fits(groups, options.bins, extra["hist"])
     with progress.step("PCA of successes and random-subset test"):
-        pcas: dict[str, Any] = {}
-        subsets: dict[str, Any] = {}
-        for peg, part in groups:
-            x_success = part.x[part.success]
-            extra["groups"][peg] = part
-            if x_success.shape[0] >= 2:
-                result = stats.pca(x_success)
-                extra["pca"][peg] = result
-                pcas[peg] = {"n": int(x_success.shape[0]), **result.as_dict()}
-            else:
-                pcas[peg] = {"n": int(x_success.shape[0]), "vaf": None, "cumulative": None,
-                             "vaf3": None}
-            subsets[peg] = stats.random_subset_test(part.x, part.success, options.repetitions,
-                                                    _rng(options.seed, peg))
-        results["pca"] = pcas
-        results["random_subset"] = subsets
-
+        results["pca"], results["random_subset"] = _pca_and_random_subsets(groups, options,
+                                                                           extra)
     with progress.step("k-means with silhouettes"):
-        kmeans: dict[str, Any] = {}
-        for peg, part in groups:
-            result = stats.kmeans_silhouette(part.x[part.success], options.k_values,
-                                             options.replicates, options.seed)
-            kmeans[peg] = result.as_dict()
-            if result.labels is not None:
-                extra["labels"][peg] = result.labels
-        results["kmeans"] = kmeans
-
+        results["kmeans"] = _kmeans(groups, options, extra["labels"])
     with progress.step("MANOVA of the clusters"):
-        manova: dict[str, Any] = {}
-        for peg, part in groups:
-            labels = extra["labels"].get(peg)
-            if labels is None:
-                manova[peg] = {"dimensions": [], "dimension": None,
-                               "note": "no clustering (too few successes)"}
-                continue
-            manova[peg] = stats.manova1(part.x[part.success], labels)
-        results["manova"] = manova
-
+        results["manova"] = _manova(groups, extra["labels"])
     with progress.step("predicted-success distribution"):
-        target = options.predicted_target
-        if target == 0:
-            results["predicted"] = {"enabled": False,
-                                    "reason": "off (give --model or --predicted-samples N)"}
-        else:
-            try:
-                model = predictor_factory(options.model)
-                summary = predicted_successes(
-                    model, table.pegs(), target, _rng(options.seed, "all"),
-                    max_draws=options.predicted_max_draws, bins=options.bins)
-                results["predicted"] = {"enabled": True, "model": options.model or "shipped",
-                                        "target": target, "pegs": summary}
-            except PredictorUnavailable as error:
-                results["predicted"] = {"enabled": False, "reason": str(error)}
+        results["predicted"] = _predicted(table, options, predictor_factory)
     return plain(results), extra
+
+
+def _success_rates(groups: list[tuple[str, TrialTable]]) -> dict[str, Any]:
+    """Table I: trials, successes, partials and failures of each peg and of all."""
+    rates: dict[str, Any] = {}
+    for peg, part in groups:
+        trials, successes = len(part), int(part.success.sum())
+        reached = int(part.success_or_partial.sum())
+        rates[peg] = {"trials": trials, "successes": successes,
+                      "partials": reached - successes, "failures": trials - reached,
+                      "rate": successes / trials if trials else None,
+                      "success_or_partial_rate": reached / trials if trials else None}
+    return rates
+
+
+def _excluded_counts(table: TrialTable) -> dict[str, dict[str, int]]:
+    """Aborted, rejected (and, when any, incomplete) trials of each peg and their sum."""
+    excluded_all = {"aborted": 0, "rejected": 0}
+    if any(c.get("incomplete") for c in table.excluded.values()):
+        excluded_all["incomplete"] = 0  # trials with lost wrench samples (results.csv)
+    excluded: dict[str, dict[str, int]] = {}
+    for peg in table.pegs():
+        counts = table.excluded.get(peg, {"aborted": 0, "rejected": 0})
+        excluded[peg] = {key: counts.get(key, 0) for key in excluded_all}
+        for key in excluded_all:
+            excluded_all[key] += excluded[peg][key]
+    for peg, counts in table.excluded.items():
+        if peg not in excluded:  # a peg whose trials were all aborted or rejected
+            excluded[peg] = dict(counts)
+            for key in excluded_all:
+                excluded_all[key] += counts.get(key, 0)
+    excluded["all"] = excluded_all
+    return excluded
+
+
+def _histogram_fits(groups: list[tuple[str, TrialTable]], bins: int,
+                    fits_out: dict[str, Any]) -> dict[str, Any]:
+    """Fig. 4: a linear fit to each parameter's success-rate histogram (fits kept in
+    ``fits_out`` for the figures)."""
+    fits: dict[str, Any] = {}
+    for peg, part in groups:
+        fits_out[peg] = {}
+        fits[peg] = {}
+        for column, name in enumerate(PARAMETER_NAMES):
+            fit = stats.histogram_fit(part.x[:, column], part.success, bins)
+            fits_out[peg][name] = fit
+            fits[peg][name] = fit.as_dict()
+    return fits
+
+
+def _pca_and_random_subsets(groups: list[tuple[str, TrialTable]], options: AnalysisOptions,
+                            extra: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """PCA of each peg's successes and the random-subset test of its VAF slope."""
+    pcas: dict[str, Any] = {}
+    subsets: dict[str, Any] = {}
+    for peg, part in groups:
+        x_success = part.x[part.success]
+        extra["groups"][peg] = part
+        if x_success.shape[0] >= 2:
+            result = stats.pca(x_success)
+            extra["pca"][peg] = result
+            pcas[peg] = {"n": int(x_success.shape[0]), **result.as_dict()}
+        else:
+            pcas[peg] = {"n": int(x_success.shape[0]), "vaf": None, "cumulative": None,
+                         "vaf3": None}
+        subsets[peg] = stats.random_subset_test(part.x, part.success, options.repetitions,
+                                                _rng(options.seed, peg))
+    return pcas, subsets
+
+
+def _kmeans(groups: list[tuple[str, TrialTable]], options: AnalysisOptions,
+            labels_out: dict[str, Any]) -> dict[str, Any]:
+    """K-means of each peg's successes, k chosen by silhouette (labels kept in ``labels_out``)."""
+    kmeans: dict[str, Any] = {}
+    for peg, part in groups:
+        result = stats.kmeans_silhouette(part.x[part.success], options.k_values,
+                                         options.replicates, options.seed)
+        kmeans[peg] = result.as_dict()
+        if result.labels is not None:
+            labels_out[peg] = result.labels
+    return kmeans
+
+
+def _manova(groups: list[tuple[str, TrialTable]], labels: dict[str, Any]) -> dict[str, Any]:
+    """One-way MANOVA of each peg's clusters."""
+    manova: dict[str, Any] = {}
+    for peg, part in groups:
+        peg_labels = labels.get(peg)
+        if peg_labels is None:
+            manova[peg] = {"dimensions": [], "dimension": None,
+                           "note": "no clustering (too few successes)"}
+            continue
+        manova[peg] = stats.manova1(part.x[part.success], peg_labels)
+    return manova
+
+
+def _predicted(table: TrialTable, options: AnalysisOptions,
+               predictor_factory: Callable[[str | None], SuccessPredictor]) -> dict[str, Any]:
+    """Figs. 9-10: a predictor's successes over uniform draws, or why it is off."""
+    target = options.predicted_target
+    if target == 0:
+        return {"enabled": False, "reason": "off (give --model or --predicted-samples N)"}
+    try:
+        model = predictor_factory(options.model)
+        summary = predicted_successes(
+            model, table.pegs(), target, _rng(options.seed, "all"),
+            max_draws=options.predicted_max_draws, bins=options.bins)
+    except PredictorUnavailable as error:
+        return {"enabled": False, "reason": str(error)}
+    return {"enabled": True, "model": options.model or "shipped", "target": target,
+            "pegs": summary}
 
 
 def _fmt(value: Any, digits: int = 3, percent: bool = False) -> str:
@@ -306,18 +339,30 @@ def write_figures(results: dict[str, Any], extra: dict[str, Any], out: Path,
 def render_report(results: dict[str, Any], figure_names: list[str], source: str,
                   elapsed_s: float) -> str:
     """The Markdown report: every table of the paper this data allows, with the figures."""
+    settings = results["settings"]
     lines = ["# Analysis report", "",
-             f"Input: {source}. Seed {results['settings']['seed']}, "
-             f"{results['settings']['bins']} histogram bins, "
-             f"{results['settings']['random_subset_repetitions']} random subsets, k-means "
-             f"k = {results['settings']['kmeans_k'][0]}..{results['settings']['kmeans_k'][-1]} "
-             f"with {results['settings']['kmeans_replicates']} replicates. "
+             f"Input: {source}. Seed {settings['seed']}, "
+             f"{settings['bins']} histogram bins, "
+             f"{settings['random_subset_repetitions']} random subsets, k-means "
+             f"k = {settings['kmeans_k'][0]}..{settings['kmeans_k'][-1]} "
+             f"with {settings['kmeans_replicates']} replicates. "
              f"Runtime {elapsed_s:.1f} s. Every number is in `results.json` "
              "(null = undefined for these data).", ""]
-    lines += ["## 1. Success rate per peg (Table I)", "",
-              "| peg | trials | successes | partials | failures | success rate | "
-              "success-or-partial rate | aborted | rejected |",
-              "|---|---|---|---|---|---|---|---|---|"]
+    lines += _success_rate_section(results, figure_names)
+    lines += _histogram_section(results, figure_names)
+    lines += _pca_section(results, figure_names)
+    lines += _kmeans_section(results, figure_names)
+    lines += _manova_section(results)
+    lines += _predicted_section(results, figure_names)
+    return "\n".join(lines) + "\n"
+
+
+def _success_rate_section(results: dict[str, Any], figure_names: list[str]) -> list[str]:
+    """Section 1: Table I and the successes per design category."""
+    lines = ["## 1. Success rate per peg (Table I)", "",
+             "| peg | trials | successes | partials | failures | success rate | "
+             "success-or-partial rate | aborted | rejected |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for peg, row in results["success_rate"].items():
         excluded = results["excluded"].get(peg, {"aborted": 0, "rejected": 0})
         lines.append(f"| {peg} | {row['trials']} | {row['successes']} | {row['partials']} | "
@@ -343,11 +388,15 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
         cells = ["/".join(map(str, c[name])) if c[name] is not None else "n/a"
                  for c in results["category_successes"].values()]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += [""]
-    lines += ["## 2. Success-rate histograms with linear fits (Fig. 4, appendix tables)", "",
-              f"{results['settings']['bins']} equal-width bins between each parameter's "
-              "observed min and max; rate = successes / trials per bin (fraction); the line is "
-              "fitted to (bin centre in the parameter's units, rate); p tests a zero slope.", ""]
+    return lines + [""]
+
+
+def _histogram_section(results: dict[str, Any], figure_names: list[str]) -> list[str]:
+    """Section 2: the histogram fits of each peg (Fig. 4)."""
+    lines = ["## 2. Success-rate histograms with linear fits (Fig. 4, appendix tables)", "",
+             f"{results['settings']['bins']} equal-width bins between each parameter's "
+             "observed min and max; rate = successes / trials per bin (fraction); the line is "
+             "fitted to (bin centre in the parameter's units, rate); p tests a zero slope.", ""]
     for peg, fits in results["histogram_fits"].items():
         lines += [f"### {peg}", "", "| parameter | R² | slope (1/unit) | p |", "|---|---|---|---|"]
         for name in PARAMETER_NAMES:
@@ -357,9 +406,14 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
         lines += [""]
         if f"histograms_{peg}.png" in figure_names:
             lines += [f"![histograms {peg}](histograms_{peg}.png)", ""]
-    lines += ["## 3. PCA of the successful trials (raw units, mean-centred)", "",
-              "| peg | successes | VAF PC1..PC8 (%) | VAF3 (%) | success slope | random slope "
-              "(mean ± sd) | t | p | rank p |", "|---|---|---|---|---|---|---|---|---|"]
+    return lines
+
+
+def _pca_section(results: dict[str, Any], figure_names: list[str]) -> list[str]:
+    """Section 3: PCA of the successes and the random-subset test."""
+    lines = ["## 3. PCA of the successful trials (raw units, mean-centred)", "",
+             "| peg | successes | VAF PC1..PC8 (%) | VAF3 (%) | success slope | random slope "
+             "(mean ± sd) | t | p | rank p |", "|---|---|---|---|---|---|---|---|---|"]
     for peg, result in results["pca"].items():
         test = results["random_subset"][peg]
         vaf = " / ".join(f"{v:.1f}" for v in result["vaf"]) if result["vaf"] else "n/a"
@@ -376,40 +430,51 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
               "(1 + count) / (1 + repetitions).", ""]
     lines += [f"![{name}]({name})" for name in figure_names
               if name.startswith(("pca_vaf", "pca_projection", "random_subsets"))]
-    lines += ["", "## 4. K-means clusters of the successful trials", "",
-              "| peg | best k | mean silhouette at best k | cluster sizes |", "|---|---|---|---|"]
+    return lines
+
+
+def _kmeans_section(results: dict[str, Any], figure_names: list[str]) -> list[str]:
+    """Section 4: the k-means clusters of the successes."""
+    lines = ["", "## 4. K-means clusters of the successful trials", "",
+             "| peg | best k | mean silhouette at best k | cluster sizes |", "|---|---|---|---|"]
     for peg, result in results["kmeans"].items():
         best = result["best_k"]
         score = result["silhouette"].get(str(best)) if best is not None else None
         lines.append(f"| {peg} | {best if best is not None else 'n/a'} | {_fmt(score)} | "
                      f"{' / '.join(map(str, result['sizes'])) if result['sizes'] else 'n/a'} |")
-    lines += [""] + [f"![{name}]({name})" for name in figure_names
-                     if name.startswith("kmeans")]
-    lines += ["", "## 5. One-way MANOVA of the clusters (MATLAB manova1 dimension test)", "",
-              "| peg | d | Wilks' Λ | chi² | dof | p |", "|---|---|---|---|---|---|"]
+    return lines + [""] + [f"![{name}]({name})" for name in figure_names
+                           if name.startswith("kmeans")]
+
+
+def _manova_section(results: dict[str, Any]) -> list[str]:
+    """Section 5: the MANOVA dimension test of the clusters."""
+    lines = ["", "## 5. One-way MANOVA of the clusters (MATLAB manova1 dimension test)", "",
+             "| peg | d | Wilks' Λ | chi² | dof | p |", "|---|---|---|---|---|---|"]
     for peg, result in results["manova"].items():
         if not result.get("dimensions"):
             lines.append(f"| {peg} | n/a | n/a | n/a | n/a | {result.get('note', 'n/a')} |")
         for row in result.get("dimensions", []):
             lines.append(f"| {peg} | {row['d']} | {_fmt(row['wilks_lambda'], 4)} | "
                          f"{_fmt(row['chi2'], 1)} | {row['dof']} | {_p(row['p'])} |")
-    lines += ["", "Estimated dimension of the cluster means (smallest d not rejected at 5%): " +
-              ", ".join(f"{peg} {r.get('dimension')}" for peg, r in results["manova"].items()),
-              ""]
-    lines += ["## 6. Predicted-success distribution (Figs. 9-10)", ""]
+    return lines + [
+        "", "Estimated dimension of the cluster means (smallest d not rejected at 5%): " +
+        ", ".join(f"{peg} {r.get('dimension')}" for peg, r in results["manova"].items()), ""]
+
+
+def _predicted_section(results: dict[str, Any], figure_names: list[str]) -> list[str]:
+    """Section 6: the predicted-success distribution (Figs. 9-10), or why it is off."""
+    lines = ["## 6. Predicted-success distribution (Figs. 9-10)", ""]
     predicted = results["predicted"]
     if not predicted.get("enabled"):
-        lines += [f"Not computed: {predicted.get('reason')}.", ""]
-    else:
-        lines += [f"Model: {predicted['model']}; uniform draws over the renderable ranges until "
-                  f"{predicted['target']} predicted successes (p ≥ 0.5) per peg.", "",
-                  "| peg | draws | predicted successes | rate |", "|---|---|---|---|"]
-        for peg, summary in predicted["pegs"].items():
-            lines.append(f"| {peg} | {summary['draws']} | {summary['successes']} | "
-                         f"{_fmt(summary['rate'], percent=True)} |")
-        lines += [""] + [f"![{name}]({name})" for name in figure_names
-                         if name.startswith("predicted")]
-    return "\n".join(lines) + "\n"
+        return lines + [f"Not computed: {predicted.get('reason')}.", ""]
+    lines += [f"Model: {predicted['model']}; uniform draws over the renderable ranges until "
+              f"{predicted['target']} predicted successes (p ≥ 0.5) per peg.", "",
+              "| peg | draws | predicted successes | rate |", "|---|---|---|---|"]
+    for peg, summary in predicted["pegs"].items():
+        lines.append(f"| {peg} | {summary['draws']} | {summary['successes']} | "
+                     f"{_fmt(summary['rate'], percent=True)} |")
+    return lines + [""] + [f"![{name}]({name})" for name in figure_names
+                           if name.startswith("predicted")]
 
 
 def run_analysis(table: TrialTable, out: str | Path, options: AnalysisOptions = AnalysisOptions(),

@@ -125,12 +125,12 @@ def load_model(path: str | os.PathLike[str] | None = None
         if path.suffix not in (".pth", ".pt"):
             raise ModelError(f"{path}: expected a model directory or an authors' .pth file")
         try:
-            network = load_authors_weights(path)
+            authors_network = load_authors_weights(path)
         except ValueError as error:
             raise ModelError(str(error)) from error
         card = base_card("paper", f"authors-{path.stem}", PEGS, seed=-1)
         card["training_data"] = "the authors' run (see published_experiment.md section 6)"
-        return network, card, content_hash(path)
+        return authors_network, card, content_hash(path)
     weights, card_path = path / WEIGHTS_FILE, path / CARD_FILE
     for needed in (weights, card_path):
         if not needed.is_file():

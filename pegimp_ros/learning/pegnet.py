@@ -49,7 +49,8 @@ INFERENCE_CHUNK: Final = 4096
 
 
 def default_knots(segments_per_bin: int = SEGMENTS_PER_BIN) -> np.ndarray:
-    """PLE knots, shape (8, 3 * segments + 1): category bins split in equal parts; damping evenly."""
+    """PLE knots, shape (8, 3 * segments + 1): category bins split in equal parts; damping
+    evenly."""
     rows = []
     for name in PARAMETER_NAMES:
         limits = RENDERABLE_LIMITS[name]
@@ -119,6 +120,12 @@ def category_width(pairs: tuple[tuple[int, int], ...]) -> int:
 
 class PegNet(nn.Module):
     """Ensemble of peg-aware MLPs over piecewise-linear encoded parameters."""
+
+    # Buffers (registered in __init__): PLE knots (8, segments + 1), category boundaries (8, 2)
+    # when ``categories``, and the Platt scaling (a, b).
+    knots: torch.Tensor
+    cuts: torch.Tensor
+    platt: torch.Tensor
 
     def __init__(self, pegs: tuple[str, ...] = PEGS, members: int = 5, hidden: int = 32,
                  knots: np.ndarray | None = None, categories: bool = False,
@@ -287,22 +294,56 @@ def _fit_platt(logits: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     return a, b
 
 
-def train_pegnet(x: np.ndarray, peg: np.ndarray, success: np.ndarray, partial: np.ndarray, *,
-                 seed: int = 0, config: PegNetConfig = PegNetConfig(),
-                 max_epochs: int | None = None, progress: bool = True,
-                 pegs: tuple[str, ...] = PEGS) -> tuple[PegNet, dict[str, object]]:
-    """Train the ensemble; deterministic for ``seed`` (and a fixed number of torch threads).
+@dataclass(frozen=True)
+class _TrainingSet:
+    """The tensors of one training run (``n`` rows, ``M`` members)."""
 
-    :returns: the network (in eval mode) and a training summary (epochs, validation losses).
+    inputs: torch.Tensor  # (n, 8) raw parameters
+    pegs: torch.Tensor  # (n,) peg indices
+    targets: torch.Tensor  # (n, 2) success and partial-success labels
+    head_weight: torch.Tensor  # (2,) loss weights of the two heads
+    teacher: torch.Tensor | None  # (n,) distillation probabilities; None without distillation
+    train_mask: torch.Tensor  # (M, n) rows each member trains on
+    validation_mask: torch.Tensor  # (M, n) rows each member is validated on
+
+
+class _BestMembers:
+    """Each member's lowest validation loss so far, its epoch and its weights."""
+
+    def __init__(self, network: PegNet) -> None:
+        members = network.members
+        self.loss = torch.full((members,), float("inf"))
+        self.epoch = torch.zeros(members, dtype=torch.long)
+        self.state = {k: v.detach().clone() for k, v in network.named_parameters()}
+
+    def update(self, network: PegNet, epoch: int, validation: torch.Tensor) -> None:
+        """Keep the weights of the members whose validation loss improved."""
+        with torch.no_grad():
+            improved = validation < self.loss
+            self.loss = torch.where(improved, validation, self.loss)
+            self.epoch = torch.where(improved, torch.tensor(epoch), self.epoch)
+            for name, value in network.named_parameters():
+                self.state[name][improved] = value.detach()[improved]
+
+    def stalled(self, epoch: int, patience: int) -> bool:
+        """True when no member improved within the last ``patience`` epochs."""
+        return bool((epoch - self.epoch > patience).all())
+
+    def restore(self, network: PegNet) -> None:
+        """Load every member's best weights into ``network``."""
+        with torch.no_grad():
+            for name, value in network.named_parameters():
+                value.copy_(self.state[name])
+
+
+def _stratified_folds(x: np.ndarray, peg_index: np.ndarray, y: np.ndarray, members: int,
+                      seed: int) -> tuple[np.ndarray, int]:
+    """Fold of each row in a peg-and-label stratified k-fold split, and the number of folds.
+
+    :raises ValueError: when a peg has fewer than two successes (or two failures).
     """
     from sklearn.model_selection import StratifiedKFold
 
-    from pegimp_ros.cli.progress import progress_bar
-
-    x = np.asarray(x, dtype=np.float64)
-    peg_index = np.array([pegs.index(p) for p in peg])
-    y = np.asarray(success, dtype=bool)
-    members = config.members
     strata = peg_index * 2 + y
     counts = np.bincount(strata)
     folds = min(members, int(counts[counts > 0].min()))
@@ -312,79 +353,107 @@ def train_pegnet(x: np.ndarray, peg: np.ndarray, success: np.ndarray, partial: n
     fold_of = np.empty(len(x), dtype=np.int64)
     for fold, (_, validation) in enumerate(splitter.split(x, strata)):
         fold_of[validation] = fold
+    return fold_of, folds
+
+
+def _train_epoch(network: PegNet, optimiser: torch.optim.Optimizer, data: _TrainingSet,
+                 order: torch.Tensor, config: PegNetConfig) -> None:
+    """One pass over the rows in ``order``; each member learns from its training rows only."""
+    network.train()
+    for start in range(0, len(order), config.batch_size):
+        batch = order[start:start + config.batch_size]
+        logits = network.member_logits(data.inputs[batch], data.pegs[batch])
+        losses = nn.functional.binary_cross_entropy_with_logits(
+            logits, data.targets[batch].expand_as(logits), reduction="none")
+        losses = losses * data.head_weight
+        if data.teacher is not None:
+            soft = nn.functional.binary_cross_entropy_with_logits(
+                logits[:, :, 0], data.teacher[batch].expand_as(logits[:, :, 0]),
+                reduction="none")
+            losses = torch.cat([losses, config.distill_weight * soft.unsqueeze(-1)], -1)
+        mask = data.train_mask[:, batch].unsqueeze(-1).float()
+        loss = ((losses * mask).sum((1, 2))
+                / mask.sum((1, 2)).clamp_min(1.0)).sum()
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+
+
+def _validation_losses(network: PegNet, data: _TrainingSet) -> torch.Tensor:
+    """Each member's success-head BCE on its validation rows, shape (members,)."""
+    network.eval()
+    with torch.no_grad():
+        logits = network.member_logits(data.inputs, data.pegs)[:, :, 0]
+        losses = nn.functional.binary_cross_entropy_with_logits(
+            logits, data.targets[:, 0].expand_as(logits), reduction="none")
+        return (losses * data.validation_mask).sum(1) / data.validation_mask.sum(1)
+
+
+def _calibrate(network: PegNet, data: _TrainingSet, y: np.ndarray) -> tuple[float, float]:
+    """Fit the Platt scaling on the out-of-fold ensemble logits and store it in ``network``."""
+    with torch.no_grad():
+        network.eval()
+        raw = network.member_logits(data.inputs, data.pegs)[:, :, 0]
+        mask = data.validation_mask
+        out_of_fold = (raw * mask).sum(0) / mask.sum(0).clamp_min(1)
+        a, b = _fit_platt(out_of_fold.numpy(), y)
+        network.platt.copy_(torch.tensor([a, b]))
+    return a, b
+
+
+def train_pegnet(x: np.ndarray, peg: np.ndarray, success: np.ndarray, partial: np.ndarray, *,
+                 seed: int = 0, config: PegNetConfig = PegNetConfig(),
+                 max_epochs: int | None = None, progress: bool = True,
+                 pegs: tuple[str, ...] = PEGS) -> tuple[PegNet, dict[str, object]]:
+    """Train the ensemble; deterministic for ``seed`` (and a fixed number of torch threads).
+
+    :returns: the network (in eval mode) and a training summary (epochs, validation losses).
+    """
+    from pegimp_ros.cli.progress import progress_bar
+
+    x = np.asarray(x, dtype=np.float64)
+    peg_index = np.array([pegs.index(p) for p in peg])
+    y = np.asarray(success, dtype=bool)
+    members = config.members
+    fold_of, folds = _stratified_folds(x, peg_index, y, members, seed)
     member_fold = np.arange(members) % folds
     validation_mask = torch.as_tensor(fold_of[None, :] == member_fold[:, None])  # (M, n)
-    train_mask = ~validation_mask
 
     torch.manual_seed(seed)
     network = PegNet(pegs, members=members, hidden=config.hidden,
                      knots=default_knots(config.segments_per_bin),
                      categories=config.category_features, pairs=config.category_pairs)
-    inputs = torch.as_tensor(x, dtype=torch.float32)
-    pegs_t = torch.as_tensor(peg_index)
-    targets = torch.as_tensor(np.stack([y, np.asarray(partial, dtype=bool)], 1),
-                              dtype=torch.float32)
-    head_weight = torch.tensor([1.0, config.partial_weight])
-    distill = config.distill_weight > 0
-    if distill:
+    teacher = None
+    if config.distill_weight > 0:
         teacher = torch.as_tensor(
             _boosting_out_of_fold(x, peg_index, y, fold_of, seed, config.teacher_increasing),
             dtype=torch.float32)
+    data = _TrainingSet(
+        inputs=torch.as_tensor(x, dtype=torch.float32), pegs=torch.as_tensor(peg_index),
+        targets=torch.as_tensor(np.stack([y, np.asarray(partial, dtype=bool)], 1),
+                                dtype=torch.float32),
+        head_weight=torch.tensor([1.0, config.partial_weight]), teacher=teacher,
+        train_mask=~validation_mask, validation_mask=validation_mask)
     optimiser = torch.optim.AdamW(network.parameters(), lr=config.learning_rate,
                                   weight_decay=config.weight_decay)
     generator = torch.Generator().manual_seed(seed)
-    best_loss = torch.full((members,), float("inf"))
-    best_epoch = torch.zeros(members, dtype=torch.long)
-    best_state = {k: v.detach().clone() for k, v in network.named_parameters()}
+    best = _BestMembers(network)
     epochs = config.max_epochs if max_epochs is None else max_epochs
     bar = progress_bar(range(epochs), desc="pegimp ensemble", unit="epoch", file=sys.stderr,
                        disable=not progress, leave=False)
     epoch = 0
     for epoch in bar:
-        network.train()
-        order = torch.randperm(len(inputs), generator=generator)
-        for start in range(0, len(order), config.batch_size):
-            batch = order[start:start + config.batch_size]
-            logits = network.member_logits(inputs[batch], pegs_t[batch])
-            losses = nn.functional.binary_cross_entropy_with_logits(
-                logits, targets[batch].expand_as(logits), reduction="none")
-            losses = losses * head_weight
-            if distill:
-                soft = nn.functional.binary_cross_entropy_with_logits(
-                    logits[:, :, 0], teacher[batch].expand_as(logits[:, :, 0]),
-                    reduction="none")
-                losses = torch.cat([losses, config.distill_weight * soft.unsqueeze(-1)], -1)
-            mask = train_mask[:, batch].unsqueeze(-1).float()
-            loss = ((losses * mask).sum((1, 2))
-                    / mask.sum((1, 2)).clamp_min(1.0)).sum()
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-        network.eval()
-        with torch.no_grad():
-            logits = network.member_logits(inputs, pegs_t)[:, :, 0]
-            losses = nn.functional.binary_cross_entropy_with_logits(
-                logits, targets[:, 0].expand_as(logits), reduction="none")
-            validation = (losses * validation_mask).sum(1) / validation_mask.sum(1)
-            improved = validation < best_loss
-            best_loss = torch.where(improved, validation, best_loss)
-            best_epoch = torch.where(improved, torch.tensor(epoch), best_epoch)
-            for name, value in network.named_parameters():
-                best_state[name][improved] = value.detach()[improved]
-        bar.set_postfix(val=f"{float(best_loss.mean()):.4f}")
-        if bool((epoch - best_epoch > config.patience).all()):
+        _train_epoch(network, optimiser, data, torch.randperm(len(x), generator=generator),
+                     config)
+        best.update(network, epoch, _validation_losses(network, data))
+        bar.set_postfix(val=f"{float(best.loss.mean()):.4f}")
+        if best.stalled(epoch, config.patience):
             break
     bar.close()
-    with torch.no_grad():
-        for name, value in network.named_parameters():
-            value.copy_(best_state[name])
-        network.eval()
-        raw = network.member_logits(inputs, pegs_t)[:, :, 0]
-        out_of_fold = (raw * validation_mask).sum(0) / validation_mask.sum(0).clamp_min(1)
-        a, b = _fit_platt(out_of_fold.numpy(), y)
-        network.platt.copy_(torch.tensor([a, b]))
+    best.restore(network)
+    a, b = _calibrate(network, data, y)
     network.eval()
-    summary = {"epochs_run": epoch + 1, "best_epochs": best_epoch.tolist(),
-               "validation_bce": [round(float(v), 6) for v in best_loss],
+    summary = {"epochs_run": epoch + 1, "best_epochs": best.epoch.tolist(),
+               "validation_bce": [round(float(v), 6) for v in best.loss],
                "platt": [a, b], "folds": folds}
     return network, summary

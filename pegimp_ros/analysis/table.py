@@ -21,7 +21,7 @@ import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Final
+from typing import Final, cast
 
 import numpy as np
 
@@ -274,6 +274,8 @@ def read_bag(path: str | os.PathLike[str]) -> TrialTable:
     """
     from rosbags.highlevel import AnyReader, AnyReaderError
 
+    from pegimp_ros.learning.datasets import TrialResultFields
+
     path = Path(path)
     sources = _bag_sources(path)
     pegs: list[str] = []
@@ -288,7 +290,7 @@ def read_bag(path: str | os.PathLike[str]) -> TrialTable:
                 raise AnalysisInputError(
                     f"{path} has no {TRIAL_RESULT_TYPE} topic (types: {', '.join(types) or '-'})")
             for connection, _, raw in reader.messages(connections=connections):
-                msg = reader.deserialize(raw, connection.msgtype)
+                msg = cast(TrialResultFields, reader.deserialize(raw, connection.msgtype))
                 where = f"{path} {connection.topic} trial {msg.trial_id}"
                 pegs.append(_checked_peg(msg.peg, where))
                 rows.append([float(getattr(msg.parameters, name)) for name in PARAMETER_NAMES])

@@ -55,7 +55,8 @@ DIVERSITY_PENALTY: Final = 0.3
 
 
 class Prior(Protocol):
-    """What a prior must offer: the interface of :class:`~pegimp_ros.learning.service.FeasibilityModel`."""
+    """What a prior must offer: the interface of
+    :class:`~pegimp_ros.learning.service.FeasibilityModel`."""
 
     @property
     def pegs(self) -> tuple[str, ...]: ...

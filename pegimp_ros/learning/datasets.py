@@ -12,7 +12,7 @@ import os
 import sys
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Final
+from typing import TYPE_CHECKING, Final, Protocol, cast
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from pegimp_ros.core.paper_data import (
     read_paper_file,
     resolve_data_dir,
 )
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 TRIAL_RESULT_TYPE: Final = "pegimp_msgs/msg/TrialResult"
 #: Outcome constants of ``pegimp_msgs/msg/TrialResult``.
@@ -39,6 +42,17 @@ class DatasetError(ValueError):
     """Training data that cannot be read or holds no usable trials."""
 
 
+class TrialResultFields(Protocol):
+    """The fields of a ``TrialResult`` read back from a bag (rosbags builds its class at run
+    time from the definition in the bag; ``parameters`` has one float per parameter name)."""
+
+    campaign_id: str
+    trial_id: int
+    peg: str
+    outcome: int
+    parameters: object
+
+
 def _msg_directory() -> Path | None:
     """Where the ``pegimp_msgs`` message definitions are, installed or in the source tree."""
     candidates = []
@@ -52,7 +66,7 @@ def _msg_directory() -> Path | None:
     return None
 
 
-def pegimp_typestore() -> object:
+def pegimp_typestore() -> Typestore:
     """A Jazzy typestore with the ``pegimp_msgs`` messages registered (for bags without them)."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -110,7 +124,7 @@ def read_bag(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -
                 raise DatasetError(
                     f"{', '.join(map(str, bag_paths))}: no topic of type {TRIAL_RESULT_TYPE}")
             for connection, _, raw in reader.messages(connections=connections):
-                msg = reader.deserialize(raw, connection.msgtype)
+                msg = cast(TrialResultFields, reader.deserialize(raw, connection.msgtype))
                 outcome = int(msg.outcome)
                 if outcome not in (SUCCESS, PARTIAL, FAILURE):
                     continue

@@ -7,28 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from pegimp_ros.cli._arguments import int_at_least
 from pegimp_ros.cli.main import CommandError, plural
-
-
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
-
-
-def _at_least_two(text: str) -> int:
-    value = int(text)
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"must be at least 2, got {text}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must not be negative, got {text}")
-    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,20 +22,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("input", help="txt folder or file, campaign directory, bag or .mcap")
     parser.add_argument("--out", required=True,
                         help="output directory, created if missing (required)")
-    parser.add_argument("--bins", type=_at_least_two, default=10,
+    parser.add_argument("--bins", type=int_at_least(2), default=10,
                         help="equal-width bins per parameter histogram (default 10)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed for k-means, random subsets and sampling (default 0)")
-    parser.add_argument("--repetitions", type=_at_least_two, default=1000,
+    parser.add_argument("--repetitions", type=int_at_least(2), default=1000,
                         help="random subsets in the PCA subset test (default 1000)")
     parser.add_argument("--model", default=None,
                         help="feasibility model directory or authors' .pth for the "
                              "predicted-success section; turns the section on (default: off)")
-    parser.add_argument("--predicted-samples", type=_non_negative, default=0,
+    parser.add_argument("--predicted-samples", type=int_at_least(0), default=0,
                         help="predicted successes wanted per peg; > 0 turns the section on "
                              "with the shipped model unless --model is given (default 0: off; "
                              "1000 when only --model is given)")
-    parser.add_argument("--predicted-max-draws", type=_positive, default=500_000,
+    parser.add_argument("--predicted-max-draws", type=int_at_least(1), default=500_000,
                         help="most uniform draws per peg in the predicted section "
                              "(default 500000)")
     parser.add_argument("--no-figures", action="store_true",

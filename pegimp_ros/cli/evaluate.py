@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from pegimp_ros.cli._arguments import add_data_option
 from pegimp_ros.cli.main import CommandError
 
 
@@ -16,9 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Peg- and label-stratified k-fold cross-validation of the paper's recipe, "
                     "HistGradientBoosting with the peg as input, and the pegimp ensemble, on the "
                     "same folds; or, with --model, score one model on the given data.")
-    parser.add_argument("--data", default=None,
-                        help="data directory, authors' file or bag (default: PEGIMP_DATA_DIR or "
-                             "the shared data folder)")
+    add_data_option(parser)
     parser.add_argument("--folds", type=int, default=5,
                         help="cross-validation folds, at least 2 (default 5)")
     parser.add_argument("--seed", type=int, default=0,

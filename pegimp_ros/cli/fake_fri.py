@@ -9,21 +9,8 @@ import sys
 import threading
 import time
 
+from pegimp_ros.cli._arguments import non_negative_float, probability
 from pegimp_ros.cli.main import CommandError
-
-
-def _probability(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be within [0, 1], got {text}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not (0.0 <= value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be >= 0 and finite, got {text}")
-    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,24 +35,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="send period (default 5)")
     parser.add_argument("--receive-multiplier", type=int, default=1,
                         help="client answers every N-th message (default 1)")
-    parser.add_argument("--duration-s", type=_non_negative, default=0.0,
+    parser.add_argument("--duration-s", type=non_negative_float, default=0.0,
                         help="stop after this long (default 0: until Ctrl-C)")
-    parser.add_argument("--command-after-s", type=_non_negative,
+    parser.add_argument("--command-after-s", type=non_negative_float,
                         help="enter COMMANDING_WAIT this long after the start, as if an FRI "
                              "overlay motion started (tests a client's refusal to command)")
-    parser.add_argument("--status-interval-s", type=_non_negative, default=0.0,
+    parser.add_argument("--status-interval-s", type=non_negative_float, default=0.0,
                         help="print state and quality every this many seconds (default off)")
     faults = parser.add_argument_group("fault injection (per message sent)")
-    faults.add_argument("--loss", type=_probability, default=0.0, help="drop probability")
-    faults.add_argument("--delay-ms", type=_non_negative, default=0.0,
+    faults.add_argument("--loss", type=probability, default=0.0, help="drop probability")
+    faults.add_argument("--delay-ms", type=non_negative_float, default=0.0,
                         help="delay of a delayed message")
-    faults.add_argument("--delay-probability", type=_probability, default=0.0,
+    faults.add_argument("--delay-probability", type=probability, default=0.0,
                         help="probability that a message is delayed by --delay-ms")
-    faults.add_argument("--reorder", type=_probability, default=0.0,
+    faults.add_argument("--reorder", type=probability, default=0.0,
                         help="probability that a message is swapped with the next")
-    faults.add_argument("--wrong-version", type=_probability, default=0.0,
+    faults.add_argument("--wrong-version", type=probability, default=0.0,
                         help="probability that a message is sent in the other framing")
-    faults.add_argument("--garbage", type=_probability, default=0.0,
+    faults.add_argument("--garbage", type=probability, default=0.0,
                         help="probability of an extra datagram of random bytes")
     faults.add_argument("--seed", type=int, default=0, help="fault random seed")
     parser.set_defaults(handler=_run)

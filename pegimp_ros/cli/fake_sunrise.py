@@ -7,28 +7,8 @@ import signal
 import sys
 import threading
 
+from pegimp_ros.cli._arguments import int_at_least, non_negative_float, positive_float
 from pegimp_ros.cli.main import CommandError
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not value >= 0.0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not (value > 0.0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
-    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,25 +23,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--port", type=int, default=30001,
                         help="port to bind; 0 picks a free one (default 30001)")
     parser.add_argument("--seed", type=int, default=0, help="sim seed (default 0)")
-    parser.add_argument("--time-scale", type=_non_negative, default=1.0,
+    parser.add_argument("--time-scale", type=non_negative_float, default=1.0,
                         help="1 real time, 0 as fast as possible (default 1)")
-    parser.add_argument("--wrench-rate-hz", type=_non_negative, default=200.0,
+    parser.add_argument("--wrench-rate-hz", type=non_negative_float, default=200.0,
                         help="wrench samples per simulated second (default 200)")
     parser.add_argument("--rot-damping", choices=("fixed", "original"), default="fixed",
                         help="rotational-damping mode reported with each result (default fixed)")
     parser.add_argument("--secret-file", metavar="PATH",
                         help="file whose first line is the shared secret clients must send "
                              "(default: $PEGIMP_SUNRISE_SECRET_FILE, else $PEGIMP_SUNRISE_SECRET)")
-    parser.add_argument("--client-timeout-s", type=_positive_float, default=5.0,
+    parser.add_argument("--client-timeout-s", type=positive_float, default=5.0,
                         help="drop a client that sent no valid line for this long (default 5)")
     faults = parser.add_argument_group("fault injection")
-    faults.add_argument("--drop-after-samples", type=_positive_int, metavar="N",
+    faults.add_argument("--drop-after-samples", type=int_at_least(1), metavar="N",
                         help="drop the connection after N samples of each trial (default: never)")
-    faults.add_argument("--delay-s", type=_non_negative, default=0.0,
+    faults.add_argument("--delay-s", type=non_negative_float, default=0.0,
                         help="wait this long before handling each received line (default 0)")
-    faults.add_argument("--garbage-every", type=_positive_int, metavar="N",
+    faults.add_argument("--garbage-every", type=int_at_least(1), metavar="N",
                         help="send a malformed line after every N-th sample (default: never)")
-    faults.add_argument("--oversized-every", type=_positive_int, metavar="N",
+    faults.add_argument("--oversized-every", type=int_at_least(1), metavar="N",
                         help="send an over-long line after every N-th sample (default: never)")
     faults.add_argument("--no-handshake", action="store_true",
                         help="accept connections but never answer HELLO (default: answer)")

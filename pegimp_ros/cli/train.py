@@ -7,6 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from pegimp_ros.cli._arguments import add_data_option
 from pegimp_ros.cli.main import CommandError, plural
 
 
@@ -15,9 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "train", help="train a success-probability model",
         description="Train a model on a directory of the authors' parameters_<peg>.txt files, "
                     "one such file, or a bag with pegimp_msgs/msg/TrialResult messages.")
-    parser.add_argument("--data", default=None,
-                        help="data directory, authors' file or bag (default: PEGIMP_DATA_DIR or "
-                             "the shared data folder)")
+    add_data_option(parser)
     parser.add_argument("--pegs", default=None,
                         help="comma-separated pegs to train on, e.g. square,hexagon,cylinder "
                              "(a prior for a new peg: train on the others); default all pegs "

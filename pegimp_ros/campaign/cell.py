@@ -12,6 +12,7 @@ parent dies (Linux ``PR_SET_PDEATHSIG``) and, as a second line, watches the pare
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import signal
@@ -21,7 +22,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final, TextIO
+from typing import Any, BinaryIO, Final
 
 import yaml
 
@@ -68,7 +69,7 @@ class NodeProcess:
     killed: bool = False
     #: ``time.monotonic()`` of the last start.
     started_at: float = 0.0
-    _log: TextIO | None = field(default=None, repr=False)
+    _log: BinaryIO | None = field(default=None, repr=False)
 
     def start(self, env: Mapping[str, str]) -> None:
         fqn = f"{self.namespace.rstrip('/')}/{self.node}" if self.namespace else f"/{self.node}"
@@ -100,10 +101,8 @@ class NodeProcess:
 
     def signal(self, signum: int) -> None:
         if self.running and self.process is not None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 self.process.send_signal(signum)
-            except ProcessLookupError:
-                pass
 
     def wait(self, timeout_s: float) -> int | None:
         """Wait for the process to end; returns its exit code, or None on timeout."""

@@ -20,7 +20,8 @@ from pegimp_ros.core.impedance import PEGS, ImpedanceError, ImpedanceParameters
 SuggestFunction = Callable[[str, int, float, int], np.ndarray]
 
 
-def build_plan(config: CampaignConfig, suggest: SuggestFunction | None = None) -> list[PlannedTrial]:
+def build_plan(config: CampaignConfig,
+               suggest: SuggestFunction | None = None) -> list[PlannedTrial]:
     """The campaign's trials: pegs in the configured order, then repeats, then design rows.
 
     For the paper design, ``count`` > 0 picks a seeded random subset of that many of the 6561
@@ -31,43 +32,11 @@ def build_plan(config: CampaignConfig, suggest: SuggestFunction | None = None) -
     :raises CampaignConfigError: the design cannot be built (file unreadable, invalid sets,
         no predictor for the suggested design).
     """
-    per_peg: list[tuple[str, np.ndarray]] = []
     try:
         if config.design == "file":
-            x, pegs = read_design_file(config.design_file)
-            if pegs is None:
-                per_peg = [(peg, x) for peg in config.pegs]
-            else:
-                unknown = sorted(set(pegs) - set(config.pegs))
-                if unknown:
-                    raise CampaignConfigError(
-                        f"design file {config.design_file} has rows for {', '.join(unknown)}, "
-                        f"which the campaign does not list (pegs: {', '.join(config.pegs)})")
-                labels = np.asarray(pegs)
-                per_peg = [(peg, x[labels == peg]) for peg in config.pegs]
+            per_peg = _file_design(config)
         else:
-            for peg in config.pegs:
-                seed = [config.seed, PEGS.index(peg)]
-                if config.design == "paper":
-                    x = paper_design(seed)
-                    if 0 < config.count < len(x):
-                        # A seeded random subset of the 3^8 rows, kept in the authors' order.
-                        rows = np.random.default_rng([config.seed, PEGS.index(peg), 1]).choice(
-                            len(x), size=config.count, replace=False)
-                        x = x[np.sort(rows)]
-                elif config.design == "uniform":
-                    x = uniform_design(config.count, seed)
-                else:
-                    if suggest is None:
-                        raise CampaignConfigError(
-                            "the suggested design needs the predictor's suggest service")
-                    x = np.asarray(suggest(peg, config.count, config.min_probability,
-                                           config.seed + PEGS.index(peg)), dtype=np.float64)
-                    if x.shape[0] < config.count:
-                        raise CampaignConfigError(
-                            f"the predictor suggested only {x.shape[0]} of {config.count} sets "
-                            f"for {peg} at p >= {config.min_probability}")
-                per_peg.append((peg, x))
+            per_peg = [(peg, _peg_design(config, peg, suggest)) for peg in config.pegs]
     except DesignError as error:
         raise CampaignConfigError(str(error)) from None
     plan: list[PlannedTrial] = []
@@ -84,3 +53,43 @@ def build_plan(config: CampaignConfig, suggest: SuggestFunction | None = None) -
     if not plan:
         raise CampaignConfigError("the design holds no trials for the configured pegs")
     return plan
+
+
+def _file_design(config: CampaignConfig) -> list[tuple[str, np.ndarray]]:
+    """The design file's rows for each peg: all rows for every peg, or, when the file has a
+    peg column, each peg's own rows (a peg the campaign does not list is refused)."""
+    x, pegs = read_design_file(config.design_file)
+    if pegs is None:
+        return [(peg, x) for peg in config.pegs]
+    unknown = sorted(set(pegs) - set(config.pegs))
+    if unknown:
+        raise CampaignConfigError(
+            f"design file {config.design_file} has rows for {', '.join(unknown)}, "
+            f"which the campaign does not list (pegs: {', '.join(config.pegs)})")
+    labels = np.asarray(pegs)
+    return [(peg, x[labels == peg]) for peg in config.pegs]
+
+
+def _peg_design(config: CampaignConfig, peg: str,
+                suggest: SuggestFunction | None) -> np.ndarray:
+    """One peg's rows of the paper, uniform or suggested design, seeded by (seed, peg)."""
+    seed = [config.seed, PEGS.index(peg)]
+    if config.design == "paper":
+        x = paper_design(seed)
+        if 0 < config.count < len(x):
+            # A seeded random subset of the 3^8 rows, kept in the authors' order.
+            rows = np.random.default_rng([config.seed, PEGS.index(peg), 1]).choice(
+                len(x), size=config.count, replace=False)
+            x = x[np.sort(rows)]
+        return x
+    if config.design == "uniform":
+        return uniform_design(config.count, seed)
+    if suggest is None:
+        raise CampaignConfigError("the suggested design needs the predictor's suggest service")
+    x = np.asarray(suggest(peg, config.count, config.min_probability,
+                           config.seed + PEGS.index(peg)), dtype=np.float64)
+    if x.shape[0] < config.count:
+        raise CampaignConfigError(
+            f"the predictor suggested only {x.shape[0]} of {config.count} sets "
+            f"for {peg} at p >= {config.min_probability}")
+    return x

@@ -133,11 +133,13 @@ class CampaignStore:
         self.finished = finished
         #: Highest attempt number logged per trial id (attempt numbers go on across runs).
         self.last_attempt = read_attempts(directory / ATTEMPTS_FILE, repair=True)
-        self._handle = open(directory / RESULTS_FILE, "a", encoding="utf-8", newline="")
+        # Both files stay open for appends until close().
+        self._handle = open(directory / RESULTS_FILE, "a", encoding="utf-8",  # noqa: SIM115
+                            newline="")
         if self._handle.tell() == 0:
             _fsync_append(self._handle, ",".join(RESULT_COLUMNS) + "\n")
-        self._attempts_handle = open(directory / ATTEMPTS_FILE, "a", encoding="utf-8",
-                                     newline="")
+        self._attempts_handle = open(directory / ATTEMPTS_FILE, "a",  # noqa: SIM115
+                                     encoding="utf-8", newline="")
         if self._attempts_handle.tell() == 0:
             _fsync_append(self._attempts_handle, ",".join(ATTEMPT_COLUMNS) + "\n")
 

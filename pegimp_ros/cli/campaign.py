@@ -4,8 +4,9 @@ Starts the nodes as child processes (namespaced ``/cell1 ...`` when ``--cells`` 
 progress bar from ``campaign_status``, stops everything cleanly at the end or on Ctrl-C and
 prints a summary. Results land in ``OUT/results.csv`` (every attempt in ``OUT/attempts.csv``),
 the bag in ``OUT/bag/`` (``OUT/bag_1/`` ... after ``--resume`` or a recorder restart;
-``pegimp analyze OUT`` reads the whole campaign). One writer per campaign directory: a second ``pegimp campaign`` on the
-same ``--out`` is refused while the first (or one of its nodes) runs. The nodes end when this
+``pegimp analyze OUT`` reads the whole campaign). One writer per campaign directory: a second
+``pegimp campaign`` on the same ``--out`` is refused while the first (or one of its nodes)
+runs. The nodes end when this
 command dies, however it dies. Exit codes: 0 complete (or stopped at ``--limit``), 1 error,
 3 trials left without an outcome (continue with ``--resume``), 130 interrupted.
 """
@@ -19,6 +20,8 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Set as AbstractSet
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,7 +33,10 @@ from pegimp_ros.cli.main import CommandError, plural
 __all__ = ["bag_results", "bag_vs_results", "register", "run_campaign"]
 
 if TYPE_CHECKING:
+    from pegimp_ros.campaign.cell import CellProcessError, LocalCell, NodeProcess
     from pegimp_ros.campaign.config import CampaignConfig
+    from pegimp_ros.campaign.lock import CampaignLock
+    from pegimp_ros.campaign.store import ResultRow
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,6 +44,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "campaign", help="run a campaign on a local cell (fake or real robot)",
         description="Run an impedance campaign: starts the trial scheduler, one robot bridge "
                     "per cell, the recorder and the predictor, and stops them at the end.")
+    _add_design_options(parser)
+    _add_robot_options(parser)
+    _add_trial_options(parser)
+    _add_output_options(parser)
+    parser.set_defaults(handler=run_campaign)
+
+
+def _add_design_options(parser: argparse.ArgumentParser) -> None:
+    """What runs: pegs, design, sets, repeats, limit and seed."""
     parser.add_argument("--peg", action="append", required=True,
                         help="peg to run (repeat for several): triangle square hexagon cylinder "
                              "(required)")
@@ -57,6 +72,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "no limit)")
     parser.add_argument("--seed", type=int, default=0,
                         help="design and simulation seed (default 0)")
+
+
+def _add_robot_options(parser: argparse.ArgumentParser) -> None:
+    """Which robots: cells, backend and the backends' settings."""
     parser.add_argument("--cells", type=int, default=1,
                         help="robots working in parallel, one bridge each (default 1)")
     parser.add_argument("--backend", default="sim",
@@ -78,6 +97,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "(default 0)")
     parser.add_argument("--wrench-rate-hz", type=float, default=10.0,
                         help="sim: wrench samples per second of trial time (default 10)")
+
+
+def _add_trial_options(parser: argparse.ArgumentParser) -> None:
+    """How long trials and outages may last, and how often a trial is retried."""
     parser.add_argument("--trial-timeout", type=float, default=60.0,
                         help="seconds a trial may take before it is aborted and retried "
                              "(default 60)")
@@ -87,6 +110,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--max-outage", type=float, default=0.0, metavar="SECONDS",
                         help="end the campaign when every cell's robot has been unreachable or "
                              "failing for this long (default 0: wait for it to come back)")
+
+
+def _add_output_options(parser: argparse.ArgumentParser) -> None:
+    """Where results go, resuming, and the optional nodes (recorder, predictor) and display."""
     parser.add_argument("--campaign-id", default="",
                         help="name of the campaign (default: the name of --out)")
     parser.add_argument("--out", required=True,
@@ -105,10 +132,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar on stderr (default: a bar on a terminal, a line "
                              "every few seconds otherwise)")
-    parser.set_defaults(handler=run_campaign)
 
 
-def _config_from_args(args: argparse.Namespace):
+def _config_from_args(args: argparse.Namespace) -> CampaignConfig:
     from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 
     out = Path(args.out)
@@ -170,7 +196,7 @@ def run_campaign(args: argparse.Namespace) -> int:
         lock.release()
 
 
-def _lock_directory(directory: Path):
+def _lock_directory(directory: Path) -> CampaignLock:
     """Take the campaign directory's lock; a live holder is refused with a one-line error."""
     from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError, holder_pid
 
@@ -194,20 +220,70 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
-    from pegimp_ros.campaign.lock import LOCK_FD_ENV
+@dataclass
+class _CellNodes:
+    """The node processes of one campaign run (recorder and predictor may be off)."""
+
+    recorder: NodeProcess | None
+    predictor: NodeProcess | None
+    bridges: list[NodeProcess]
+    scheduler: NodeProcess
+    #: Bags of this run: the recorder's first, then one per recorder restart.
+    bag_dirs: list[Path]
+
+    def started_first(self) -> list[NodeProcess]:
+        """The nodes that start before the scheduler: recorder, predictor, bridges."""
+        return [p for p in (self.recorder, self.predictor) if p is not None] + self.bridges
+
+
+def _run_locked(args: argparse.Namespace, config: CampaignConfig, directory: Path,
+                lock: CampaignLock) -> int:
+    from pegimp_ros.campaign.cell import CellProcessError, LocalCell
     from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 
     before = set(read_results(directory / RESULTS_FILE))
+    _skip_missing_nodes(args, config)
+    cell = LocalCell(directory)
+    nodes = _add_nodes(cell, args, config, lock)
+    interrupted = threading.Event()
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
+    previous_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
+    monitor = None
+    run_started = time.time()
+    try:
+        with cell:
+            for process in nodes.started_first():
+                cell.start(process)
+            monitor = _Monitor(config, recording=nodes.recorder is not None)
+            _run_scheduler(cell, nodes, config, monitor, interrupted,
+                           progress=not args.no_progress)
+            if not nodes.scheduler.running and not interrupted.is_set():
+                _wait_for_recorder(nodes, monitor, directory, run_started, interrupted)
+            recorder = nodes.recorder
+            codes = cell.stop(last=(recorder,) if recorder is not None else ())
+    except CellProcessError as error:
+        raise CommandError(str(error)) from None
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous_term)
+        if monitor is not None:
+            monitor.close()
+    times = cell.stop_times()
+    if times:
+        slowest = max(times, key=lambda label: times[label])
+        print(f"nodes stopped: slowest {slowest} {times[slowest]:.2f} s after SIGINT")
+    return _summarise(config, directory, nodes.bag_dirs, codes, interrupted.is_set(), before,
+                      cell.slow_stops())
 
+
+def _skip_missing_nodes(args: argparse.Namespace, config: CampaignConfig) -> None:
+    """Turn off recording or the predictor when their node is not installed (with a note);
+    the suggested design cannot do without the predictor."""
     import importlib.util
-
-    from pegimp_ros.campaign.cell import CellProcessError, LocalCell
 
     def available(node: str) -> bool:
         return importlib.util.find_spec(f"pegimp_ros.nodes.{node}") is not None
 
-    cell = LocalCell(directory)
     if not args.no_record and not available("recorder"):
         print("note: the recorder node is not installed; no bag is recorded", file=sys.stderr)
         args.no_record = True
@@ -216,7 +292,14 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
             raise CommandError("the suggested design needs the predictor node, which is not "
                                "installed")
         args.no_predictor = True
-    bag_dir = None if args.no_record else _next_bag_dir(directory)
+
+
+def _add_nodes(cell: LocalCell, args: argparse.Namespace, config: CampaignConfig,
+               lock: CampaignLock) -> _CellNodes:
+    """Declare the run's nodes with their parameters (none is started yet)."""
+    from pegimp_ros.campaign.lock import LOCK_FD_ENV
+
+    bag_dir = None if args.no_record else _next_bag_dir(cell.directory)
     recorder = None
     if bag_dir is not None:
         recorder = cell.add("recorder", "recorder", {"output_dir": str(bag_dir)})
@@ -233,72 +316,62 @@ def _run_locked(args: argparse.Namespace, config, directory: Path, lock) -> int:
              "port": args.port + index - 1, "default_trial_timeout_s": args.trial_timeout,
              "replay_data": str(Path(args.replay_data).resolve()) if args.replay_data else ""},
             namespace=namespace))
-    scheduler_parameters: dict[str, Any] = {
+    # The scheduler writes the ledger under this command's lock (it inherits the descriptor).
+    scheduler = cell.add("trial_scheduler", "trial_scheduler",
+                         _scheduler_parameters(args, config, recording=recorder is not None),
+                         pass_fds=(lock.fd,), extra_env={LOCK_FD_ENV: str(lock.fd)})
+    return _CellNodes(recorder, predictor, bridges, scheduler,
+                      [] if bag_dir is None else [bag_dir])
+
+
+def _scheduler_parameters(args: argparse.Namespace, config: CampaignConfig,
+                          recording: bool) -> dict[str, Any]:
+    """The trial scheduler's node parameters: the campaign and how its cell is wired."""
+    return {
         "campaign_id": config.campaign_id, "pegs": list(config.pegs), "design": config.design,
         "seed": config.seed, "count": config.count, "repeats": config.repeats,
         "trial_timeout_s": config.trial_timeout_s, "max_retries": config.max_retries,
         "output_dir": config.output_dir, "cells": list(config.cells),
         "design_file": config.design_file, "min_probability": config.min_probability,
         "limit": config.limit, "service_timeout_s": 60.0,
-        "command_subscribers": 1 if recorder is None else 2,
-        "result_subscribers": 1 if recorder is None else 2,
-        "confirm_recording": recorder is not None,
+        "command_subscribers": 2 if recording else 1,
+        "result_subscribers": 2 if recording else 1,
+        "confirm_recording": recording,
         "max_outage_s": float(args.max_outage),
         "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else
                            f"{args.backend} {c or '/'}" for i, c in enumerate(config.cells)]}
-    # The scheduler writes the ledger under this command's lock (it inherits the descriptor).
-    scheduler = cell.add("trial_scheduler", "trial_scheduler", scheduler_parameters,
-                         pass_fds=(lock.fd,), extra_env={LOCK_FD_ENV: str(lock.fd)})
 
-    interrupted = threading.Event()
-    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
-    previous_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.set())
-    monitor = None
-    bag_dirs = [] if bag_dir is None else [bag_dir]
-    run_started = time.time()
-    try:
-        with cell:
-            for process in [p for p in (recorder, predictor) if p is not None] + bridges:
-                cell.start(process)
-            # The predictor is needed only by the suggested design; elsewhere it is a service
-            # for other nodes, and its failure is reported without stopping the campaign.
-            required: list = []
-            optional = []
-            if predictor is not None:
-                (required if config.design == "suggested" else optional).append(predictor)
-            monitor = _Monitor(config, recording=recorder is not None)
-            monitor.wait_ready(cell, required + bridges + ([recorder] if recorder else []),
-                               interrupted, timeout_s=60.0)
-            if not interrupted.is_set():
-                cell.start(scheduler)
-                monitor.follow(cell, scheduler, required, bridges, optional, interrupted,
-                               progress=not args.no_progress, recorder=recorder,
-                               bag_dirs=bag_dirs)
-            if recorder is not None and bag_dirs and recorder.running and \
-                    not scheduler.running and not interrupted.is_set():
-                # The bridges stay up (to resend) until the recorder has every result.
-                expected = _results_received_since(directory, run_started)
-                waited = time.monotonic()
-                if monitor.wait_recorded(expected, bag_dirs[-1], 20.0, interrupted):
-                    print(f"recorder has all {expected} results of this run "
-                          f"({time.monotonic() - waited:.1f} s after the scheduler ended)")
-                else:
-                    print(f"warning: the recorder did not confirm all {expected} results of "
-                          "this run within 20 s", file=sys.stderr)
-            codes = cell.stop(last=(recorder,) if recorder is not None else ())
-    except CellProcessError as error:
-        raise CommandError(str(error)) from None
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        signal.signal(signal.SIGTERM, previous_term)
-        if monitor is not None:
-            monitor.close()
-    times = cell.stop_times()
-    if times:
-        slowest = max(times, key=times.get)
-        print(f"nodes stopped: slowest {slowest} {times[slowest]:.2f} s after SIGINT")
-    return _summarise(config, directory, bag_dirs, codes, interrupted.is_set(), before,
-                      cell.slow_stops())
+
+def _run_scheduler(cell: LocalCell, nodes: _CellNodes, config: CampaignConfig,
+                   monitor: _Monitor, interrupted: threading.Event, progress: bool) -> None:
+    """Wait until the started nodes listen, then run the scheduler to its end."""
+    # The predictor is needed only by the suggested design; elsewhere it is a service for
+    # other nodes, and its failure is reported without stopping the campaign.
+    predictor = [] if nodes.predictor is None else [nodes.predictor]
+    required, optional = (predictor, []) if config.design == "suggested" else ([], predictor)
+    recorder = nodes.recorder
+    monitor.wait_ready(cell, required + nodes.bridges + ([recorder] if recorder else []),
+                       interrupted, timeout_s=60.0)
+    if not interrupted.is_set():
+        cell.start(nodes.scheduler)
+        monitor.follow(cell, nodes.scheduler, required, nodes.bridges, optional, interrupted,
+                       progress=progress, recorder=recorder, bag_dirs=nodes.bag_dirs)
+
+
+def _wait_for_recorder(nodes: _CellNodes, monitor: _Monitor, directory: Path,
+                       run_started: float, interrupted: threading.Event) -> None:
+    """After the scheduler ended: keep the bridges up (to resend) until the recorder has every
+    result of this run, for up to 20 s."""
+    if nodes.recorder is None or not nodes.bag_dirs or not nodes.recorder.running:
+        return
+    expected = _results_received_since(directory, run_started)
+    waited = time.monotonic()
+    if monitor.wait_recorded(expected, nodes.bag_dirs[-1], 20.0, interrupted):
+        print(f"recorder has all {expected} results of this run "
+              f"({time.monotonic() - waited:.1f} s after the scheduler ended)")
+    else:
+        print(f"warning: the recorder did not confirm all {expected} results of "
+              "this run within 20 s", file=sys.stderr)
 
 
 def _results_received_since(directory: Path, since: float) -> int:
@@ -309,12 +382,36 @@ def _results_received_since(directory: Path, since: float) -> int:
                if row.at >= since and not row.detail.startswith("no result within"))
 
 
-def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, int | None],
-               interrupted: bool, before: set[int] = frozenset(),
+def _summarise(config: CampaignConfig, directory: Path, bag_dirs: list[Path],
+               codes: dict[str, int | None], interrupted: bool,
+               before: AbstractSet[int] = frozenset(),
                slow: dict[str, float] | None = None) -> int:
+    """Print what the run left (counts, files, checks) and return the command's exit code."""
     from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 
     rows = read_results(directory / RESULTS_FILE)
+    _print_counts(config, directory, rows, bag_dirs, this_run_only=bool(before))
+    status = 0
+    incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
+                     and not row.samples_complete)
+    if incomplete:
+        print(f"warning: {incomplete} trials have incomplete wrench data (see the "
+              "wrench_samples columns)", file=sys.stderr)
+    if not _bag_matches_results(config, directory, rows, bag_dirs, before):
+        status = 1
+    if slow:
+        print("error: nodes that did not end within 2 s of SIGINT: "
+              + ", ".join(f"{label} ({seconds:.1f} s)" for label, seconds in slow.items()),
+              file=sys.stderr)
+        status = 1
+    return _exit_code(directory, rows, codes, interrupted, status)
+
+
+def _print_counts(config: CampaignConfig, directory: Path, rows: dict[int, ResultRow],
+                  bag_dirs: list[Path], this_run_only: bool) -> None:
+    """Outcome counts (per cell when several) and where results, bags and logs are."""
+    from pegimp_ros.campaign.store import RESULTS_FILE
+
     counts = collections.Counter(row.outcome for row in rows.values())
     per_cell = collections.Counter(row.cell for row in rows.values())
     done = len(rows)
@@ -329,36 +426,37 @@ def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, i
     print(f"results: {directory / RESULTS_FILE}")
     if bag_dirs:
         print(f"bag:     {', '.join(str(b) for b in bag_dirs)}"
-              + (" (this run)" if before else ""))
+              + (" (this run)" if this_run_only else ""))
     print(f"logs:    {directory / 'logs'}")
     all_bags = campaign_bags(directory)
     print(f"all data: {directory} (results.csv"
           + (f" and {plural(len(all_bags), 'bag')}: {', '.join(b.name for b in all_bags)}"
              if all_bags else "") + f"); analyse it with `pegimp analyze {directory} --out DIR`")
-    status = 0
-    incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
-                     and not row.samples_complete)
-    if incomplete:
-        print(f"warning: {incomplete} trials have incomplete wrench data (see the "
-              "wrench_samples columns)", file=sys.stderr)
-    if any(_has_data(b) for b in bag_dirs):
-        try:
-            problems = bag_vs_results([b for b in bag_dirs if _has_data(b)],
-                                      directory, set(before), config.campaign_id)
-        except Exception as error:  # noqa: BLE001 - a broken bag is reported, not raised
-            problems = [f"cannot read the bag: {type(error).__name__}: {error}"]
-        if problems:
-            print(f"error: the bag does not match results.csv: {'; '.join(problems)}",
-                  file=sys.stderr)
-            status = 1
-        else:
-            print(f"bag check: every trial of this run is in the bag "
-                  f"({len(set(rows) - set(before))} results)")
-    if slow:
-        print("error: nodes that did not end within 2 s of SIGINT: "
-              + ", ".join(f"{label} ({seconds:.1f} s)" for label, seconds in slow.items()),
+
+
+def _bag_matches_results(config: CampaignConfig, directory: Path, rows: dict[int, ResultRow],
+                         bag_dirs: list[Path], before: AbstractSet[int]) -> bool:
+    """Check that this run's bags hold every result of this run; False (with the differences
+    on stderr) when they do not. True when no bag of this run has data."""
+    recorded = [b for b in bag_dirs if _has_data(b)]
+    if not recorded:
+        return True
+    try:
+        problems = bag_vs_results(recorded, directory, set(before), config.campaign_id)
+    except Exception as error:  # noqa: BLE001 - a broken bag is reported, not raised
+        problems = [f"cannot read the bag: {type(error).__name__}: {error}"]
+    if problems:
+        print(f"error: the bag does not match results.csv: {'; '.join(problems)}",
               file=sys.stderr)
-        status = 1
+        return False
+    print(f"bag check: every trial of this run is in the bag "
+          f"({len(set(rows) - set(before))} results)")
+    return True
+
+
+def _exit_code(directory: Path, rows: dict[int, ResultRow], codes: dict[str, int | None],
+               interrupted: bool, status: int) -> int:
+    """130 interrupted, 3 trials left, 1 a node failed; else ``status`` (with its reason)."""
     scheduler_code = codes.get("trial_scheduler")
     if interrupted:
         print("interrupted: continue with --resume")
@@ -378,7 +476,7 @@ def _summarise(config, directory: Path, bag_dirs: list[Path], codes: dict[str, i
     return status
 
 
-def _trials_left(directory: Path, rows: dict) -> int:
+def _trials_left(directory: Path, rows: dict[int, ResultRow]) -> int:
     from pegimp_ros.campaign.store import TRIALS_FILE, read_plan
 
     return sum(1 for trial in read_plan(directory / TRIALS_FILE) if trial.trial_id not in rows)
@@ -452,7 +550,8 @@ class _Monitor:
     def _topic(self, cell: str, name: str) -> str:
         return f"{cell}/{name}" if cell else f"/{name}"
 
-    def wait_ready(self, cell, processes, interrupted: threading.Event, timeout_s: float) -> None:
+    def wait_ready(self, cell: LocalCell, processes: list[NodeProcess],
+                   interrupted: threading.Event, timeout_s: float) -> None:
         """Wait until each bridge listens for commands and the recorder listens for results."""
         deadline = time.monotonic() + timeout_s
         while not interrupted.is_set():
@@ -473,8 +572,10 @@ class _Monitor:
                                        f"{timeout_s:.0f} s; logs in {cell.directory / 'logs'}")
             self._spin(0.1)
 
-    def follow(self, cell, scheduler, required, bridges, optional,
-               interrupted: threading.Event, progress: bool, recorder=None,
+    def follow(self, cell: LocalCell, scheduler: NodeProcess, required: list[NodeProcess],
+               bridges: list[NodeProcess], optional: list[NodeProcess],
+               interrupted: threading.Event, progress: bool,
+               recorder: NodeProcess | None = None,
                bag_dirs: list[Path] | None = None) -> None:
         """Show progress until the scheduler exits (or Ctrl-C); restart bridges that die.
 
@@ -531,7 +632,8 @@ class _Monitor:
                 bar.close()
 
     @staticmethod
-    def _restart_recorder(cell, recorder, bag_dirs: list[Path] | None) -> None:
+    def _restart_recorder(cell: LocalCell, recorder: NodeProcess,
+                          bag_dirs: list[Path] | None) -> None:
         from pegimp_ros.bag.errors import BagError
         from pegimp_ros.bag.recover import recover_bag
 
@@ -560,7 +662,7 @@ class _Monitor:
         self._context.try_shutdown()
 
 
-def _scheduler_failed(scheduler):
+def _scheduler_failed(scheduler: NodeProcess) -> CellProcessError:
     from pegimp_ros.campaign.cell import CellProcessError
 
     return CellProcessError(f"trial_scheduler exited with code {scheduler.returncode}; its log "

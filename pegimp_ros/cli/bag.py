@@ -7,8 +7,12 @@ import sys
 import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pegimp_ros.cli.main import CommandError, plural
+
+if TYPE_CHECKING:
+    from pegimp_ros.bag.reader import BagReader
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -56,7 +60,7 @@ def _time(ns: int) -> str:
     return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="milliseconds")
 
 
-def _open(path: Path):  # -> BagReader
+def _open(path: Path) -> BagReader:
     from pegimp_ros.bag.errors import BagError
     from pegimp_ros.bag.reader import BagReader
 
@@ -220,7 +224,7 @@ def _wait_for_subscribers(publishers: dict, timeout_s: float) -> None:
           "playing anyway", file=sys.stderr)
 
 
-def _play_once(reader, publishers: dict, rate: float) -> int:
+def _play_once(reader: BagReader, publishers: dict, rate: float) -> int:
     first_log: int | None = None
     start = time.monotonic()
     count = 0

@@ -12,6 +12,7 @@ import argparse
 import csv
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pegimp_ros.cli.main import CommandError, plural
 from pegimp_ros.core.impedance import (
@@ -21,6 +22,11 @@ from pegimp_ros.core.impedance import (
     check_value,
     validate_peg,
 )
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from pegimp_ros.learning.service import FeasibilityModel
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -71,9 +77,6 @@ def parameter_columns(header: list[str]) -> list[int]:
 
 
 def _predict(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from pegimp_ros.core.paper_data import PaperDataError, peg_from_filename
     from pegimp_ros.learning.artifact import ModelError
     from pegimp_ros.learning.service import FeasibilityModel
 
@@ -85,37 +88,88 @@ def _predict(args: argparse.Namespace) -> int:
         model = FeasibilityModel.load(args.model)
     except (ModelError, OSError) as error:
         raise CommandError(str(error)) from error
-    default_peg = args.peg
-    if default_peg is None and peg_column is None:
+    default_peg = _default_peg(args.peg, path, peg_column, model)
+    # --peg wins over a peg column.
+    values, pegs, errors = _parse_rows(rows, columns,
+                                       None if args.peg is not None else peg_column, default_peg)
+    valid = sum(1 for error in errors if not error)
+    probability = _score(model, values, pegs, errors)
+    _write_output(args.output, header, rows, probability, errors)
+    print(f"wrote {plural(len(rows), 'row')} to {args.output} (model {model.model_id}, "
+          f"{valid} scored, {len(rows) - valid} rejected)")
+    return 0
+
+
+def _default_peg(peg: str | None, path: Path, peg_column: int | None,
+                 model: FeasibilityModel) -> str | None:
+    """The peg of rows without their own: ``--peg``, else (without a peg column) the authors'
+    file name, else the paper network's (which ignores the peg).
+
+    :raises CommandError: no peg can be told, or the peg is unknown.
+    """
+    from pegimp_ros.core.paper_data import PaperDataError, peg_from_filename
+
+    if peg is None and peg_column is None:
         try:
-            default_peg = peg_from_filename(path)
+            peg = peg_from_filename(path)
         except PaperDataError:
             if model.architecture != "paper":
                 raise CommandError("no peg: give --peg or a 'peg' column") from None
-            default_peg = model.pegs[0]  # the paper network ignores the peg
-    if default_peg is not None:
+            peg = model.pegs[0]  # the paper network ignores the peg
+    if peg is not None:
         try:
-            validate_peg(default_peg)
+            validate_peg(peg)
         except ImpedanceError as error:
             raise CommandError(str(error)) from error
+    return peg
+
+
+def _parse_rows(rows: list[list[str]], columns: list[int], peg_column: int | None,
+                default_peg: str | None) -> tuple[np.ndarray, list[str], list[str]]:
+    """Parameter values (n, 8), peg and error of each row (``""`` for a valid row); a row's
+    peg comes from ``peg_column`` when given, else it is ``default_peg``."""
+    import numpy as np
 
     values = np.zeros((len(rows), 8))
     pegs: list[str] = []
     errors: list[str] = []
     for number, row in enumerate(rows):
-        error = ""
-        peg = default_peg if args.peg is not None or peg_column is None else (
-            row[peg_column].strip() if peg_column < len(row) else "")
+        problem = ""
+        if peg_column is None:
+            peg = default_peg
+        else:
+            peg = row[peg_column].strip() if peg_column < len(row) else ""
         try:
             validate_peg(peg or "")
             for j, (name, column) in enumerate(zip(PARAMETER_NAMES, columns)):
                 cell = row[column] if column < len(row) else ""
-                values[number, j] = check_value(name, cell.strip())
+                values[number, j] = _cell_value(name, cell.strip())
         except ImpedanceError as failure:
-            error = str(failure)
+            problem = str(failure)
         pegs.append(peg or "")
-        errors.append(error)
-    probability = np.full(len(rows), math.nan)
+        errors.append(problem)
+    return values, pegs, errors
+
+
+def _cell_value(name: str, text: str) -> float:
+    """A parameter cell's number, checked against the parameter's renderable range.
+
+    :raises ImpedanceError: not a number, or outside the range.
+    """
+    try:
+        number = float(text)
+    except ValueError:
+        raise ImpedanceError(f"{name} = {text!r} is not a number") from None
+    return check_value(name, number)
+
+
+def _score(model: FeasibilityModel, values: np.ndarray, pegs: list[str],
+           errors: list[str]) -> np.ndarray:
+    """Success probability of each valid row (NaN elsewhere); a row whose peg the model does
+    not know gets that reason in ``errors``."""
+    import numpy as np
+
+    probability = np.full(len(pegs), math.nan)
     ok = np.array([not e for e in errors], dtype=bool)
     for peg in sorted(set(p for p, good in zip(pegs, ok) if good)):
         selected = ok & (np.array(pegs) == peg)
@@ -124,16 +178,18 @@ def _predict(args: argparse.Namespace) -> int:
         except ImpedanceError as failure:  # a peg this model does not know
             for index in np.nonzero(selected)[0]:
                 errors[index] = str(failure)
-    out_header = header + ["probability", "error"]
+    return probability
+
+
+def _write_output(output: str, header: list[str], rows: list[list[str]],
+                  probability: np.ndarray, errors: list[str]) -> None:
+    """The input columns (padded or cut to the header), ``probability`` and ``error``."""
     try:
-        with open(args.output, "w", encoding="utf-8", newline="") as handle:
+        with open(output, "w", encoding="utf-8", newline="") as handle:
             writer = csv.writer(handle)
-            writer.writerow(out_header)
+            writer.writerow(header + ["probability", "error"])
             for row, p, error in zip(rows, probability, errors):
                 cells = (row + [""] * len(header))[:len(header)]
                 writer.writerow(cells + ["" if error or math.isnan(p) else f"{p:.6g}", error])
     except OSError as failure:
-        raise CommandError(f"cannot write {args.output}: {failure}") from failure
-    print(f"wrote {plural(len(rows), 'row')} to {args.output} (model {model.model_id}, "
-          f"{int(ok.sum())} scored, {len(rows) - int(ok.sum())} rejected)")
-    return 0
+        raise CommandError(f"cannot write {output}: {failure}") from failure

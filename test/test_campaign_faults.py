@@ -234,7 +234,8 @@ def test_a_stalled_recorder_delays_trials_but_runs_none_twice(tmp_path):
     ids = result_ids(out)
     assert sorted(ids) == list(range(40))
     attempts = collections.Counter(a.trial_id for a in read_attempt_rows(out / ATTEMPTS_FILE))
-    assert max(attempts.values()) == 1, f"trials run again: {[t for t, n in attempts.items() if n > 1]}"
+    run_again = [t for t, n in attempts.items() if n > 1]
+    assert max(attempts.values()) == 1, f"trials run again: {run_again}"
     scheduler_log = (out / "logs" / "trial_scheduler.log").read_text()
     assert "for the recorder to confirm" in scheduler_log  # the operator is told why
     assert "bag check: every trial of this run is in the bag" in output

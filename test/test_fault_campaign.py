@@ -16,7 +16,8 @@ pytestmark = pytest.mark.slow
 def test_short_fault_campaign_passes_every_check(tmp_path):
     run = subprocess.run([sys.executable, str(REPO / "scripts" / "fault_campaign"), "--short",
                           "--out", str(tmp_path / "faults")], capture_output=True, text=True,
-                         timeout=480, env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+                         timeout=480,
+                         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
     report = run.stdout[run.stdout.find("=== fault campaign ==="):]
     assert run.returncode == 0, report + run.stderr[-3000:]
     assert "checks: PASS" in report

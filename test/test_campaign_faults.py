@@ -215,7 +215,7 @@ def test_a_stalled_recorder_delays_trials_but_runs_none_twice(tmp_path):
     stopped: list[int] = []
     try:
         assert wait_until(lambda: len(result_ids(out)) >= 3, 120.0)
-        stopped = pids_of("recorder.yaml")
+        stopped = pids_of(str(out / "params" / "recorder.yaml"))
         assert len(stopped) == 1
         os.kill(stopped[0], signal.SIGSTOP)
         held_at = len(result_ids(out))

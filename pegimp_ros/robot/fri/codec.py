@@ -95,7 +95,8 @@ def _parse(message: pb.FRIMonitoringMessage | pb.FRICommandMessage, payload: byt
     except (DecodeError, EncodeError, RuntimeWarning) as error:
         raise FriDecodeError(f"not an FRI {what}: {error}") from error
     if not message.IsInitialized():
-        missing = ", ".join(message.FindInitializationErrors())
+        # A real Message method that the protobuf type stubs leave out.
+        missing = ", ".join(message.FindInitializationErrors())  # type: ignore[union-attr]
         raise FriDecodeError(f"not an FRI {what}: missing required field(s) {missing}")
 
 

@@ -30,7 +30,7 @@ import zlib
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Final, cast
 
 from pegimp_ros.robot.fri import fri_messages_pb2 as pb
 from pegimp_ros.robot.fri.codec import (
@@ -238,8 +238,10 @@ class FakeFriRobot:
         data.timestamp.sec = int(now)
         data.timestamp.nanosec = int((now % 1.0) * 1e9)
         connection = message.connectionInfo
-        connection.sessionState = pb.FRISessionState.Value(self.state.name)
-        connection.quality = pb.FRIConnectionQuality.Value(self.quality.name)
+        connection.sessionState = cast(pb.FRISessionState,
+                                       pb.FRISessionState.Value(self.state.name))
+        connection.quality = cast(pb.FRIConnectionQuality,
+                                  pb.FRIConnectionQuality.Value(self.quality.name))
         connection.sendPeriod = self.send_period_ms
         connection.receiveMultiplier = self.receive_multiplier
         ipo = message.ipoData

@@ -8,7 +8,7 @@ import select
 
 from tqdm import tqdm
 
-from pegimp_ros.cli.progress import LineProgress, progress_bar
+from pegimp_ros.core.progress import LineProgress, progress_bar
 
 
 def _run(stream: io.StringIO, interval: float, steps: int = 500) -> str:

@@ -42,10 +42,6 @@ KNOWN_EXCEPTIONS: Final = {
     ("pegimp_ros/bag/topics.py", "rclpy.qos"):
         "QoS conversion between rclpy profiles and the bag's metadata, for the recorder node "
         "and `pegimp bag play` (cli/bag.py imports it from here)",
-    ("pegimp_ros/learning/paper_net.py", "pegimp_ros.cli.progress"):
-        "training draws its progress bar with the cli's progress_bar",
-    ("pegimp_ros/learning/pegnet.py", "pegimp_ros.cli.progress"):
-        "training draws its progress bar with the cli's progress_bar",
 }
 
 

@@ -588,7 +588,7 @@ class _Monitor:
         quick_deaths: dict[str, int] = {}
         bar = None
         if progress:
-            from pegimp_ros.cli.progress import progress_bar
+            from pegimp_ros.core.progress import progress_bar
 
             bar = progress_bar(total=None, unit="trial", desc=self.config.campaign_id,
                                file=sys.stderr, dynamic_ncols=True)

@@ -114,7 +114,7 @@ def train_paper(x: np.ndarray, y: np.ndarray, *, epochs: int = PAPER_EPOCHS, see
 
     Unlike the original run, torch is seeded, so the result is deterministic for ``seed``.
     """
-    from pegimp_ros.cli.progress import progress_bar
+    from pegimp_ros.core.progress import progress_bar
 
     torch.manual_seed(seed)
     network = PaperNetwork()

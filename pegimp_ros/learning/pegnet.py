@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -64,6 +65,11 @@ def default_knots(segments_per_bin: int = SEGMENTS_PER_BIN) -> np.ndarray:
                                 for lo, hi in zip(cuts, cuts[1:])] + [np.array([cuts[-1]])])
         rows.append(knots)
     return np.stack(rows)
+
+
+def unknown_peg_message(peg: str, known: Sequence[str]) -> str:
+    """The one-line error for a peg that a model was not trained on, naming the ones it was."""
+    return f"unknown peg {peg!r}; this model knows {', '.join(known)}"
 
 
 @dataclass(frozen=True)
@@ -241,8 +247,7 @@ class PegNet(nn.Module):
         try:
             return self.pegs.index(peg)
         except ValueError:
-            raise ImpedanceError(
-                f"unknown peg {peg!r}; this model knows {', '.join(self.pegs)}") from None
+            raise ImpedanceError(unknown_peg_message(peg, self.pegs)) from None
 
     def predict(self, peg: str, x: np.ndarray) -> np.ndarray:
         """Calibrated success probability for parameter rows (n, 8) of one peg."""
@@ -409,7 +414,7 @@ def train_pegnet(x: np.ndarray, peg: np.ndarray, success: np.ndarray, partial: n
 
     :returns: the network (in eval mode) and a training summary (epochs, validation losses).
     """
-    from pegimp_ros.cli.progress import progress_bar
+    from pegimp_ros.core.progress import progress_bar
 
     x = np.asarray(x, dtype=np.float64)
     peg_index = np.array([pegs.index(p) for p in peg])

@@ -11,7 +11,6 @@ The ``predictor`` node wraps :class:`FeasibilityModel`::
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
 
@@ -28,17 +27,12 @@ from pegimp_ros.core.impedance import (
     validate_peg,
 )
 from pegimp_ros.learning.artifact import ModelError, load_model
-from pegimp_ros.learning.pegnet import PegNet
+from pegimp_ros.learning.pegnet import PegNet, unknown_peg_message
 
 #: Candidates scored per batch while searching for suggestions.
 SUGGEST_BATCH: Final = 20_000
 #: Threads torch uses for inference (the cell PC and CI have two cores).
 INFERENCE_THREADS: Final = 2
-
-
-def unknown_peg_message(peg: str, known: Sequence[str]) -> str:
-    """The one-line error for a peg that a model was not trained on, naming the ones it was."""
-    return f"unknown peg {peg!r}; this model knows {', '.join(known)}"
 
 
 @dataclass(frozen=True)

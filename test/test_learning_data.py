@@ -26,7 +26,9 @@ def test_paper_directory_and_single_file(paper_data_dir: Path, tmp_path: Path) -
     np.testing.assert_array_equal(single.x, trials.x[:10])
 
 
-def _write_bag(path: Path, outcomes: list[tuple[str, int, str]]) -> np.ndarray:
+def _write_bag(path: Path, outcomes: list[tuple[str, int, str]],
+              trial_ids: list[int] | None = None,
+              samples: list[tuple[int, int]] | None = None) -> np.ndarray:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     store = pegimp_typestore()
@@ -44,14 +46,17 @@ def _write_bag(path: Path, outcomes: list[tuple[str, int, str]]) -> np.ndarray:
             vector = types["geometry_msgs/msg/Vector3"]
             msg = types[msgtype](
                 header=types["std_msgs/msg/Header"](stamp=time, frame_id=""),
-                campaign_id="c1", trial_id=number, attempt=0, peg=peg,
+                campaign_id="c1", trial_id=trial_ids[number] if trial_ids else number,
+                attempt=0, peg=peg,
                 parameters=types["pegimp_msgs/msg/ImpedanceParameters"](
                     **dict(zip(PARAMETER_NAMES, map(float, row)))),
                 outcome=outcome, detail="", duration_s=1.0, insertion_depth_m=0.0,
                 peak_wrench=types["geometry_msgs/msg/Wrench"](
                     force=vector(x=0.0, y=0.0, z=0.0), torque=vector(x=0.0, y=0.0, z=0.0)),
-                backend="sim", final_z_m=-0.1, wrench_samples=0, trial_started=True,
-                command_invalid=False, wrench_samples_expected=0)
+                backend="sim", final_z_m=-0.1,
+                wrench_samples=samples[number][0] if samples else 0, trial_started=True,
+                command_invalid=False,
+                wrench_samples_expected=samples[number][1] if samples else 0)
             writer.write(connections[topic], number * 1_000_000_000,
                          store.serialize_cdr(msg, msgtype))
     return values
@@ -92,3 +97,19 @@ def test_bag_files_without_metadata_and_broken_bags(tmp_path: Path) -> None:
     (broken / "broken_0.mcap").write_bytes(b"\x89MCAP0\r\n truncated")
     with pytest.raises(DatasetError, match="cannot read bag"):
         load_trials(broken)
+
+
+def test_bag_trial_run_again_counts_once_and_incomplete_can_be_left_out(tmp_path: Path) -> None:
+    # Trial 0 ran twice (its first result was not confirmed); trial 2 lost wrench samples.
+    outcomes = [("/pegimp/trial_result", 3, "square"), ("/pegimp/trial_result", 3, "square"),
+                ("/pegimp/trial_result", 1, "square"), ("/pegimp/trial_result", 2, "square")]
+    bag = tmp_path / "campaign"
+    values = _write_bag(bag, outcomes, trial_ids=[0, 1, 0, 2],
+                        samples=[(10, 10), (10, 10), (10, 10), (7, 10)])
+    trials = load_trials(bag)
+    assert len(trials) == 3 and trials.excluded_incomplete == 0
+    np.testing.assert_allclose(trials.x, values[[2, 1, 3]])  # trial 0's last result counts
+    assert trials.success.tolist() == [True, False, False]
+    complete = load_trials(bag, exclude_incomplete=True)
+    assert len(complete) == 2 and complete.excluded_incomplete == 1
+    np.testing.assert_allclose(complete.x, values[[2, 1]])

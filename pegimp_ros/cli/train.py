@@ -34,6 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True,
                         help="model directory to write: model.safetensors and card.yaml "
                              "(required)")
+    parser.add_argument("--exclude-incomplete", action="store_true",
+                        help="leave out a bag's trials whose wrench data is incomplete (their "
+                             "outcome stands, but samples were lost; counted in the model card)")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar on stderr (default: a bar on a terminal, a line "
                              "every few seconds otherwise)")
@@ -60,7 +63,7 @@ def _train(args: argparse.Namespace) -> int:
         network, card = train_from_source(args.data, args.arch, seed=args.seed,
                                           epochs=args.epochs, progress=not args.no_progress,
                                           name=args.name, command=command,
-                                          pegs=pegs)
+                                          pegs=pegs, exclude_incomplete=args.exclude_incomplete)
     except (PaperDataError, ValueError) as error:
         raise CommandError(str(error)) from error
     directory = save_model(args.out, network, card)

@@ -35,6 +35,8 @@ class PaperTrials:
     success: np.ndarray
     partial: np.ndarray
     peg: np.ndarray
+    #: Trials of the source left out because their wrench data was incomplete.
+    excluded_incomplete: int = 0
 
     def __len__(self) -> int:
         return int(self.x.shape[0])
@@ -53,6 +55,7 @@ class PaperTrials:
             np.concatenate([p.success for p in parts]),
             np.concatenate([p.partial for p in parts]),
             np.concatenate([p.peg for p in parts]),
+            sum(p.excluded_incomplete for p in parts),
         )
 
 

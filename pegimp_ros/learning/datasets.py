@@ -51,6 +51,8 @@ class TrialResultFields(Protocol):
     peg: str
     outcome: int
     parameters: object
+    wrench_samples: int
+    wrench_samples_expected: int
 
 
 def _msg_directory() -> Path | None:
@@ -102,8 +104,14 @@ def _expand(path: Path) -> list[Path]:
     return [path]
 
 
-def read_bag(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -> PaperTrials:
+def read_bag(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
+             exclude_incomplete: bool = False) -> PaperTrials:
     """Read every ``TrialResult`` message, on any topic, from one or more bags.
+
+    A trial that ran again (its first result was not confirmed in time) counts once, with its
+    last final outcome, as in the campaign's ``results.csv``. With ``exclude_incomplete``, trials
+    whose wrench data is incomplete (samples lost on the way) are left out; their number is in
+    the returned trials' ``excluded_incomplete``.
 
     :raises DatasetError: if a bag cannot be opened or holds no ``TrialResult`` topic.
     """
@@ -113,10 +121,7 @@ def read_bag(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     bag_paths = [bag for p in paths for bag in _expand(Path(p))]
-    rows: list[list[float]] = []
-    pegs: list[str] = []
-    success: list[bool] = []
-    partial: list[bool] = []
+    latest: dict[tuple[str, int], TrialResultFields] = {}
     try:
         with AnyReader(bag_paths, default_typestore=pegimp_typestore()) as reader:
             connections = [c for c in reader.connections if c.msgtype == TRIAL_RESULT_TYPE]
@@ -125,18 +130,19 @@ def read_bag(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -
                     f"{', '.join(map(str, bag_paths))}: no topic of type {TRIAL_RESULT_TYPE}")
             for connection, _, raw in reader.messages(connections=connections):
                 msg = cast(TrialResultFields, reader.deserialize(raw, connection.msgtype))
-                outcome = int(msg.outcome)
-                if outcome not in (SUCCESS, PARTIAL, FAILURE):
-                    continue
-                rows.append([float(getattr(msg.parameters, n)) for n in PARAMETER_NAMES])
-                pegs.append(validate_peg(str(msg.peg)))
-                success.append(outcome == SUCCESS)
-                partial.append(outcome in (SUCCESS, PARTIAL))
+                if int(msg.outcome) in (SUCCESS, PARTIAL, FAILURE):
+                    latest[(str(msg.campaign_id), int(msg.trial_id))] = msg
     except (AnyReaderError, ReaderError, OSError) as error:
         raise DatasetError(f"cannot read bag {', '.join(map(str, bag_paths))}: {error}") from error
-    return PaperTrials(np.asarray(rows, dtype=np.float64).reshape(-1, 8),
-                       np.asarray(success, dtype=bool), np.asarray(partial, dtype=bool),
-                       np.asarray(pegs, dtype="<U8"))
+    kept = [msg for msg in latest.values()
+            if not (exclude_incomplete and msg.wrench_samples != msg.wrench_samples_expected)]
+    return PaperTrials(
+        np.asarray([[float(getattr(m.parameters, n)) for n in PARAMETER_NAMES] for m in kept],
+                   dtype=np.float64).reshape(-1, 8),
+        np.asarray([int(m.outcome) == SUCCESS for m in kept], dtype=bool),
+        np.asarray([int(m.outcome) in (SUCCESS, PARTIAL) for m in kept], dtype=bool),
+        np.asarray([validate_peg(str(m.peg)) for m in kept], dtype="<U8"),
+        excluded_incomplete=len(latest) - len(kept))
 
 
 def data_files(path: str | os.PathLike[str] | None = None) -> list[Path]:
@@ -151,17 +157,20 @@ def data_files(path: str | os.PathLike[str] | None = None) -> list[Path]:
     return [paper_file(root, peg) for peg in PEGS if paper_file(root, peg).is_file()]
 
 
-def load_trials(path: str | os.PathLike[str] | None = None, peg: str | None = None) -> PaperTrials:
+def load_trials(path: str | os.PathLike[str] | None = None, peg: str | None = None,
+                exclude_incomplete: bool = False) -> PaperTrials:
     """Load training data from a bag, an authors' file or a directory of authors' files.
 
     ``None`` means the default data directory (``PEGIMP_DATA_DIR`` or the shared folder).
     ``peg`` names the peg of a single authors' file whose name does not tell it.
+    ``exclude_incomplete`` leaves out a bag's trials with incomplete wrench data (see
+    :func:`read_bag`; the authors' files have no wrench data to lose).
 
     :raises DatasetError: if nothing usable is found.
     """
     try:
         if path is not None and is_bag(path):
-            trials = read_bag(path)
+            trials = read_bag(path, exclude_incomplete)
         elif path is not None and Path(path).is_file():
             trials = read_paper_file(path, peg)
         else:

@@ -88,14 +88,18 @@ def fit(trials: PaperTrials, architecture: str, *, seed: int = 0, epochs: int | 
 def train_from_source(source: str | os.PathLike[str] | None, architecture: str, *, seed: int = 0,
                       epochs: int | None = None, progress: bool = True, name: str | None = None,
                       command: str = "", pegs: Sequence[str] | None = None,
+                      exclude_incomplete: bool = False,
                       ) -> tuple[PaperNetwork | PegNet, dict[str, Any]]:
     """Load data, train and build the model card (metrics are added by the caller).
 
     ``pegs`` restricts training to the rows of those pegs (e.g. all but a new peg, for a prior).
+    ``exclude_incomplete`` leaves out a bag's trials with incomplete wrench data (counted in the
+    card's ``training_data.excluded_incomplete``).
 
     :raises ValueError: for an unknown peg or a peg without rows in the data.
     """
-    trials = select_pegs(load_trials(source), pegs)
+    loaded = load_trials(source, exclude_incomplete=exclude_incomplete)
+    trials = select_pegs(loaded, pegs)
     network, summary = fit(trials, architecture, seed=seed, epochs=epochs, progress=progress)
     known = (tuple(network.pegs) if isinstance(network, PegNet)
              else tuple(pegs) if pegs is not None else PEGS)
@@ -105,6 +109,8 @@ def train_from_source(source: str | os.PathLike[str] | None, architecture: str, 
     card["training_data"]["source"] = str(Path(source).name) if source is not None else "default"
     if pegs is not None:
         card["training_data"]["pegs"] = list(pegs)
+    if exclude_incomplete:
+        card["training_data"]["excluded_incomplete"] = loaded.excluded_incomplete
     card["training"] = summary
     if command:
         card["made_by"] = command

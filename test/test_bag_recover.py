@@ -67,7 +67,7 @@ def test_sigkilled_recorder_is_recovered(ros_context, tmp_path: Path) -> None:
             executor.spin_once(timeout_sec=0.01)
         recorder.send_signal(signal.SIGKILL)
         recorder.wait(timeout=10)
-        flush_stamp, _ = reports[-1]
+        _, flushed = reports[-1]
     finally:
         if recorder.poll() is None:
             recorder.kill()
@@ -82,15 +82,15 @@ def test_sigkilled_recorder_is_recovered(ros_context, tmp_path: Path) -> None:
 
     assert pegimp(["bag", "recover", str(bag)]) == 0
     assert (bag / "killed_0.mcap.orig").is_file()
-    published_before_flush = [i for i, (stamp, _) in enumerate(sent) if stamp < flush_stamp]
     with AnyReader([bag]) as reader:
         connection = next(c for c in reader.connections if c.topic == "/pegimp/wrench")
         recovered = [reader.deserialize(raw, connection.msgtype)
                      for _, _, raw in reader.messages(connections=[connection])]
-    assert len(recovered) >= 0.99 * len(published_before_flush), (
-        len(recovered), len(published_before_flush))
-    print(f"recovered {len(recovered)} messages; {len(published_before_flush)} were published "
-          "before the last flush report")
+    # Everything the recorder reported as flushed before the kill is in the recovered bag
+    # (what was still in DDS transit or unflushed may be lost, and nothing more).
+    assert len(recovered) >= flushed, (len(recovered), flushed)
+    print(f"recovered {len(recovered)} messages; the last flush report before the kill counted "
+          f"{flushed}; {len(sent)} were published")
     # Each message is one that was sent (its index in force.x and the stamp), in order.
     indices = [int(m.wrench.force.x) for m in recovered]
     assert all(m.header.stamp.sec == i for m, i in zip(recovered, indices))

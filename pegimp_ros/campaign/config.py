@@ -15,7 +15,11 @@ from pegimp_ros.core.impedance import ImpedanceError, validate_peg
 
 _NAMESPACE: Final = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)*$")
 #: Fields that may differ between runs of one campaign without changing what it means.
-RUNTIME_FIELDS: Final = frozenset({"limit", "output_dir"})
+#: An adaptive campaign's stop rules may change too: a resumed run with a larger budget or
+#: target continues where the last one stopped.
+RUNTIME_FIELDS: Final = frozenset({"limit", "output_dir", "target_successes", "budget"})
+#: Goals of the adaptive design (as in :data:`pegimp_ros.learning.adaptive.GOALS`).
+ADAPTIVE_GOALS: Final = ("successes", "map")
 
 
 class CampaignConfigError(ValueError):
@@ -39,6 +43,21 @@ class CampaignConfig:
     design_file: str = ""
     min_probability: float = 0.5
     limit: int = 0
+    #: Adaptive design: stop a peg at this many verified successes (0 = no target).
+    target_successes: int = 0
+    #: Adaptive design: at most this many trials per peg (0 = no budget).
+    budget: int = 0
+    #: Adaptive design: sets per model update (0 = one per idle cell).
+    batch: int = 0
+    #: Adaptive design: candidate sets, ``replay`` (the replay data's) or a design file
+    #: ('' = free proposals inside the renderable limits).
+    pool: str = ""
+    #: Adaptive design: feasibility model directory used as the prior ('' = none).
+    prior: str = ""
+    #: Adaptive design: ``successes`` or ``map``.
+    goal: str = "successes"
+    #: Adaptive design with ``pool: replay``: the replay data the pool is read from.
+    replay_data: str = ""
 
     def __post_init__(self) -> None:
         if not self.campaign_id or not re.fullmatch(r"[A-Za-z0-9_.-]+", self.campaign_id):
@@ -88,6 +107,25 @@ class CampaignConfig:
             raise CampaignConfigError(f"a cell is listed twice: {self.cells}")
         if not self.output_dir:
             raise CampaignConfigError("output_dir is required")
+        self._check_adaptive()
+
+    def _check_adaptive(self) -> None:
+        """The adaptive design's options: at least one stop rule, a known goal, a pool source."""
+        if self.design != "adaptive":
+            return
+        if self.target_successes < 0 or self.budget < 0 or self.batch < 0:
+            raise CampaignConfigError("target_successes, budget and batch must not be negative")
+        if self.target_successes == 0 and self.budget == 0:
+            raise CampaignConfigError("the adaptive design needs a stop rule: "
+                                      "--target-successes K and/or --budget N")
+        if self.goal not in ADAPTIVE_GOALS:
+            raise CampaignConfigError(f"unknown goal {self.goal!r}; use one of "
+                                      f"{', '.join(ADAPTIVE_GOALS)}")
+        if self.pool == "replay" and not self.replay_data:
+            raise CampaignConfigError("--pool replay needs --backend replay --replay-data PATH")
+        if self.repeats != 1:
+            raise CampaignConfigError("the adaptive design runs each proposed set once "
+                                      "(--repeats 1)")
 
     @property
     def directory(self) -> Path:

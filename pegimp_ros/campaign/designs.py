@@ -31,7 +31,7 @@ from pegimp_ros.core.impedance import (
 )
 from pegimp_ros.core.paper_data import PaperDataError, peg_from_filename, read_paper_file
 
-DESIGNS: Final[tuple[str, ...]] = ("paper", "uniform", "file", "suggested")
+DESIGNS: Final[tuple[str, ...]] = ("paper", "uniform", "file", "suggested", "adaptive")
 PAPER_DESIGN_SIZE: Final[int] = len(CATEGORIES) ** len(PARAMETER_NAMES)
 
 

@@ -24,6 +24,7 @@ def build_plan(config: CampaignConfig,
                suggest: SuggestFunction | None = None) -> list[PlannedTrial]:
     """The campaign's trials: pegs in the configured order, then repeats, then design rows.
 
+    The adaptive design starts with an empty plan: its trials are proposed as it runs.
     For the paper design, ``count`` > 0 picks a seeded random subset of that many of the 6561
     rows (kept in the authors' loop order); 0 runs them all. Trial ids count from 0 over the
     whole campaign. Each peg gets its own random draw of the
@@ -32,6 +33,8 @@ def build_plan(config: CampaignConfig,
     :raises CampaignConfigError: the design cannot be built (file unreadable, invalid sets,
         no predictor for the suggested design).
     """
+    if config.design == "adaptive":
+        return []  # proposed while the campaign runs (pegimp_ros.campaign.adaptive)
     try:
         if config.design == "file":
             per_peg = _file_design(config)

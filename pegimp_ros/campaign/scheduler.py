@@ -25,10 +25,13 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Final
+from typing import TYPE_CHECKING, Final
 
 from pegimp_ros.campaign.store import AttemptRow, CampaignStore, PlannedTrial, ResultRow
 from pegimp_ros.robot.base import Outcome
+
+if TYPE_CHECKING:
+    from pegimp_ros.campaign.adaptive import AdaptivePlanner
 
 #: Outcomes that end a trial at the first attempt.
 FINAL_OUTCOMES: Final = frozenset({Outcome.SUCCESS, Outcome.PARTIAL, Outcome.FAILURE})
@@ -147,7 +150,8 @@ class CampaignRun:
                  max_retries: int, limit: int = 0, clock: Callable[[], float] = time.monotonic,
                  max_outage_s: float = 0.0,
                  wall_clock: Callable[[], float] = time.time, confirm_recording: bool = False,
-                 confirm_timeout_s: float = 10.0) -> None:
+                 confirm_timeout_s: float = 10.0,
+                 planner: AdaptivePlanner | None = None) -> None:
         self.store = store
         self.cells = cells
         self.trial_timeout_s = trial_timeout_s
@@ -175,9 +179,19 @@ class CampaignRun:
         self._last_confirmed_since = -math.inf
         #: Lines for the operator (back-off, recovery); the node logs and clears them.
         self.notices: list[str] = []
-        self.progress = CampaignProgress(total=len(store.plan))
+        #: Adaptive design: proposes trials while the run goes (the plan grows).
+        self.planner = planner
+        self.progress = CampaignProgress(total=self._total())
         for row in store.finished.values():
             self._count(row.outcome)
+
+    def _total(self) -> int:
+        """Trials the campaign will have: the plan, or an adaptive campaign's budget."""
+        if self.planner is not None and self.planner.config.budget:
+            rejected = sum(1 for r in self.store.finished.values() if r.outcome == "REJECTED")
+            return max(len(self.store.plan),
+                       self.planner.config.budget * len(self.planner.config.pegs) + rejected)
+        return len(self.store.plan)
 
     # --- queries --------------------------------------------------------------------------------
     @property
@@ -185,11 +199,16 @@ class CampaignRun:
         """True when no more commands will be sent and none is in flight."""
         if self._in_flight or self._held:
             return False
-        return not self._pending or self._limit_reached() or self._outage_stop
+        if self._limit_reached() or self._outage_stop:
+            return True
+        return not self._pending and (self.planner is None or self.planner.blocked())
 
     @property
     def complete(self) -> bool:
-        """True when every planned trial has a recorded outcome."""
+        """True when every planned trial has a recorded outcome (adaptive: every peg reached
+        a stop rule)."""
+        if self.planner is not None:
+            return self.planner.all_done()
         return len(self.store.finished) == len(self.store.plan)
 
     @property
@@ -221,7 +240,11 @@ class CampaignRun:
         dispatches: list[Dispatch] = []
         if self._outage_stop:
             return dispatches
-        for cell in self.cells if ready_cells is None else ready_cells:
+        cells = self.cells if ready_cells is None else ready_cells
+        if self.planner is not None and not self._limit_reached():
+            self._top_up(sum(1 for c in cells if c not in self._in_flight
+                             and self._health[c].not_before <= now))
+        for cell in cells:
             if cell in self._in_flight or self._health[cell].not_before > now:
                 continue
             if not self._pending or self._limit_reached():
@@ -232,6 +255,21 @@ class CampaignRun:
             self._in_flight[cell] = _InFlight(trial, attempt, now)
             dispatches.append(Dispatch(cell, trial, attempt, self.trial_timeout_s))
         return dispatches
+
+    def _top_up(self, idle_cells: int) -> None:
+        """Adaptive design: drop queued trials of pegs that are done, queue new proposals."""
+        assert self.planner is not None
+        cancelled = set(self.planner.cancelled(self._pending))
+        if cancelled:
+            self._pending = collections.deque(t for t in self._pending
+                                              if t.trial_id not in cancelled)
+        busy = ({t.trial_id for t in self._pending}
+                | {f.trial.trial_id for f in self._in_flight.values()}
+                | {trial_id for trial_id, _ in self._held})
+        for trial in self.planner.top_up(idle_cells, len(self._pending), busy):
+            self._by_id[trial.trial_id] = trial
+            self._pending.append(trial)
+        self.progress.total = self._total()
 
     def on_result(self, cell: str, report: AttemptResult) -> ResultRow | None:
         """Take a bridge's report; returns the row written when the trial got its outcome."""

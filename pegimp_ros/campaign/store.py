@@ -162,8 +162,9 @@ class CampaignStore:
                     "output directory")
             stored = _read_campaign_file(campaign_file)
             _check_same_campaign(stored, config, directory)
-            plan = read_plan(directory / TRIALS_FILE)
-            if plan_digest(plan) != stored.get("plan_sha256"):
+            plan = read_plan(directory / TRIALS_FILE, repair=config.design == "adaptive")
+            # An adaptive campaign's plan grows as sets are proposed: no digest to compare.
+            if config.design != "adaptive" and plan_digest(plan) != stored.get("plan_sha256"):
                 raise CampaignConfigError(
                     f"{directory / TRIALS_FILE} does not match {CAMPAIGN_FILE} (edited by hand?)")
             finished = read_results(directory / RESULTS_FILE, repair=True)
@@ -196,6 +197,26 @@ class CampaignStore:
         csv.writer(buffer, lineterminator="\n").writerow(row.as_csv_row())
         _fsync_append(self._handle, buffer.getvalue())
         self.finished[row.trial_id] = row
+
+    def add_trials(self, trials: Iterable[PlannedTrial]) -> None:
+        """Append proposed trials to the plan and ``trials.csv`` (flushed before returning).
+
+        For designs whose plan grows while they run (adaptive): a trial is in ``trials.csv``
+        before its command is sent, so a resumed run finds it and runs it first.
+        """
+        new = list(trials)
+        for offset, trial in enumerate(new):
+            if trial.trial_id != len(self.plan) + offset:
+                raise ValueError(f"trial id {trial.trial_id} does not continue the plan "
+                                 f"({len(self.plan) + offset} expected)")
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        for trial in new:
+            writer.writerow([trial.trial_id, trial.peg,
+                             *(repr(v) for v in trial.parameters.as_tuple())])
+        with open(self.directory / TRIALS_FILE, "a", encoding="utf-8", newline="") as handle:
+            _fsync_append(handle, buffer.getvalue())
+        self.plan.extend(new)
 
     def log_attempt(self, row: AttemptRow) -> None:
         """Append one attempt to attempts.csv (flushed to disk before returning)."""
@@ -259,15 +280,22 @@ def _write_plan(path: Path, plan: list[PlannedTrial]) -> None:
     os.replace(temporary, path)
 
 
-def read_plan(path: Path) -> list[PlannedTrial]:
-    """Read ``trials.csv`` back (every set validated again)."""
+def read_plan(path: Path, repair: bool = False) -> list[PlannedTrial]:
+    """Read ``trials.csv`` back (every set validated again).
+
+    With ``repair`` (a plan that grows while the campaign runs) a torn last line is cut off.
+    """
     try:
-        with open(path, encoding="utf-8", newline="") as handle:
-            reader = csv.DictReader(handle)
-            return [PlannedTrial(int(row["trial_id"]), row["peg"],
-                                 ImpedanceParameters.from_mapping(row)) for row in reader]
+        reader = csv.DictReader(io.StringIO(_read_complete_lines(path, repair)))
+        plan = [PlannedTrial(int(row["trial_id"]), row["peg"],
+                             ImpedanceParameters.from_mapping(row)) for row in reader]
     except (OSError, KeyError, ValueError) as error:
         raise CampaignConfigError(f"cannot read the plan {path}: {error}") from None
+    for index, trial in enumerate(plan):
+        if trial.trial_id != index:
+            raise CampaignConfigError(f"{path}: row {index + 2} has trial id {trial.trial_id}, "
+                                      f"expected {index}")
+    return plan
 
 
 def _read_complete_lines(path: Path, repair: bool) -> str:

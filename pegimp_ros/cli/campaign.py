@@ -28,6 +28,12 @@ from typing import TYPE_CHECKING, Any
 from pegimp_ros.campaign.bag_check import bag_results, bag_vs_results, campaign_bags
 from pegimp_ros.campaign.bag_check import has_data as _has_data
 from pegimp_ros.campaign.bag_check import next_bag_dir as _next_bag_dir
+from pegimp_ros.cli.campaign_adaptive import (
+    adaptive_config_fields,
+    adaptive_scheduler_parameters,
+    add_adaptive_options,
+    check_adaptive,
+)
 from pegimp_ros.cli.main import CommandError, plural
 
 __all__ = ["bag_results", "bag_vs_results", "register", "run_campaign"]
@@ -48,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_robot_options(parser)
     _add_trial_options(parser)
     _add_output_options(parser)
+    add_adaptive_options(parser)
     parser.set_defaults(handler=run_campaign)
 
 
@@ -57,7 +64,7 @@ def _add_design_options(parser: argparse.ArgumentParser) -> None:
                         help="peg to run (repeat for several): triangle square hexagon cylinder "
                              "(required)")
     parser.add_argument("--design", default="paper",
-                        help="paper | uniform | file | suggested (default paper)")
+                        help="paper | uniform | file | suggested | adaptive (default paper)")
     parser.add_argument("--count", type=int, default=0,
                         help="sets per peg: needed by the uniform and suggested designs; for the "
                              "paper design a seeded random subset of its 6561 rows (default 0: "
@@ -148,7 +155,8 @@ def _config_from_args(args: argparse.Namespace) -> CampaignConfig:
             repeats=args.repeats, trial_timeout_s=args.trial_timeout,
             max_retries=args.max_retries, cells=cells,
             design_file=str(Path(args.design_file).resolve()) if args.design_file else "",
-            min_probability=args.min_probability, limit=args.limit)
+            min_probability=args.min_probability, limit=args.limit,
+            **adaptive_config_fields(args))
     except CampaignConfigError as error:
         raise CommandError(str(error)) from None
 
@@ -181,7 +189,9 @@ def run_campaign(args: argparse.Namespace) -> int:
             raise CommandError(f"design file {config.design_file} not found")
         if config.design == "suggested" and args.no_predictor:
             raise CommandError("the suggested design needs the predictor; drop --no-predictor")
-        if config.design != "suggested":
+        if config.design == "adaptive":
+            check_adaptive(config)
+        elif config.design != "suggested":
             # The whole plan, as the scheduler will build it: a bad design is refused before
             # anything (directory, bag, logs) exists. The suggested design needs the predictor.
             build_plan(config)
@@ -339,7 +349,8 @@ def _scheduler_parameters(args: argparse.Namespace, config: CampaignConfig,
         "confirm_recording": recording,
         "max_outage_s": float(args.max_outage),
         "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else
-                           f"{args.backend} {c or '/'}" for i, c in enumerate(config.cells)]}
+                           f"{args.backend} {c or '/'}" for i, c in enumerate(config.cells)],
+        **adaptive_scheduler_parameters(config)}
 
 
 def _run_scheduler(cell: LocalCell, nodes: _CellNodes, config: CampaignConfig,

@@ -290,7 +290,12 @@ class RobotBridge(Node):
             return result_for_command(command, Outcome.ABORTED, f"robot error: {error}",
                                       self.config.backend)
         with self._state_lock:
-            self._trials_run += 1
+            # A set the backend refused without running it (e.g. not in the replay data) is
+            # no trial: it counts as rejected, not as run.
+            if report.outcome is Outcome.REJECTED and not report.started:
+                self._trials_rejected += 1
+            else:
+                self._trials_run += 1
             self._last_outcome = report.outcome.name
             self._failing = False
         stamp = _stamp_after(start_ns, max(report.duration_s, 0.0))

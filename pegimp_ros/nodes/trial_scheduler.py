@@ -30,6 +30,7 @@ from pegimp_ros.campaign.plan import build_plan
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, Dispatch
 from pegimp_ros.campaign.store import CampaignStore
 from pegimp_ros.core.impedance import PARAMETER_NAMES
+from pegimp_ros.nodes.adaptive_parameters import ADAPTIVE_PARAMETERS, make_planner
 from pegimp_ros.nodes.common import (
     CAMPAIGN_STATUS_TOPIC,
     LATCHED_QOS,
@@ -49,7 +50,8 @@ from pegimp_ros.robot.base import Outcome
 SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("campaign_id", "campaign", "name of the campaign (letters, digits, _ . -)"),
     ParameterSpec("pegs", ["square"], "pegs to run, in order: triangle square hexagon cylinder"),
-    ParameterSpec("design", "paper", "design", choices=("paper", "uniform", "file", "suggested")),
+    ParameterSpec("design", "paper", "design",
+                  choices=("paper", "uniform", "file", "suggested", "adaptive")),
     ParameterSpec("seed", 0, "seed of the design", 0, 2**31 - 1),
     ParameterSpec("count", 0, "sets per peg for the uniform and suggested designs", 0, 10**7),
     ParameterSpec("repeats", 1, "how often each set runs", 1, 1000),
@@ -81,6 +83,7 @@ SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
                   "count a trial only once the recorder confirms its result is in the bag"),
     ParameterSpec("cell_addresses", [""],
                   "robot address of each cell (host:port), for log lines; '' = unknown"),
+    *ADAPTIVE_PARAMETERS,
 )
 #: Exit code when trials were left without an outcome (resume to run them).
 EXIT_NOT_RUN: Final = 3
@@ -122,10 +125,16 @@ class TrialScheduler(Node):
             raise NodeParameterError(str(error)) from error
         self._addresses = {cell: (addresses[i] if i < len(addresses) else "")
                            for i, cell in enumerate(self.config.cells)}
+        try:
+            planner = make_planner(self, self.config, self.store)
+        except CampaignConfigError as error:
+            self.store.close()
+            self._lock.release()
+            raise NodeParameterError(str(error)) from error
         self.run = CampaignRun(self.store, self.config.cells, self.config.trial_timeout_s,
                                self.config.max_retries, self.config.limit,
                                max_outage_s=max_outage_s,
-                               confirm_recording=confirm_recording)
+                               confirm_recording=confirm_recording, planner=planner)
         self.done = False
         self.exit_code = 0
         self._command_pubs = {
@@ -313,6 +322,10 @@ class TrialScheduler(Node):
             self.exit_code = EXIT_NOT_RUN
         progress.not_run = len(not_run) if self.exit_code else progress.not_run
         self._publish_status()
+        if self.run.planner is not None:
+            for peg in self.config.pegs:
+                reason = self.run.planner.stop_reason(peg)
+                self.get_logger().info(reason or f"{peg}: not finished")
         self.get_logger().info(f"campaign {self.config.campaign_id} {state}: {progress.line()}; "
                                f"results in {self.store.directory / 'results.csv'}")
         if self.exit_code:

@@ -1,0 +1,98 @@
+"""``pegimp campaign --design adaptive``: the options, their checks and the scheduler's share.
+
+The campaign learns from every finished trial and proposes the next sets (see
+docs/adaptive.md); ``--target-successes`` and/or ``--budget`` say when a peg is done.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from pegimp_ros.cli.main import CommandError
+
+if TYPE_CHECKING:
+    from pegimp_ros.campaign.config import CampaignConfig
+
+#: Options of the adaptive design and their defaults ("not given").
+_DEFAULTS: dict[str, Any] = {"target_successes": None, "budget": None, "batch": None,
+                             "pool": None, "prior": None, "goal": None}
+
+
+def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
+    """The options of ``--design adaptive``."""
+    group = parser.add_argument_group(
+        "adaptive design", "--design adaptive: learn from each trial, propose the next sets")
+    group.add_argument("--target-successes", type=int, default=None, metavar="K",
+                       help="stop a peg once K trials succeeded on the robot")
+    group.add_argument("--budget", type=int, default=None, metavar="N",
+                       help="at most N trials per peg (sets the robot side rejects do not "
+                            "count); at least one of --target-successes and --budget")
+    group.add_argument("--batch", type=int, default=None, metavar="B",
+                       help="B proposals per model update (default: one set per idle cell)")
+    group.add_argument("--pool", default=None, metavar="replay|FILE",
+                       help="candidates: 'replay' (the --replay-data sets of the peg) or a "
+                            "design file's sets (default: free proposals inside the "
+                            "renderable limits)")
+    group.add_argument("--prior", default=None, metavar="MODEL",
+                       help="feasibility model directory (pegimp train) as the prior; a peg "
+                            "it does not know gets its peg-agnostic prediction")
+    group.add_argument("--goal", default=None, choices=("successes", "map"),
+                       help="successes: verified working sets fast (default); map: spend the "
+                            "budget on the feasibility map")
+
+
+def adaptive_config_fields(args: argparse.Namespace) -> dict[str, Any]:
+    """The campaign configuration's adaptive fields from the command line.
+
+    :raises CommandError: adaptive options with another design, or negative numbers.
+    """
+    given = [name for name in _DEFAULTS if getattr(args, name, None) is not None]
+    if args.design != "adaptive":
+        if given:
+            flags = ", ".join("--" + name.replace("_", "-") for name in given)
+            raise CommandError(f"{flags}: only for --design adaptive")
+        return {}
+    for name in ("target_successes", "budget", "batch"):
+        value = getattr(args, name)
+        if value is not None and value <= 0:
+            raise CommandError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
+    if args.target_successes is None and args.budget is None:
+        raise CommandError("--design adaptive needs --target-successes K and/or --budget N")
+    pool = args.pool or ""
+    if pool and pool != "replay":
+        if not Path(pool).is_file():
+            raise CommandError(f"--pool {pool}: no such design file")
+        pool = str(Path(pool).resolve())
+    if pool == "replay" and args.backend != "replay":
+        raise CommandError("--pool replay needs --backend replay --replay-data PATH")
+    prior = ""
+    if args.prior:
+        if not Path(args.prior).exists():
+            raise CommandError(f"--prior {args.prior}: no such model directory")
+        prior = str(Path(args.prior).resolve())
+    return {"target_successes": args.target_successes or 0, "budget": args.budget or 0,
+            "batch": args.batch or 0, "pool": pool, "prior": prior,
+            "goal": args.goal or "successes",
+            "replay_data": (str(Path(args.replay_data).resolve())
+                            if pool == "replay" and args.replay_data else "")}
+
+
+def check_adaptive(config: CampaignConfig) -> None:
+    """Build the learners once, so a bad pool or prior is refused before anything starts.
+
+    :raises pegimp_ros.campaign.config.CampaignConfigError: unreadable pool or prior.
+    """
+    from pegimp_ros.campaign.adaptive import build_learners
+
+    build_learners(config)
+
+
+def adaptive_scheduler_parameters(config: CampaignConfig) -> dict[str, Any]:
+    """The trial scheduler's node parameters of the adaptive design ({} for other designs)."""
+    if config.design != "adaptive":
+        return {}
+    return {"target_successes": config.target_successes, "budget": config.budget,
+            "batch": config.batch, "pool": config.pool, "prior": config.prior,
+            "goal": config.goal, "replay_data": config.replay_data}

@@ -26,6 +26,7 @@ from pegimp_ros.campaign.store import (
     read_plan,
     read_results,
 )
+from pegimp_ros.core.impedance import PARAMETER_NAMES
 from pegimp_ros.core.paper_data import paper_file, read_paper_file
 
 pytestmark = pytest.mark.slow
@@ -160,18 +161,21 @@ def test_rejected_sets_do_not_count_toward_the_budget(paper_data_dir, tmp_path):
     unrecorded[:, 0] = unrecorded[:, 0] + 7.0  # k_x off the recorded grid: not in the data
     assert not any((x == row).all(axis=1).any() for row in unrecorded)
     pool = tmp_path / "pool.csv"
-    names = "k_x,k_y,k_z,k_a,k_b,k_c,d_t,d_r"
+    names = ",".join(PARAMETER_NAMES)
     pool.write_text(names + "\n" + "".join(",".join(f"{v:g}" for v in row) + "\n"
                                            for row in np.vstack([recorded, unrecorded])))
     out = tmp_path / "rejected"
     done = run_cli(*adaptive(paper_data_dir, out, "--peg", "square", "--pool", str(pool),
-                             "--budget", "6", "--seed", "2"))
+                             "--budget", "8", "--seed", "2"))
     assert done.returncode == 0, done.stdout + done.stderr
     rows = assert_exactly_once(out)
     rejected = [r for r in rows if r.outcome == "REJECTED"]
     assert len(rejected) == 4 and all("not in the replay data" in r.detail for r in rejected)
-    assert len(labelled(rows)) == 6  # the budget: six trials, the four rejections on top
-    assert len(proposals(out)) == 10
+    # Counted as trials, the rejections would have ended the campaign at the budget of 8 rows;
+    # they do not count, so every pool set was proposed and the six recorded ones ran.
+    assert len(labelled(rows)) == 6 and len(rows) == 10 and len(proposals(out)) == 10
+    assert "every set of the pool was tried or rejected" in \
+        (out / "logs" / "trial_scheduler.log").read_text()
 
 
 def test_argument_errors_are_one_line_and_leave_nothing(paper_data_dir, tmp_path):

@@ -263,6 +263,10 @@ class CampaignRun:
         if cancelled:
             self._pending = collections.deque(t for t in self._pending
                                               if t.trial_id not in cancelled)
+        if self._held:
+            # Outcomes waiting for the recorder are finished trials the learner has not seen
+            # yet: propose once they are recorded (the same proposal a resumed run makes).
+            return
         busy = ({t.trial_id for t in self._pending}
                 | {f.trial.trial_id for f in self._in_flight.values()}
                 | {trial_id for trial_id, _ in self._held})

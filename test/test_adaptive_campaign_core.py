@@ -6,7 +6,6 @@ the learner, the planner, the run and the store are the real ones.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -173,8 +172,8 @@ def test_config_needs_a_stop_rule_and_a_known_goal(tmp_path):
         config(tmp_path, "replay")
 
 
-def test_model_update_and_proposal_with_1000_trials_is_fast(tmp_path):
-    """Measured, not asserted: prints the seconds (see docs/adaptive.md)."""
+def test_proposal_after_1000_recorded_trials_continues_the_plan(tmp_path):
+    """(Its time is measured by scripts/bench_adaptive_campaign, not asserted here.)"""
     rows = pool_rows(5000, seed=1)
     cfg = config(tmp_path, write_pool(tmp_path / "pool.csv", rows), budget=1001)
     store = CampaignStore.open(cfg, lambda: build_plan(cfg))
@@ -189,9 +188,7 @@ def test_model_update_and_proposal_with_1000_trials_is_fast(tmp_path):
         store.append(ResultRow(t.trial_id, "square", t.parameters,
                                truth(t.parameters.as_tuple()).name, 1, 0.0, 0.0, 0.0, "t", "/",
                                "", 0.0))
-    started = time.perf_counter()
     new = planner.top_up(1, 0, set())
-    seconds = time.perf_counter() - started
-    print(f"state, model update and one proposal with 1000 finished trials: {seconds:.3f} s")
     assert len(new) == 1 and new[0].trial_id == 1000
+    assert new[0].parameters.as_tuple() not in {t.parameters.as_tuple() for t in trials}
     store.close()

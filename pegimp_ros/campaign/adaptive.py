@@ -89,6 +89,8 @@ class AdaptivePlanner:
         self.config = config
         self.store = store
         self.learners = dict(learners) if learners is not None else build_learners(config)
+        # Imported now, not during the first model update between two trials (seconds).
+        import sklearn.ensemble  # noqa: F401
         #: Called with the seconds each proposal (model update included) took.
         self.on_proposal = on_proposal
         self._states: dict[str, PegState] = {}

@@ -25,10 +25,11 @@ def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group(
         "adaptive design", "--design adaptive: learn from each trial, propose the next sets")
     group.add_argument("--target-successes", type=int, default=None, metavar="K",
-                       help="stop a peg once K trials succeeded on the robot")
+                       help="stop a peg once K trials succeeded on the robot (default: no target)")
     group.add_argument("--budget", type=int, default=None, metavar="N",
                        help="at most N trials per peg (sets the robot side rejects do not "
-                            "count); at least one of --target-successes and --budget")
+                            "count; default: no budget); at least one of --target-successes and "
+                            "--budget")
     group.add_argument("--batch", type=int, default=None, metavar="B",
                        help="B proposals per model update (default: one set per idle cell)")
     group.add_argument("--pool", default=None, metavar="replay|FILE",
@@ -37,7 +38,7 @@ def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
                             "renderable limits)")
     group.add_argument("--prior", default=None, metavar="MODEL",
                        help="feasibility model directory (pegimp train) as the prior; a peg "
-                            "it does not know gets its peg-agnostic prediction")
+                            "it does not know gets its peg-agnostic prediction (default: none)")
     group.add_argument("--goal", default=None, choices=("successes", "map"),
                        help="successes: verified working sets fast (default); map: spend the "
                             "budget on the feasibility map")

@@ -77,6 +77,8 @@ def _analyze(args: argparse.Namespace) -> int:
         results = run_analysis(table, args.out, options, source=source)
     except OSError as error:
         raise CommandError(f"cannot write into {args.out}: {error.strerror or error}") from None
+    if kind == "campaign":
+        _adaptive_section(Path(args.input), Path(args.out), results, not args.no_figures)
     predicted = results["predicted"]
     if options.predicted_target and not predicted.get("enabled"):
         print(f"pegimp analyze: warning: predicted-success section not computed: "
@@ -90,6 +92,16 @@ def _analyze(args: argparse.Namespace) -> int:
         print(used)
     return 0
 
+
+
+def _adaptive_section(directory: Path, out: Path, results: dict, figures: bool) -> None:
+    """An adaptive campaign's report section (successes against trials, feasibility map)."""
+    from pegimp_ros.analysis.adaptive import add_adaptive_report
+
+    try:
+        add_adaptive_report(_campaign_directory(directory), out, results, draw_figures=figures)
+    except OSError as error:
+        raise CommandError(f"cannot write into {out}: {error.strerror or error}") from None
 
 
 def _campaign_directory(path: Path) -> Path:

@@ -5,7 +5,7 @@
   ros__parameters:
     campaign_id: square-paper
     pegs: [square]          # triangle square hexagon cylinder, run in this order
-    design: paper           # paper | uniform | file | suggested
+    design: paper           # paper | uniform | file | suggested | adaptive
     seed: 0
     count: 0                # paper: random subset of the 6561 rows (0 = all); uniform/suggested: sets per peg
     repeats: 1
@@ -24,3 +24,11 @@
     cell_addresses: [""]    # robot host:port of each cell, for log lines
     discovery_timeout_s: 10.0
     service_timeout_s: 10.0
+    # design: adaptive (docs/adaptive.md); at least one of target_successes and budget
+    target_successes: 0     # stop a peg at this many verified successes (0 = no target)
+    budget: 0               # at most this many trials per peg (0 = no budget)
+    batch: 0                # sets per model update (0 = one per idle cell)
+    pool: ""                # "replay" (with replay_data), a design file, or "" (free proposals)
+    prior: ""               # feasibility model directory used as the prior
+    goal: successes         # successes | map
+    replay_data: ""         # the replay data of pool "replay"

@@ -208,6 +208,18 @@ class CampaignRun:
                 for cell, health in self._health.items()
                 if health.failures and health.not_before > now]
 
+    def planned(self, trial_id: int) -> PlannedTrial | None:
+        """The planned trial with this id (None: not of this campaign's plan)."""
+        return self._by_id.get(trial_id)
+
+    def is_late_duplicate(self, cell: str, trial_id: int, attempt: int) -> bool:
+        """A result of a trial that has its outcome already, other than the attempt ``cell``
+        runs now (e.g. kept by a bridge across a network cut and delivered again)."""
+        flight = self._in_flight.get(cell)
+        current = (flight is not None and flight.trial.trial_id == trial_id
+                   and flight.attempt == attempt)
+        return trial_id in self.store.finished and not current
+
     def _limit_reached(self) -> bool:
         held = len({trial_id for trial_id, _ in self._held})
         return (self.limit > 0

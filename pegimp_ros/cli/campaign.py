@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 from pegimp_ros.campaign.bag_check import bag_results, bag_vs_results, campaign_bags
 from pegimp_ros.campaign.bag_check import has_data as _has_data
 from pegimp_ros.campaign.bag_check import next_bag_dir as _next_bag_dir
+from pegimp_ros.cli import campaign_remote
 from pegimp_ros.cli.main import CommandError, plural
 
 __all__ = ["bag_results", "bag_vs_results", "register", "run_campaign"]
@@ -48,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_robot_options(parser)
     _add_trial_options(parser)
     _add_output_options(parser)
+    campaign_remote.add_options(parser)
     parser.set_defaults(handler=run_campaign)
 
 
@@ -141,6 +143,7 @@ def _config_from_args(args: argparse.Namespace) -> CampaignConfig:
     if args.cells < 1:
         raise CommandError(f"--cells must be at least 1, got {args.cells}")
     cells = ("",) if args.cells == 1 else tuple(f"/cell{i}" for i in range(1, args.cells + 1))
+    cells = campaign_remote.remote_cells(args) or cells
     try:
         return CampaignConfig(
             campaign_id=args.campaign_id or out.resolve().name, pegs=tuple(args.peg),
@@ -308,7 +311,8 @@ def _add_nodes(cell: LocalCell, args: argparse.Namespace, config: CampaignConfig
         parameters = {"model_path": args.model} if args.model else {}
         predictor = cell.add("predictor", "predictor", parameters)
     bridges = []
-    for index, namespace in enumerate(config.cells, start=1):
+    local = () if campaign_remote.remote_cells(args) else config.cells
+    for index, namespace in enumerate(local, start=1):
         bridges.append(cell.add(
             f"robot_bridge{'' if not namespace else '_' + namespace.strip('/')}", "robot_bridge",
             {"backend": args.backend, "seed": args.seed, "time_scale": args.time_scale,
@@ -339,7 +343,8 @@ def _scheduler_parameters(args: argparse.Namespace, config: CampaignConfig,
         "confirm_recording": recording,
         "max_outage_s": float(args.max_outage),
         "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else
-                           f"{args.backend} {c or '/'}" for i, c in enumerate(config.cells)]}
+                           f"{args.backend} {c or '/'}" for i, c in enumerate(config.cells)],
+        **campaign_remote.scheduler_parameters(args)}
 
 
 def _run_scheduler(cell: LocalCell, nodes: _CellNodes, config: CampaignConfig,
@@ -350,8 +355,9 @@ def _run_scheduler(cell: LocalCell, nodes: _CellNodes, config: CampaignConfig,
     predictor = [] if nodes.predictor is None else [nodes.predictor]
     required, optional = (predictor, []) if config.design == "suggested" else ([], predictor)
     recorder = nodes.recorder
-    monitor.wait_ready(cell, required + nodes.bridges + ([recorder] if recorder else []),
-                       interrupted, timeout_s=60.0)
+    if nodes.bridges:  # remote cells: the scheduler waits for each bridge itself
+        monitor.wait_ready(cell, required + nodes.bridges + ([recorder] if recorder else []),
+                           interrupted, timeout_s=60.0)
     if not interrupted.is_set():
         cell.start(nodes.scheduler)
         monitor.follow(cell, nodes.scheduler, required, nodes.bridges, optional, interrupted,

@@ -45,6 +45,19 @@ RECORDED_RESULTS_TOPIC: Final = "/recorder/recorded_results"
 RELIABLE_QOS: Final = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE)
+
+
+def result_qos(history: int) -> QoSProfile:
+    """Results of a bridge: :data:`RELIABLE_QOS`, or with ``history`` > 0 transient-local
+    keeping the last ``history`` results, so that a subscriber cut off by the network (or
+    started again) still gets a result published meanwhile."""
+    if history <= 0:
+        return RELIABLE_QOS
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=history,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 #: Wrench stream: latest data matters more than every sample.
 SENSOR_QOS: Final = qos_profile_sensor_data
 #: Latched state (campaign status): late joiners get the last value.

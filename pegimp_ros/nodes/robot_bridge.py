@@ -39,6 +39,7 @@ from pegimp_ros.nodes.common import (
     NodeParameterError,
     ParameterSpec,
     declare_parameters,
+    result_qos,
     run_node,
 )
 from pegimp_ros.nodes.convert import (
@@ -79,6 +80,9 @@ BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("default_trial_timeout_s", 60.0,
                   "trial time limit when a command gives timeout_s = 0", 0.1, 3600.0),
     ParameterSpec("diagnostics_period_s", 1.0, "period of /diagnostics messages", 0.05, 60.0),
+    ParameterSpec("result_history", 0,
+                  "keep the last N results for subscribers that join or come back later "
+                  "(transient-local; a cell on another PC); 0 = volatile", 0, 1000),
 )
 
 _JOIN_TIMEOUT_S: Final = 10.0
@@ -103,6 +107,7 @@ class BridgeConfig:
     read_timeout_s: float
     default_trial_timeout_s: float
     diagnostics_period_s: float
+    result_history: int = 0
 
     def backend_options(self) -> dict[str, Any]:
         simulated = {"seed": self.seed, "time_scale": self.time_scale,
@@ -145,7 +150,8 @@ class RobotBridge(Node):
         self._work: queue.Queue[TrialCommand] = queue.Queue(maxsize=1)
         self._stopping = threading.Event()
 
-        self._result_pub = self.create_publisher(TrialResult, TRIAL_RESULT_TOPIC, RELIABLE_QOS)
+        self._result_pub = self.create_publisher(TrialResult, TRIAL_RESULT_TOPIC,
+                                                 result_qos(self.config.result_history))
         self._wrench_pub = self.create_publisher(WrenchStamped, WRENCH_TOPIC, SENSOR_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._command_sub = self.create_subscription(
@@ -189,6 +195,8 @@ class RobotBridge(Node):
                 self._in_flight = None
             self._reject(command, "bridge cannot run trials: its trial worker has stopped")
         else:
+            self.get_logger().info(f"trial {command.campaign_id}/{command.trial_id} attempt "
+                                   f"{command.attempt} accepted")
             self._work.put_nowait(command)
 
     @staticmethod

@@ -27,6 +27,7 @@ from pegimp_msgs.srv import SuggestImpedance
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
 from pegimp_ros.campaign.plan import build_plan
+from pegimp_ros.campaign.remote import DEFAULT_SKEW_WARN_S
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, Dispatch
 from pegimp_ros.campaign.store import CampaignStore
 from pegimp_ros.core.impedance import PARAMETER_NAMES
@@ -44,6 +45,7 @@ from pegimp_ros.nodes.common import (
     run_node,
 )
 from pegimp_ros.nodes.convert import parameters_to_msg
+from pegimp_ros.nodes.remote_cells import RemoteCells
 from pegimp_ros.robot.base import Outcome
 
 SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
@@ -81,6 +83,12 @@ SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
                   "count a trial only once the recorder confirms its result is in the bag"),
     ParameterSpec("cell_addresses", [""],
                   "robot address of each cell (host:port), for log lines; '' = unknown"),
+    ParameterSpec("remote_cells", False,
+                  "the cells' bridges run on other PCs: take results they kept while the "
+                  "network was cut (transient-local), report cells that come and go"),
+    ParameterSpec("clock_skew_warn_s", DEFAULT_SKEW_WARN_S,
+                  "remote cells: warn when a cell's clock is off by more than this (0 = never)",
+                  0.0, 3600.0),
 )
 #: Exit code when trials were left without an outcome (resume to run them).
 EXIT_NOT_RUN: Final = 3
@@ -106,6 +114,7 @@ class TrialScheduler(Node):
         max_outage_s = values.pop("max_outage_s")
         confirm_recording = bool(values.pop("confirm_recording"))
         addresses = [a for a in values.pop("cell_addresses")]
+        remote = (bool(values.pop("remote_cells")), float(values.pop("clock_skew_warn_s")))
         self._started_dispatching = False
         values["pegs"] = tuple(values["pegs"])
         values["cells"] = tuple(values["cells"]) or ("",)
@@ -131,10 +140,11 @@ class TrialScheduler(Node):
         self._command_pubs = {
             cell: self.create_publisher(TrialCommand, _topic(cell, TRIAL_COMMAND_TOPIC),
                                         RELIABLE_QOS) for cell in self.config.cells}
+        self.remote = RemoteCells(self, self.config.cells, *remote) if remote[0] else None
         self._result_subs = [
             self.create_subscription(TrialResult, _topic(cell, TRIAL_RESULT_TOPIC),
                                      functools.partial(self._on_result, cell),
-                                     RELIABLE_QOS)
+                                     RELIABLE_QOS if self.remote is None else self.remote.qos)
             for cell in self.config.cells]
         self._status_pub = self.create_publisher(CampaignStatus, CAMPAIGN_STATUS_TOPIC,
                                                  LATCHED_QOS)
@@ -205,6 +215,8 @@ class TrialScheduler(Node):
 
     def _ready_cells(self) -> tuple[str, ...]:
         ready = tuple(cell for cell in self.config.cells if self._cell_ready(cell))
+        if self.remote is not None:
+            self.remote.update(ready)
         if not self._started_dispatching:
             # Start when every cell is there, so that the work spreads over all of them.
             waiting = time.monotonic() < self._discovery_deadline
@@ -251,6 +263,8 @@ class TrialScheduler(Node):
 
     def _on_result(self, cell: str, msg: TrialResult) -> None:
         if msg.campaign_id != self.config.campaign_id or self.done:
+            return
+        if self.remote is not None and not self.remote.take(self.run, cell, msg):
             return
         try:
             outcome = Outcome(msg.outcome)
@@ -344,6 +358,8 @@ class TrialScheduler(Node):
             status.waiting_cells.append(waiting.cell or "/")
             status.waiting_reasons.append(f"{self._cell_name(waiting.cell)}: {waiting.reason}")
             status.waiting_retry_in_s.append(max(0.0, waiting.retry_in_s))
+        if self.remote is not None:
+            self.remote.add_waiting(status, self._cell_name)
         self._status_pub.publish(status)
 
     def destroy_node(self) -> None:

@@ -1,0 +1,154 @@
+"""``pegimp cell``: the nodes of one robot cell on its own PC, supervised until Ctrl-C.
+
+Runs the cell's ``robot_bridge`` (and, with ``--fri``, its ``fri_monitor``) in the cell's
+namespace as child processes (:class:`pegimp_ros.campaign.cell.LocalCell`). A node that dies is
+started again (after a pause when it keeps dying at once); SIGINT or SIGTERM stops every node;
+no node outlives this command. The campaign runs on the lab PC with
+``pegimp campaign --remote-cells /cell1,...``. The bridge keeps its last results for late
+subscribers (transient-local), so that a result finished while the lab was cut off reaches the
+lab's scheduler and recorder once the network is back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from pegimp_ros.cli._arguments import int_at_least, non_negative_float, positive_float
+from pegimp_ros.cli.main import CommandError
+
+if TYPE_CHECKING:
+    from pegimp_ros.campaign.cell import LocalCell, NodeProcess
+
+#: A node that dies within this many seconds of its start counts as a quick death.
+QUICK_DEATH_S = 10.0
+#: Pause before starting a node again after this many quick deaths in a row.
+QUICK_DEATHS_BEFORE_PAUSE = 3
+RESTART_PAUSE_S = 5.0
+_NAMESPACE = re.compile(r"^/[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "cell", help="run one robot cell's nodes (bridge, FRI monitor) on the cell PC",
+        description="Run the robot bridge of one cell (namespace --namespace) on this PC, "
+                    "restart it when it dies, stop it with Ctrl-C or SIGTERM. The lab PC runs "
+                    "`pegimp campaign --remote-cells NS,...`; see README 'Several PCs'.")
+    parser.add_argument("--namespace", required=True,
+                        help="the cell's namespace, e.g. /cell1 (required)")
+    parser.add_argument("--backend", default="sunrise",
+                        choices=("sim", "sunrise", "replay", "physics"),
+                        help="robot backend (default sunrise)")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="Sunrise controller address (sunrise; default 127.0.0.1)")
+    parser.add_argument("--port", type=int_at_least(1), default=30001,
+                        help="Sunrise port (sunrise; default 30001)")
+    parser.add_argument("--seed", type=int_at_least(0), default=0,
+                        help="sim seed (sim, replay, physics; default 0)")
+    parser.add_argument("--time-scale", type=non_negative_float, default=1.0,
+                        help="sim: 1 = real time, 0 = as fast as possible (default 1)")
+    parser.add_argument("--wrench-rate-hz", type=non_negative_float, default=100.0,
+                        help="sim: wrench samples per second of trial time (default 100)")
+    parser.add_argument("--replay-data", default="", metavar="PATH",
+                        help="replay: recorded data to answer from (default: none)")
+    parser.add_argument("--trial-timeout", type=positive_float, default=60.0,
+                        help="time limit of a trial whose command gives none (default 60)")
+    parser.add_argument("--result-history", type=int_at_least(1), default=10,
+                        help="results the bridge keeps for subscribers that come back after a "
+                             "network cut (default 10)")
+    parser.add_argument("--fri", action="store_true",
+                        help="also run the FRI monitor node in the cell's namespace")
+    parser.add_argument("--fri-host", default="127.0.0.1",
+                        help="address the FRI monitor binds (default 127.0.0.1)")
+    parser.add_argument("--fri-port", type=int_at_least(0), default=30200,
+                        help="UDP port of the FRI monitor (default 30200)")
+    parser.add_argument("--log-dir", default="",
+                        help="directory for the nodes' logs and parameter files (default: "
+                             "./pegimp_cell_<namespace>)")
+    parser.set_defaults(handler=run_cell)
+
+
+def _check(args: argparse.Namespace) -> None:
+    if not _NAMESPACE.match(args.namespace):
+        raise CommandError(f"--namespace must look like /cell1 (letters, digits, _), got "
+                           f"{args.namespace!r}")
+    if args.backend == "replay" and not args.replay_data:
+        raise CommandError("--backend replay needs --replay-data PATH")
+    if args.replay_data and not Path(args.replay_data).exists():
+        raise CommandError(f"--replay-data {args.replay_data}: no such file or directory")
+
+
+def _bridge_parameters(args: argparse.Namespace) -> dict[str, Any]:
+    return {"backend": args.backend, "host": args.host, "port": args.port, "seed": args.seed,
+            "time_scale": args.time_scale, "wrench_rate_hz": args.wrench_rate_hz,
+            "default_trial_timeout_s": args.trial_timeout,
+            "replay_data": str(Path(args.replay_data).resolve()) if args.replay_data else "",
+            "result_history": args.result_history}
+
+
+def _declare_nodes(cell: LocalCell, args: argparse.Namespace) -> list[NodeProcess]:
+    nodes = [cell.add("robot_bridge", "robot_bridge", _bridge_parameters(args),
+                      namespace=args.namespace)]
+    if args.fri:
+        nodes.append(cell.add("fri_monitor", "fri_monitor",
+                              {"host": args.fri_host, "port": args.fri_port},
+                              namespace=args.namespace))
+    return nodes
+
+
+def run_cell(args: argparse.Namespace) -> int:
+    from pegimp_ros.campaign.cell import CellProcessError, LocalCell
+
+    _check(args)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    directory = Path(args.log_dir or f"pegimp_cell_{args.namespace.strip('/').replace('/', '_')}")
+    directory.mkdir(parents=True, exist_ok=True)
+    cell = LocalCell(directory.resolve())
+    nodes = _declare_nodes(cell, args)
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with cell:
+            for node in nodes:
+                cell.start(node)
+            print(f"cell {args.namespace}: {', '.join(n.label for n in nodes)} started "
+                  f"(backend {args.backend}"
+                  + (f", robot {args.host}:{args.port}" if args.backend == "sunrise" else "")
+                  + f"); logs in {directory / 'logs'}; stop with Ctrl-C", flush=True)
+            _supervise(cell, nodes, stop)
+            cell.stop()
+    except CellProcessError as error:
+        raise CommandError(str(error)) from None
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    print(f"cell {args.namespace}: stopped", flush=True)
+    return 0
+
+
+def _supervise(cell: LocalCell, nodes: list[NodeProcess], stop: threading.Event) -> None:
+    """Start each node again when it dies, until ``stop``; pause after a crash loop."""
+    quick: dict[str, int] = {}
+    not_before: dict[str, float] = {}
+    while not stop.wait(0.2):
+        for node in nodes:
+            if node.returncode is None:
+                continue
+            now = time.monotonic()
+            if node.label not in not_before:
+                died_quickly = now - node.started_at < QUICK_DEATH_S
+                quick[node.label] = quick.get(node.label, 0) + 1 if died_quickly else 0
+                pause = RESTART_PAUSE_S if quick[node.label] >= QUICK_DEATHS_BEFORE_PAUSE else 0.0
+                not_before[node.label] = now + pause
+                print(f"warning: {node.label} exited with code {node.returncode}; starting it "
+                      f"again" + (f" in {pause:.0f} s (it keeps dying at start; see "
+                                  f"{node.log_file})" if pause else ""), flush=True)
+            if now >= not_before[node.label]:
+                del not_before[node.label]
+                cell.restart(node)

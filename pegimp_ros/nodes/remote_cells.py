@@ -1,0 +1,81 @@
+"""The trial scheduler's side of cells on other PCs (``pegimp campaign --remote-cells``).
+
+Logs when a cell's bridge appears or goes and lists absent cells in ``campaign_status``; takes
+results that a bridge kept across a network cut (transient-local, see
+:func:`pegimp_ros.nodes.common.result_qos`) but drops those already counted and those that do
+not match the plan; warns when a cell's clock is off (``/diagnostics`` stamps vs receive time).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Final
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from pegimp_msgs.msg import CampaignStatus, TrialResult
+from pegimp_ros.campaign.remote import CellPresence, ClockSkew
+from pegimp_ros.campaign.scheduler import CampaignRun
+from pegimp_ros.nodes.common import DIAGNOSTICS_TOPIC
+from pegimp_ros.nodes.convert import parameters_to_msg
+
+#: Results from remote bridges: reliable, and the ones a bridge kept for late subscribers.
+REMOTE_RESULT_QOS: Final = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class RemoteCells:
+    """Presence, late results and clock checks of the remote cells of one scheduler node."""
+
+    def __init__(self, node: Node, cells: tuple[str, ...], enabled: bool,
+                 skew_warn_s: float) -> None:
+        self._node = node
+        self.qos = REMOTE_RESULT_QOS
+        self.presence = CellPresence(cells)
+        self.skew = ClockSkew(skew_warn_s)
+        self._cells = cells
+        self._diagnostics = node.create_subscription(
+            DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50) \
+            if enabled and skew_warn_s > 0 else None
+
+    def update(self, ready: tuple[str, ...]) -> None:
+        for notice in self.presence.update(frozenset(ready), time.monotonic()):
+            self._node.get_logger().warning(notice) if "gone" in notice else \
+                self._node.get_logger().info(notice)
+
+    def take(self, run: CampaignRun, cell: str, msg: TrialResult) -> bool:
+        """Whether the scheduler should handle this result."""
+        if run.is_late_duplicate(cell, msg.trial_id, msg.attempt):
+            return False
+        trial = run.planned(msg.trial_id)
+        if trial is not None and msg.parameters != parameters_to_msg(trial.parameters):
+            self._node.get_logger().warning(
+                f"cell {cell}: ignored a result for trial {msg.trial_id} with other parameters "
+                "than planned (kept by its bridge from another campaign of the same name?)")
+            return False
+        return True
+
+    def add_waiting(self, status: CampaignStatus, name: Callable[[str], str]) -> None:
+        """List the cells without a reachable bridge in ``status``."""
+        for cell in self.presence.absent():
+            if (cell or "/") in status.waiting_cells:
+                continue
+            status.waiting_cells.append(cell or "/")
+            status.waiting_reasons.append(f"{name(cell)}: {self.presence.reason(cell)}")
+            status.waiting_retry_in_s.append(0.0)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        received = self._node.get_clock().now().nanoseconds * 1e-9
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        for status in msg.status:
+            cell = next((c for c in self._cells if c and status.name.startswith(c + "/")), None)
+            if cell is None:
+                continue
+            line = self.skew.add(cell, stamp, received)
+            if line:
+                self._node.get_logger().warning(line)
+            break

@@ -1,0 +1,59 @@
+"""The short lab-network run: cells in network namespaces, every fault once (root only)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.slow
+
+
+def _why_not() -> str:
+    if shutil.which("ip") is None:
+        return "no `ip` command (iproute2): network namespaces cannot be made"
+    if os.geteuid() != 0:
+        return "network namespaces need root"
+    probe = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True, timeout=10)
+    if probe.returncode != 0:
+        return f"`ip netns` does not work here: {probe.stderr.strip()}"
+    return ""
+
+
+def _our_namespaces() -> list[str]:
+    listing = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True,
+                             timeout=10).stdout
+    return [line.split()[0] for line in listing.splitlines()
+            if line.startswith("pgl-")]
+
+
+def test_netlab_without_root_says_so_and_skips():
+    if os.geteuid() == 0:
+        pytest.skip("running as root: the message for other users cannot be shown")
+    run = subprocess.run([sys.executable, str(REPO / "scripts" / "netlab"), "--short"],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 77 and "need" in run.stdout
+
+
+def test_short_netlab_survives_partitions_and_kills_exactly_once(tmp_path):
+    reason = _why_not()
+    if reason:
+        pytest.skip(reason)
+    before = _our_namespaces()
+    run = subprocess.run([sys.executable, str(REPO / "scripts" / "netlab"), "--short",
+                          "--out", str(tmp_path / "lab")], capture_output=True, text=True,
+                         timeout=900,
+                         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    report = run.stdout[run.stdout.find("  ["):]
+    assert run.returncode == 0, report + run.stderr[-3000:]
+    for check in ("every planned trial exactly once", "every outcome is a real outcome",
+                  "each outcome equals the fake robot's", "bag results = results.csv",
+                  "1 faults of every kind", "campaign complete",
+                  "no process left in a namespace"):
+        assert f"[PASS] {check}" in report, report
+    assert _our_namespaces() == before  # every namespace of the run is gone

@@ -1,0 +1,163 @@
+"""Cells on other PCs: `pegimp cell` beside `pegimp campaign --remote-cells` (loopback DDS).
+
+The lab half waits for the named bridges (CampaignStatus lists them as waiting), dispatches
+to each as it appears and completes exactly once; `pegimp cell` restarts a killed bridge and
+leaves nothing behind on SIGTERM. The clock and presence bookkeeping is tested without DDS.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rosutil import Collector, Spinner, wait_until
+
+from pegimp_msgs.msg import CampaignStatus
+from pegimp_ros.campaign.remote import CellPresence, ClockSkew
+from pegimp_ros.campaign.store import RESULTS_FILE, read_results
+from pegimp_ros.nodes.common import LATCHED_QOS
+
+ENV = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+def pegimp(*args: str) -> list[str]:
+    return [sys.executable, "-m", "pegimp_ros.cli.main", *args]
+
+
+def pids_of(fragment: str) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if fragment in command and state != "Z":
+            found.append(int(entry.name))
+    return found
+
+
+def stop(process: subprocess.Popen[str]) -> tuple[str, str]:
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+    try:
+        return process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+
+
+# --- without DDS -------------------------------------------------------------------------------
+def test_clock_skew_warns_for_a_cell_ahead_or_behind_and_not_for_delays():
+    skew = ClockSkew(warn_s=0.5)
+    lines = [skew.add("/cell1", 100.0 + i + 2.0, 100.0 + i + 0.01) for i in range(5)]
+    assert any("ahead of" in line for line in lines)  # stamps 2 s in the future
+    assert abs(skew.offset("/cell1") - 1.99) < 1e-6
+    # A burst of queued messages after a network cut: late, but the fresh ones are on time.
+    lines = [skew.add("/cell2", 200.0 + i, 200.0 + i + 0.01) for i in range(3)]
+    lines += [skew.add("/cell2", 200.0 + i, 230.0) for i in range(10)]
+    assert not any(lines)
+    lines = [skew.add("/cell3", 300.0 + i, 300.0 + i + 1.5) for i in range(5)]
+    assert any("behind" in line for line in lines)
+    assert ClockSkew(warn_s=0.0).add("/cell1", 1.0, 100.0) == ""
+
+
+def test_presence_reports_found_gone_and_back():
+    presence = CellPresence(("/cell1", "/cell2"))
+    assert presence.absent() == ["/cell1", "/cell2"]
+    assert presence.update({"/cell1"}, 0.0) == ["cell /cell1: robot bridge found; it gets "
+                                                "trials"]
+    gone = presence.update(set(), 1.0)
+    assert len(gone) == 1 and "gone" in gone[0]
+    assert presence.reason("/cell1").startswith("robot bridge gone")
+    assert presence.reason("/cell2") == "waiting for its robot bridge"
+    assert "back" in presence.update({"/cell1"}, 2.0)[0]
+
+
+def test_bad_remote_cells_are_one_line_errors(tmp_path):
+    for value, message in (("cell1", "not a namespace list"), ("/a,/a", "named twice")):
+        run = subprocess.run(pegimp("campaign", "--peg", "square", "--design", "uniform",
+                                    "--count", "3", "--out", str(tmp_path / "x"),
+                                    "--remote-cells", value),
+                             capture_output=True, text=True, timeout=60, env=ENV)
+        assert run.returncode == 2 and message in run.stderr, run.stderr
+    run = subprocess.run(pegimp("cell", "--namespace", "cell1"), capture_output=True,
+                         text=True, timeout=60, env=ENV)
+    assert run.returncode == 2 and "--namespace must look like /cell1" in run.stderr
+
+
+# --- real processes ------------------------------------------------------------------------------
+def cell_command(namespace: str, log_dir: Path) -> list[str]:
+    return pegimp("cell", "--namespace", namespace, "--backend", "sim", "--time-scale", "0.01",
+                  "--wrench-rate-hz", "10", "--seed", "5", "--log-dir", str(log_dir))
+
+
+@pytest.mark.slow
+def test_campaign_waits_for_remote_cells_and_uses_each_as_it_appears(tmp_path, ros_context):
+    out = tmp_path / "remote"
+    campaign = subprocess.Popen(
+        pegimp("campaign", "--peg", "square", "--design", "uniform", "--count", "30",
+               "--seed", "5", "--out", str(out), "--no-progress", "--no-predictor",
+               "--remote-cells", "/rc1,/rc2", "--trial-timeout", "5"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    cells: list[subprocess.Popen[str]] = []
+    import rclpy
+
+    watcher = rclpy.create_node("remote_cells_watcher", context=ros_context)
+    statuses = Collector(watcher, CampaignStatus, "/pegimp/campaign_status", LATCHED_QOS)
+    try:
+        with Spinner(ros_context, watcher):
+            assert statuses.wait_for(lambda m: any(
+                set(s.waiting_cells) == {"/rc1", "/rc2"} for s in m), 60.0)
+            assert not out.joinpath(RESULTS_FILE).exists() or not read_results(out / RESULTS_FILE)
+            cells.append(subprocess.Popen(cell_command("/rc1", tmp_path / "rc1"),
+                                          stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                          text=True, env=ENV))
+            assert wait_until(lambda: out.joinpath(RESULTS_FILE).exists()
+                              and len(read_results(out / RESULTS_FILE)) >= 3, 90.0)
+            assert {r.cell for r in read_results(out / RESULTS_FILE).values()} == {"/rc1"}
+            assert statuses.wait_for(lambda m: m[-1].waiting_cells == ["/rc2"], 10.0)
+            cells.append(subprocess.Popen(cell_command("/rc2", tmp_path / "rc2"),
+                                          stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                          text=True, env=ENV))
+            stdout, stderr = campaign.communicate(timeout=180)
+    finally:
+        outputs = [stop(cell) for cell in cells]
+        if campaign.poll() is None:
+            campaign.kill()
+            campaign.wait()
+    assert campaign.returncode == 0, stderr
+    rows = read_results(out / RESULTS_FILE)
+    assert sorted(rows) == list(range(30))
+    assert {row.cell for row in rows.values()} == {"/rc1", "/rc2"}
+    assert "bag check: every trial of this run is in the bag" in stdout
+    log = (out / "logs" / "trial_scheduler.log").read_text()
+    assert "cell /rc1: robot bridge found" in log and "cell /rc2: robot bridge found" in log
+    assert all("stopped" in out_text for out_text, _ in outputs)
+    assert pids_of(str(tmp_path)) == []
+
+
+@pytest.mark.slow
+def test_cell_restarts_its_killed_bridge_and_stops_everything_on_sigterm(tmp_path):
+    cell = subprocess.Popen(cell_command("/rk1", tmp_path / "rk1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    params = str(tmp_path / "rk1" / "params" / "robot_bridge.yaml")
+    try:
+        assert wait_until(lambda: len(pids_of(params)) == 1, 30.0)
+        (first,) = pids_of(params)
+        os.kill(first, signal.SIGKILL)
+        assert wait_until(lambda: len(pids_of(params)) == 1 and pids_of(params) != [first], 30.0)
+        time.sleep(1.0)
+    finally:
+        stdout, stderr = stop(cell)
+    assert cell.returncode == 0, stderr
+    assert "robot_bridge exited with code -9; starting it again" in stdout
+    assert pids_of(str(tmp_path)) == []

@@ -125,6 +125,7 @@ def test_campaign_waits_for_remote_cells_and_uses_each_as_it_appears(tmp_path, r
                               and len(read_results(out / RESULTS_FILE)) >= 3, 90.0)
             assert {r.cell for r in read_results(out / RESULTS_FILE).values()} == {"/rc1"}
             assert statuses.wait_for(lambda m: m[-1].waiting_cells == ["/rc2"], 10.0)
+            _publish_skewed_diagnostics(watcher, "/rc2", ahead_s=3.0)
             cells.append(subprocess.Popen(cell_command("/rc2", tmp_path / "rc2"),
                                           stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                           text=True, env=ENV))
@@ -141,8 +142,27 @@ def test_campaign_waits_for_remote_cells_and_uses_each_as_it_appears(tmp_path, r
     assert "bag check: every trial of this run is in the bag" in stdout
     log = (out / "logs" / "trial_scheduler.log").read_text()
     assert "cell /rc1: robot bridge found" in log and "cell /rc2: robot bridge found" in log
+    assert "cell /rc2: its clock is about 3.0" in log and "s ahead of this PC's" in log
+    assert "cell /rc1: its clock" not in log  # its real stamps agree with this PC's clock
     assert all("stopped" in out_text for out_text, _ in outputs)
     assert pids_of(str(tmp_path)) == []
+
+
+def _publish_skewed_diagnostics(node, cell: str, ahead_s: float) -> None:
+    """/diagnostics as the cell's bridge sends them, stamped by a clock ``ahead_s`` ahead."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.time import Time
+
+    publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+    wait_until(lambda: publisher.get_subscription_count() > 0, 10.0)
+    for _ in range(6):
+        now = node.get_clock().now().nanoseconds
+        array = DiagnosticArray(status=[DiagnosticStatus(name=f"{cell}/robot_bridge: robot "
+                                                              "connection")])
+        array.header.stamp = Time(nanoseconds=now + int(ahead_s * 1e9)).to_msg()
+        publisher.publish(array)
+        time.sleep(0.1)
+    node.destroy_publisher(publisher)
 
 
 @pytest.mark.slow

@@ -54,4 +54,4 @@ def scheduler_parameters(args: argparse.Namespace) -> dict[str, Any]:
     if not cells:
         return {}
     return {"remote_cells": True, "clock_skew_warn_s": float(args.clock_skew_warn),
-            "cell_addresses": [f"remote {c}" for c in cells]}
+            "cell_addresses": ["" for _ in cells]}

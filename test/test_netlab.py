@@ -32,12 +32,16 @@ def _our_namespaces() -> list[str]:
             if line.startswith("pgl-")]
 
 
-def test_netlab_without_root_says_so_and_skips():
+def test_netlab_without_ip_or_root_says_so_and_exits_77(tmp_path):
+    """Without root (or, as root, without `ip` on PATH) it names the reason and exits 77."""
+    env = dict(os.environ)
     if os.geteuid() == 0:
-        pytest.skip("running as root: the message for other users cannot be shown")
+        env["PATH"] = str(tmp_path)  # no `ip` here
     run = subprocess.run([sys.executable, str(REPO / "scripts" / "netlab"), "--short"],
-                         capture_output=True, text=True, timeout=60)
-    assert run.returncode == 77 and "need" in run.stdout
+                         capture_output=True, text=True, timeout=60, env=env)
+    assert run.returncode == 77, run.stdout + run.stderr
+    reason = "no `ip` command" if os.geteuid() == 0 else "network namespaces need root"
+    assert reason in run.stdout and "skipped" in run.stdout
 
 
 def test_short_netlab_survives_partitions_and_kills_exactly_once(tmp_path):

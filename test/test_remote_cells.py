@@ -96,7 +96,7 @@ def test_bad_remote_cells_are_one_line_errors(tmp_path):
 
 # --- real processes ------------------------------------------------------------------------------
 def cell_command(namespace: str, log_dir: Path) -> list[str]:
-    return pegimp("cell", "--namespace", namespace, "--backend", "sim", "--time-scale", "0.01",
+    return pegimp("cell", "--namespace", namespace, "--backend", "sim", "--time-scale", "0.02",
                   "--wrench-rate-hz", "10", "--seed", "5", "--log-dir", str(log_dir))
 
 
@@ -104,7 +104,7 @@ def cell_command(namespace: str, log_dir: Path) -> list[str]:
 def test_campaign_waits_for_remote_cells_and_uses_each_as_it_appears(tmp_path, ros_context):
     out = tmp_path / "remote"
     campaign = subprocess.Popen(
-        pegimp("campaign", "--peg", "square", "--design", "uniform", "--count", "30",
+        pegimp("campaign", "--peg", "square", "--design", "uniform", "--count", "60",
                "--seed", "5", "--out", str(out), "--no-progress", "--no-predictor",
                "--remote-cells", "/rc1,/rc2", "--trial-timeout", "5"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
@@ -137,7 +137,7 @@ def test_campaign_waits_for_remote_cells_and_uses_each_as_it_appears(tmp_path, r
             campaign.wait()
     assert campaign.returncode == 0, stderr
     rows = read_results(out / RESULTS_FILE)
-    assert sorted(rows) == list(range(30))
+    assert sorted(rows) == list(range(60))
     assert {row.cell for row in rows.values()} == {"/rc1", "/rc2"}
     assert "bag check: every trial of this run is in the bag" in stdout
     log = (out / "logs" / "trial_scheduler.log").read_text()

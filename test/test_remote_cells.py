@@ -82,6 +82,41 @@ def test_presence_reports_found_gone_and_back():
     assert "back" in presence.update({"/cell1"}, 2.0)[0]
 
 
+def test_result_held_across_a_partition_counts_once_and_a_replaced_bridge_frees_its_cell(
+        tmp_path):
+    """A cell cut off past the result timeout: its trial runs again on the other cell; the
+    result its bridge kept arrives later and is a late duplicate, counted once."""
+    from pegimp_ros.campaign.config import CampaignConfig
+    from pegimp_ros.campaign.plan import build_plan
+    from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, flight_timeout
+    from pegimp_ros.campaign.store import CampaignStore
+    from pegimp_ros.robot.base import Outcome
+
+    cfg = CampaignConfig(campaign_id="cut", pegs=("square",), design="uniform", count=4,
+                         output_dir=str(tmp_path / "cut"), seed=4)
+    now = [0.0]
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("/a", "/b"), 1.0, 2, clock=lambda: now[0])
+        first = {d.cell: d for d in run.next_dispatches_for(("/a", "/b"))}
+        run.on_result("/b", AttemptResult(first["/b"].trial.trial_id, 1, Outcome.FAILURE))
+        now[0] += flight_timeout(1.0) + 0.1  # /a is cut off: its attempt times out
+        run.on_tick()
+        assert not run.in_flight("/a")
+        (retry,) = run.next_dispatches_for(("/b",))
+        cut_off = first["/a"].trial.trial_id
+        assert retry.trial.trial_id == cut_off and retry.attempt == 2
+        run.on_result("/b", AttemptResult(cut_off, 2, Outcome.PARTIAL))
+        assert run.is_late_duplicate("/a", cut_off, 1)  # kept by /a's bridge, arrives late
+        assert run.on_result("/a", AttemptResult(cut_off, 1, Outcome.PARTIAL)) is None
+        assert [row.outcome for row in store.finished.values()].count("PARTIAL") == 1
+        (sent,) = run.next_dispatches_for(("/a",))
+        run.abandon("/a", "bridge replaced")  # the cell PC restarted: no result will come
+        assert not run.in_flight("/a") and sent.trial.trial_id not in store.finished
+        now[0] += 60.0
+        (again,) = run.next_dispatches_for(("/a",))
+        assert again.trial.trial_id == sent.trial.trial_id and again.attempt == 2
+
+
 def test_bad_remote_cells_are_one_line_errors(tmp_path):
     for value, message in (("cell1", "not a namespace list"), ("/a,/a", "named twice")):
         run = subprocess.run(pegimp("campaign", "--peg", "square", "--design", "uniform",

@@ -326,6 +326,18 @@ class CampaignRun:
                 f"in the bag within {waited:.0f} s ({reason}); it runs again")
             self._pending.appendleft(self._by_id[trial_id])
 
+    def in_flight(self, cell: str) -> bool:
+        """Whether ``cell`` runs an attempt now."""
+        return cell in self._in_flight
+
+    def abandon(self, cell: str, detail: str) -> None:
+        """The attempt in flight on ``cell`` will get no result (its bridge was replaced):
+        abort it now instead of waiting for its timeout."""
+        flight = self._in_flight.get(cell)
+        if flight is not None:
+            self.on_result(cell, AttemptResult(flight.trial.trial_id, flight.attempt,
+                                               Outcome.ABORTED, detail=detail))
+
     def on_tick(self) -> list[ResultRow]:
         """Handle attempts whose result did not come in time (the command or result was lost)."""
         now = self._clock()

@@ -19,8 +19,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from pegimp_msgs.msg import CampaignStatus, TrialResult
 from pegimp_ros.campaign.remote import CellPresence, ClockSkew
 from pegimp_ros.campaign.scheduler import CampaignRun
-from pegimp_ros.nodes.common import DIAGNOSTICS_TOPIC
+from pegimp_ros.nodes.common import DIAGNOSTICS_TOPIC, TRIAL_COMMAND_TOPIC
 from pegimp_ros.nodes.convert import parameters_to_msg
+
+#: How often the scheduler looks for a replaced bridge (the graph query costs a little).
+_REPLACED_CHECK_S: Final = 0.5
 
 #: Results from remote bridges: reliable, and the ones a bridge kept for late subscribers.
 REMOTE_RESULT_QOS: Final = QoSProfile(
@@ -38,6 +41,9 @@ class RemoteCells:
         self.presence = CellPresence(cells)
         self.skew = ClockSkew(skew_warn_s)
         self._cells = cells
+        #: Bridges (command subscriber ids) of each cell when its last command was sent.
+        self._bridges_at_dispatch: dict[str, frozenset[bytes]] = {}
+        self._replaced_checked = 0.0
         self._diagnostics = node.create_subscription(
             DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50) \
             if enabled and skew_warn_s > 0 else None
@@ -58,6 +64,33 @@ class RemoteCells:
                 "than planned (kept by its bridge from another campaign of the same name?)")
             return False
         return True
+
+    def _bridges(self, cell: str) -> frozenset[bytes]:
+        topic = self._node.resolve_topic_name(f"{cell}/{TRIAL_COMMAND_TOPIC}" if cell
+                                              else TRIAL_COMMAND_TOPIC)
+        return frozenset(bytes(info.endpoint_gid)
+                         for info in self._node.get_subscriptions_info_by_topic(topic)
+                         if info.node_name == "robot_bridge")
+
+    def dispatched(self, cell: str) -> None:
+        """A command went to ``cell``: remember which bridges could receive it."""
+        self._bridges_at_dispatch[cell] = self._bridges(cell)
+
+    def check_replaced(self, run: CampaignRun) -> None:
+        """Abort an attempt sent before its cell's bridge was replaced by a new one (the cell
+        PC restarted): the old bridge died with it, the new one never got the command."""
+        now = time.monotonic()
+        if now - self._replaced_checked < _REPLACED_CHECK_S:
+            return
+        self._replaced_checked = now
+        for cell, before in list(self._bridges_at_dispatch.items()):
+            if self._bridges(cell) - before:
+                del self._bridges_at_dispatch[cell]
+                detail = (f"cell {cell}: a new robot bridge appeared after the command was "
+                          "sent (the cell restarted); the command is lost")
+                if run.in_flight(cell):
+                    self._node.get_logger().warning(detail + "; its trial runs again")
+                run.abandon(cell, detail)
 
     def add_waiting(self, status: CampaignStatus, name: Callable[[str], str]) -> None:
         """List the cells without a reachable bridge in ``status``."""

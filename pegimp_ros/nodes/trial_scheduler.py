@@ -260,6 +260,8 @@ class TrialScheduler(Node):
         command.parameters = parameters_to_msg(dispatch.trial.parameters)
         command.timeout_s = dispatch.timeout_s
         self._command_pubs[dispatch.cell].publish(command)
+        if self.remote is not None:
+            self.remote.dispatched(dispatch.cell)
 
     def _on_result(self, cell: str, msg: TrialResult) -> None:
         if msg.campaign_id != self.config.campaign_id or self.done:
@@ -304,6 +306,8 @@ class TrialScheduler(Node):
             self.run.set_recorders(frozenset(
                 bytes(info.endpoint_gid)
                 for info in self.get_publishers_info_by_topic(RECORDED_RESULTS_TOPIC)))
+        if self.remote is not None:
+            self.remote.check_replaced(self.run)
         self.run.on_tick()
         self._log_notices()
         self._dispatch()

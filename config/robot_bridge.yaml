@@ -25,3 +25,4 @@
     frame_id: lbr_tcp
     default_trial_timeout_s: 60.0
     diagnostics_period_s: 1.0
+    result_history: 0       # >0: keep the last N results for subscribers that come back (a cell PC: 10)

@@ -24,3 +24,5 @@
     cell_addresses: [""]    # robot host:port of each cell, for log lines
     discovery_timeout_s: 10.0
     service_timeout_s: 10.0
+    remote_cells: false     # true: the bridges run on other PCs (pegimp campaign --remote-cells)
+    clock_skew_warn_s: 0.5  # remote cells: warn when a cell's clock is off by more than this

@@ -189,8 +189,9 @@ def _publish_skewed_diagnostics(node, cell: str, ahead_s: float) -> None:
     from rclpy.time import Time
 
     publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-    wait_until(lambda: publisher.get_subscription_count() > 0, 10.0)
-    for _ in range(6):
+    # The scheduler, the recorder and the campaign command's monitor listen to /diagnostics.
+    wait_until(lambda: publisher.get_subscription_count() >= 3, 10.0)
+    for _ in range(20):
         now = node.get_clock().now().nanoseconds
         array = DiagnosticArray(status=[DiagnosticStatus(name=f"{cell}/robot_bridge: robot "
                                                               "connection")])
@@ -216,3 +217,25 @@ def test_cell_restarts_its_killed_bridge_and_stops_everything_on_sigterm(tmp_pat
     assert cell.returncode == 0, stderr
     assert "robot_bridge exited with code -9; starting it again" in stdout
     assert pids_of(str(tmp_path)) == []
+
+
+@pytest.mark.slow
+def test_remote_bridge_that_keeps_no_results_still_runs_with_a_warning(tmp_path):
+    """A bridge started without result_history (volatile results) is used too: the scheduler
+    subscribes to it as it offers, and says what is lost that way."""
+    out = tmp_path / "volatile"
+    bridge = subprocess.Popen(
+        pegimp("run", "robot_bridge", "--ros-args", "-r", "__ns:=/rv1", "-p", "backend:=sim",
+               "-p", "time_scale:=0.01", "-p", "wrench_rate_hz:=10.0"),
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV)
+    try:
+        run = subprocess.run(
+            pegimp("campaign", "--peg", "square", "--design", "uniform", "--count", "8",
+                   "--out", str(out), "--no-progress", "--no-predictor",
+                   "--remote-cells", "/rv1", "--trial-timeout", "5"),
+            capture_output=True, text=True, timeout=180, env=ENV)
+    finally:
+        stop(bridge)  # type: ignore[arg-type]
+    assert run.returncode == 0, run.stderr
+    assert sorted(read_results(out / RESULTS_FILE)) == list(range(8))
+    assert "its bridge keeps no results" in (out / "logs" / "trial_scheduler.log").read_text()

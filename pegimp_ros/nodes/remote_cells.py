@@ -8,6 +8,8 @@ not match the plan; warns when a cell's clock is off (``/diagnostics`` stamps vs
 
 from __future__ import annotations
 
+import functools
+import math
 import time
 from collections.abc import Callable
 from typing import Final
@@ -15,11 +17,12 @@ from typing import Final
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 
 from pegimp_msgs.msg import CampaignStatus, TrialResult
 from pegimp_ros.campaign.remote import CellPresence, ClockSkew
 from pegimp_ros.campaign.scheduler import CampaignRun
-from pegimp_ros.nodes.common import DIAGNOSTICS_TOPIC, TRIAL_COMMAND_TOPIC
+from pegimp_ros.nodes.common import DIAGNOSTICS_TOPIC, RELIABLE_QOS, TRIAL_COMMAND_TOPIC
 from pegimp_ros.nodes.convert import parameters_to_msg
 
 #: How often the scheduler looks for a replaced bridge (the graph query costs a little).
@@ -34,10 +37,13 @@ REMOTE_RESULT_QOS: Final = QoSProfile(
 class RemoteCells:
     """Presence, late results and clock checks of the remote cells of one scheduler node."""
 
-    def __init__(self, node: Node, cells: tuple[str, ...], enabled: bool,
-                 skew_warn_s: float) -> None:
+    def __init__(self, node: Node, cells: tuple[str, ...], skew_warn_s: float,
+                 on_result: Callable[[str, TrialResult], None]) -> None:
         self._node = node
-        self.qos = REMOTE_RESULT_QOS
+        self._on_result = on_result
+        #: Each cell's result subscription and whether it is transient-local.
+        self._results: dict[str, tuple[Subscription, bool]] = {}
+        self._results_checked: dict[str, float] = {}
         self.presence = CellPresence(cells)
         self.skew = ClockSkew(skew_warn_s)
         self._cells = cells
@@ -46,7 +52,33 @@ class RemoteCells:
         self._replaced_checked = 0.0
         self._diagnostics = node.create_subscription(
             DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50) \
-            if enabled and skew_warn_s > 0 else None
+            if skew_warn_s > 0 else None
+
+    def subscribe_results(self, cell: str, topic: str) -> None:
+        """Subscribe to ``cell``'s results as its bridges offer them: transient-local when all
+        keep results (``pegimp cell``), volatile (with a warning) when one does not."""
+        now = time.monotonic()
+        if now - self._results_checked.get(cell, -math.inf) < _REPLACED_CHECK_S:
+            return
+        self._results_checked[cell] = now
+        offered = [info.qos_profile for info in self._node.get_publishers_info_by_topic(topic)]
+        if not offered:
+            return
+        durable = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        current = self._results.get(cell)
+        if current is not None and current[1] == durable:
+            return
+        if not durable:
+            self._node.get_logger().warning(
+                f"cell {cell}: its bridge keeps no results (result_history 0): a result "
+                "finished while the network is cut is lost and its trial runs again; start "
+                "the cell with `pegimp cell`")
+        qos = REMOTE_RESULT_QOS if durable else RELIABLE_QOS
+        subscription = self._node.create_subscription(
+            TrialResult, topic, functools.partial(self._on_result, cell), qos)
+        self._results[cell] = (subscription, durable)
+        if current is not None:  # the new one first: nothing is missed in between
+            self._node.destroy_subscription(current[0])
 
     def update(self, ready: tuple[str, ...]) -> None:
         for notice in self.presence.update(frozenset(ready), time.monotonic()):

@@ -140,12 +140,13 @@ class TrialScheduler(Node):
         self._command_pubs = {
             cell: self.create_publisher(TrialCommand, _topic(cell, TRIAL_COMMAND_TOPIC),
                                         RELIABLE_QOS) for cell in self.config.cells}
-        self.remote = RemoteCells(self, self.config.cells, *remote) if remote[0] else None
+        # Remote cells: subscribed per cell once its bridge shows which QoS it offers.
+        self.remote = RemoteCells(self, self.config.cells, remote[1], self._on_result) \
+            if remote[0] else None
         self._result_subs = [
             self.create_subscription(TrialResult, _topic(cell, TRIAL_RESULT_TOPIC),
-                                     functools.partial(self._on_result, cell),
-                                     RELIABLE_QOS if self.remote is None else self.remote.qos)
-            for cell in self.config.cells]
+                                     functools.partial(self._on_result, cell), RELIABLE_QOS)
+            for cell in self.config.cells] if self.remote is None else []
         self._status_pub = self.create_publisher(CampaignStatus, CAMPAIGN_STATUS_TOPIC,
                                                  LATCHED_QOS)
         self._recorded_sub = self.create_subscription(
@@ -201,6 +202,8 @@ class TrialScheduler(Node):
     def _cell_ready(self, cell: str) -> bool:
         """The cell's bridge is there, and every recorder listens to its commands and results."""
         result_topic = self.resolve_topic_name(_topic(cell, TRIAL_RESULT_TOPIC))
+        if self.remote is not None:
+            self.remote.subscribe_results(cell, result_topic)
         return (self._command_pubs[cell].get_subscription_count() >= self._command_subscribers
                 and self.count_subscribers(result_topic) >= self._result_subscribers
                 and self.count_publishers(result_topic) > 0)

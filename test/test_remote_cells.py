@@ -203,11 +203,13 @@ def _publish_skewed_diagnostics(node, cell: str, ahead_s: float) -> None:
 
 @pytest.mark.slow
 def test_cell_restarts_its_killed_bridge_and_stops_everything_on_sigterm(tmp_path):
-    cell = subprocess.Popen(cell_command("/rk1", tmp_path / "rk1"), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=ENV)
+    cell = subprocess.Popen(cell_command("/rk1", tmp_path / "rk1") + ["--fri", "--fri-port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     params = str(tmp_path / "rk1" / "params" / "robot_bridge.yaml")
+    fri = str(tmp_path / "rk1" / "params" / "fri_monitor.yaml")
     try:
         assert wait_until(lambda: len(pids_of(params)) == 1, 30.0)
+        assert wait_until(lambda: len(pids_of(fri)) == 1, 30.0)  # --fri: the FRI monitor too
         (first,) = pids_of(params)
         os.kill(first, signal.SIGKILL)
         assert wait_until(lambda: len(pids_of(params)) == 1 and pids_of(params) != [first], 30.0)

@@ -32,3 +32,5 @@
     prior: ""               # feasibility model directory used as the prior
     goal: successes         # successes | map
     replay_data: ""         # the replay data of pool "replay"
+    remote_cells: false     # true: the bridges run on other PCs (pegimp campaign --remote-cells)
+    clock_skew_warn_s: 0.5  # remote cells: warn when a cell's clock is off by more than this

@@ -227,6 +227,18 @@ class CampaignRun:
                 for cell, health in self._health.items()
                 if health.failures and health.not_before > now]
 
+    def planned(self, trial_id: int) -> PlannedTrial | None:
+        """The planned trial with this id (None: not of this campaign's plan)."""
+        return self._by_id.get(trial_id)
+
+    def is_late_duplicate(self, cell: str, trial_id: int, attempt: int) -> bool:
+        """A result of a trial that has its outcome already, other than the attempt ``cell``
+        runs now (e.g. kept by a bridge across a network cut and delivered again)."""
+        flight = self._in_flight.get(cell)
+        current = (flight is not None and flight.trial.trial_id == trial_id
+                   and flight.attempt == attempt)
+        return trial_id in self.store.finished and not current
+
     def _limit_reached(self) -> bool:
         held = len({trial_id for trial_id, _ in self._held})
         return (self.limit > 0
@@ -355,6 +367,18 @@ class CampaignRun:
                 f"trial {trial_id}: its result ({held.report.outcome.name}) was not confirmed "
                 f"in the bag within {waited:.0f} s ({reason}); it runs again")
             self._pending.appendleft(self._by_id[trial_id])
+
+    def in_flight(self, cell: str) -> bool:
+        """Whether ``cell`` runs an attempt now."""
+        return cell in self._in_flight
+
+    def abandon(self, cell: str, detail: str) -> None:
+        """The attempt in flight on ``cell`` will get no result (its bridge was replaced):
+        abort it now instead of waiting for its timeout."""
+        flight = self._in_flight.get(cell)
+        if flight is not None:
+            self.on_result(cell, AttemptResult(flight.trial.trial_id, flight.attempt,
+                                               Outcome.ABORTED, detail=detail))
 
     def on_tick(self) -> list[ResultRow]:
         """Handle attempts whose result did not come in time (the command or result was lost)."""

@@ -24,6 +24,7 @@ from rclpy.node import Node
 
 from pegimp_msgs.msg import CampaignStatus, TrialCommand, TrialResult
 from pegimp_msgs.srv import SuggestImpedance
+from pegimp_ros.campaign.adaptive import AdaptivePlanner
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
 from pegimp_ros.campaign.plan import build_plan
@@ -119,6 +120,31 @@ class TrialScheduler(Node):
         addresses = [a for a in values.pop("cell_addresses")]
         remote = (bool(values.pop("remote_cells")), float(values.pop("clock_skew_warn_s")))
         self._started_dispatching = False
+        planner = self._open_campaign(values)
+        self._addresses = {cell: (addresses[i] if i < len(addresses) else "")
+                           for i, cell in enumerate(self.config.cells)}
+        self.run = CampaignRun(self.store, self.config.cells, self.config.trial_timeout_s,
+                               self.config.max_retries, self.config.limit,
+                               max_outage_s=max_outage_s,
+                               confirm_recording=confirm_recording, planner=planner)
+        self.done = False
+        self.exit_code = 0
+        self._create_endpoints(remote, confirm_recording)
+        self._recorders_checked = -math.inf
+        self._tick_timer = self.create_timer(_TICK_S, self._on_tick)
+        self._status_timer = self.create_timer(self._status_period_s, self._publish_status)
+        self._last_log = 0.0
+        self._waiting_logged = False
+        resumed = len(self.store.finished)
+        self.get_logger().info(
+            f"campaign {self.config.campaign_id}: {len(self.store.plan)} trials "
+            f"({self.config.design} design, pegs {', '.join(self.config.pegs)}, "
+            f"{len(self.config.cells)} cell(s)) in {self.config.output_dir}"
+            + (f"; resuming with {resumed} already done" if resumed else ""))
+        self._publish_status()
+
+    def _open_campaign(self, values: dict[str, Any]) -> AdaptivePlanner | None:
+        """Config, the directory's writer lock, the store and (adaptive design) the planner."""
         values["pegs"] = tuple(values["pegs"])
         values["cells"] = tuple(values["cells"]) or ("",)
         self._lock: CampaignLock | None = None
@@ -132,20 +158,15 @@ class TrialScheduler(Node):
             if self._lock is not None:
                 self._lock.release()
             raise NodeParameterError(str(error)) from error
-        self._addresses = {cell: (addresses[i] if i < len(addresses) else "")
-                           for i, cell in enumerate(self.config.cells)}
         try:
-            planner = make_planner(self, self.config, self.store)
+            return make_planner(self, self.config, self.store)
         except CampaignConfigError as error:
             self.store.close()
             self._lock.release()
             raise NodeParameterError(str(error)) from error
-        self.run = CampaignRun(self.store, self.config.cells, self.config.trial_timeout_s,
-                               self.config.max_retries, self.config.limit,
-                               max_outage_s=max_outage_s,
-                               confirm_recording=confirm_recording, planner=planner)
-        self.done = False
-        self.exit_code = 0
+
+    def _create_endpoints(self, remote: tuple[bool, float], confirm_recording: bool) -> None:
+        """Command publishers, result subscriptions (local or remote cells), status."""
         self._command_pubs = {
             cell: self.create_publisher(TrialCommand, _topic(cell, TRIAL_COMMAND_TOPIC),
                                         RELIABLE_QOS) for cell in self.config.cells}
@@ -161,18 +182,6 @@ class TrialScheduler(Node):
         self._recorded_sub = self.create_subscription(
             TrialResult, RECORDED_RESULTS_TOPIC, self._on_recorded, RELIABLE_QOS) \
             if confirm_recording else None
-        self._recorders_checked = -math.inf
-        self._tick_timer = self.create_timer(_TICK_S, self._on_tick)
-        self._status_timer = self.create_timer(self._status_period_s, self._publish_status)
-        self._last_log = 0.0
-        self._waiting_logged = False
-        resumed = len(self.store.finished)
-        self.get_logger().info(
-            f"campaign {self.config.campaign_id}: {len(self.store.plan)} trials "
-            f"({self.config.design} design, pegs {', '.join(self.config.pegs)}, "
-            f"{len(self.config.cells)} cell(s)) in {self.config.output_dir}"
-            + (f"; resuming with {resumed} already done" if resumed else ""))
-        self._publish_status()
 
     # --- the suggested design -------------------------------------------------------------------
     def _suggest(self, peg: str, count: int, min_probability: float, seed: int) -> np.ndarray:

@@ -10,7 +10,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 from rosbags.highlevel import AnyReader
 from rosutil import Collector, Spinner, wait_until
 
@@ -23,18 +22,7 @@ PEGIMP = [sys.executable, "-c",
 JOINTS = [f"lbr_A{i}" for i in range(1, 8)]
 
 
-def _node(ros_context, **parameters):
-    from rclpy.parameter import Parameter
-
-    from pegimp_ros.nodes.fri_monitor import FriMonitorNode
-
-    overrides = [Parameter("port", value=0), Parameter("diagnostics_period_s", value=0.2),
-                 Parameter("link_timeout_s", value=0.3)]
-    overrides += [Parameter(k, value=v) for k, v in parameters.items()]
-    return FriMonitorNode(context=ros_context, parameter_overrides=overrides)
-
-
-def _listener(ros_context):
+def _listener(ros_context, namespace: str):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from rclpy.node import Node
@@ -43,7 +31,7 @@ def _listener(ros_context):
     from pegimp_msgs.msg import FriState
     from pegimp_ros.nodes.fri_monitor import STREAM_QOS
 
-    node = Node("fri_listener", context=ros_context)
+    node = Node("fri_listener", namespace=namespace, context=ros_context)
     return node, {
         "joints": Collector(node, JointState, "pegimp/joint_states", STREAM_QOS),
         "external": Collector(node, JointState, "pegimp/fri/external_torque", STREAM_QOS),
@@ -51,6 +39,32 @@ def _listener(ros_context):
         "state": Collector(node, FriState, "pegimp/fri/state", STREAM_QOS),
         "diagnostics": Collector(node, DiagnosticArray, "/diagnostics", 10),
     }
+
+
+STREAM_TOPICS = ("pegimp/joint_states", "pegimp/fri/external_torque", "pegimp/fri/wrench",
+                 "pegimp/fri/state")
+
+
+class _MonitorProcess:
+    """``pegimp run fri_monitor`` in its own process, in its own namespace, on a free port."""
+
+    def __init__(self, namespace: str, **parameters) -> None:
+        self.port = _free_udp_port()
+        values = {"port": self.port, "diagnostics_period_s": 0.2, "link_timeout_s": 0.3,
+                  **parameters}
+        arguments = [a for k, v in values.items() for a in ("-p", f"{k}:={v}")]
+        self.process = subprocess.Popen(
+            [*PEGIMP, "run", "fri_monitor", "--ros-args", "-r", f"__ns:={namespace}",
+             *arguments], cwd=REPO, env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+    def stop(self) -> tuple[int | None, str]:
+        err = _stop(self.process)
+        return self.process.returncode, err
+
+
+def _matched(listener, namespace: str) -> bool:
+    return all(listener.count_publishers(f"{namespace}/{topic}") >= 1 for topic in STREAM_TOPICS)
 
 
 def _serve_robot(connection, client, version_value: str, send_period_ms: int,
@@ -108,98 +122,101 @@ def _fri_status(arrays):
     return [s for a in arrays for s in a.status if s.name == "fri_monitor: FRI session"]
 
 
-IN_PROCESS_TIMING = pytest.mark.skip(
-    reason="timing-sensitive: the monitor, its executor and the listener share one interpreter "
-           "here, so on a 2-core machine the sample counts, peak and quality vary run to run; "
-           "the process-level recording test below covers the node")
+def _namespace(tmp_path: Path) -> str:
+    return f"/fri_{os.getpid()}_{abs(hash(str(tmp_path))) % 100000}"
 
 
-@IN_PROCESS_TIMING
-def test_fri_27_streams_measured_wrench_state_and_diagnostics(ros_context) -> None:
-    monitor = _node(ros_context)
-    listener, got = _listener(ros_context)
+def test_fri_27_streams_measured_wrench_state_and_diagnostics(ros_context, tmp_path) -> None:
+    namespace = _namespace(tmp_path)
+    monitor = _MonitorProcess(namespace)
+    listener, got = _listener(ros_context, namespace)
     try:
-        _run_27(ros_context, monitor, listener, got)
+        summary = _run_27(ros_context, monitor, listener, got, namespace)
     finally:
-        monitor.destroy_node()
+        code, err = monitor.stop()
         listener.destroy_node()
+    assert code == 0, err
+    _check_27(got, summary)
 
 
-def _run_27(ros_context, monitor, listener, got) -> None:
+def _run_27(ros_context, monitor, listener, got, namespace) -> dict:
     from diagnostic_msgs.msg import DiagnosticStatus
 
-    with Spinner(ros_context, monitor, listener):
-        # Our subscriptions matched (every stream topic), whatever else is in the domain.
-        assert wait_until(lambda: all(
-            pub.get_subscription_count() >= 1 for pub in (
-                monitor._joint_pub, monitor._external_pub, monitor._wrench_pub,
-                monitor._state_pub)), timeout_s=20.0)
-        robot = _RobotProcess(monitor.fri_address, FriVersion.V2_7, send_period_ms=5)
+    with Spinner(ros_context, listener):
+        assert wait_until(lambda: _matched(listener, namespace), timeout_s=30.0)
+        robot = _RobotProcess(("127.0.0.1", monitor.port), FriVersion.V2_7, send_period_ms=5)
         try:
             assert got["state"].wait_for(lambda m: any(
                 s.session_state_name == "MONITORING_READY" and s.quality >= 2 for s in m),
-                30.0), \
-                robot.summary()
+                60.0), robot.summary()
             assert got["diagnostics"].wait_for(lambda m: any(
-                s.level == DiagnosticStatus.OK for s in _fri_status(m)))
-            assert got["joints"].wait_count(250)
+                s.level == DiagnosticStatus.OK for s in _fri_status(m)), 30.0)
+            assert got["joints"].wait_count(250, 30.0)
         finally:
-            robot.stop()
+            summary = robot.stop()
         # Link lost: the state says so and /diagnostics turns to ERROR.
-        assert got["state"].wait_for(lambda m: not m[-1].connected, 5.0)
+        assert got["state"].wait_for(lambda m: not m[-1].connected, 10.0)
         assert got["diagnostics"].wait_for(lambda m: _fri_status(m)[-1].level
-                                           == DiagnosticStatus.ERROR, 5.0)
+                                           == DiagnosticStatus.ERROR, 10.0)
+        # Every sample arrives on both joint streams (reliable, deep queues).
+        assert got["external"].wait_for(
+            lambda m: len(m) == len(got["joints"].messages), 10.0)
+    return summary
+
+
+def _check_27(got, summary: dict) -> None:
     joints = got["joints"].messages[-1]
     assert list(joints.name) == JOINTS and len(joints.position) == 7 and len(joints.effort) == 7
     wrench = got["wrench"].messages
     assert wrench and all(w.header.frame_id == "lbr_link_ee" for w in wrench)
     # The 1 s trial presses down to -55 N along z between 0.4 s and 0.6 s.
     assert min(w.wrench.force.z for w in wrench) < -40.0
-    state = got["state"].messages[-2]
+    with_data = [s for s in got["state"].messages if s.connected]
+    state = with_data[-1]
     assert state.version == "2.7" and state.wrench_source == "measured"
     assert state.decode_errors == 0 and state.refused_commanding == 0
-    assert len(got["external"].messages) == len(got["joints"].messages)
+    # Every monitoring message the controller sent was published once (none before the link).
+    idle = got["state"].messages[-1]
+    assert len(got["joints"].messages) == idle.received <= summary["sent"] + 1
+    assert idle.replied == idle.received
     values = {kv.key: kv.value for kv in _fri_status(got["diagnostics"].messages)[-1].values}
     assert values["version"] == "2.7" and values["session_state"] in ("MONITORING_READY", "IDLE")
 
 
-@IN_PROCESS_TIMING
-def test_fri_1x_estimated_wrench_and_decimation(ros_context) -> None:
-    monitor = _node(ros_context, publish_decimation=4)
-    listener, got = _listener(ros_context)
+def test_fri_1x_estimated_wrench_and_decimation(ros_context, tmp_path) -> None:
+    namespace = _namespace(tmp_path)
+    monitor = _MonitorProcess(namespace, publish_decimation=4)
+    listener, got = _listener(ros_context, namespace)
     try:
-        _run_1x(ros_context, monitor, listener, got)
+        received = _run_1x(ros_context, monitor, listener, got, namespace)
     finally:
-        monitor.destroy_node()
+        code, err = monitor.stop()
         listener.destroy_node()
-
-
-def _run_1x(ros_context, monitor, listener, got) -> None:
-    with Spinner(ros_context, monitor, listener):
-        # Our subscriptions matched (every stream topic), whatever else is in the domain.
-        assert wait_until(lambda: all(
-            pub.get_subscription_count() >= 1 for pub in (
-                monitor._joint_pub, monitor._external_pub, monitor._wrench_pub,
-                monitor._state_pub)), timeout_s=20.0)
-        robot = _RobotProcess(monitor.fri_address, FriVersion.V1, send_period_ms=2)
-        try:
-            assert got["joints"].wait_count(150)
-        finally:
-            robot.stop()
-        time.sleep(0.3)
-        received = monitor._monitor.stats().received
-    published = len(got["joints"].messages)
-    # Every 4th sample is published; the bounded publish queue may drop some when this test
-    # process (monitor, executor and listener share one interpreter) falls behind.
-    assert received // 8 <= published <= received // 4 + 2, (published, received)
+    assert code == 0, err
+    # Exactly every 4th sample is published (the link-lost state carries the final count).
+    assert len(got["joints"].messages) == received // 4, received
     assert all(w.header.frame_id == "lbr_link_0" for w in got["wrench"].messages)
     # Estimated from external torques J^T F of the fake's press of up to -55 N (damping bias
-    # < 2 %; the decimated, possibly thinned stream may miss the peak itself).
+    # < 2 %; the decimated stream may miss the peak itself).
     assert min(w.wrench.force.z for w in got["wrench"].messages) < -25.0
     # States published before the first monitoring message carry no source or version yet.
     with_data = [s for s in got["state"].messages if s.wrench_source]
     assert with_data and all(s.wrench_source == "estimated" for s in with_data)
     assert all(s.version == "1.x" for s in with_data)
+
+
+def _run_1x(ros_context, monitor, listener, got, namespace) -> int:
+    with Spinner(ros_context, listener):
+        assert wait_until(lambda: _matched(listener, namespace), timeout_s=30.0)
+        robot = _RobotProcess(("127.0.0.1", monitor.port), FriVersion.V1, send_period_ms=2)
+        try:
+            assert got["joints"].wait_count(150, 60.0)
+        finally:
+            robot.stop()
+        assert got["state"].wait_for(lambda m: not m[-1].connected, 10.0)
+        received = got["state"].messages[-1].received
+        assert got["joints"].wait_for(lambda m: len(m) >= received // 4, 10.0)
+    return received
 
 
 def _free_udp_port() -> int:

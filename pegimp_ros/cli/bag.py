@@ -97,8 +97,40 @@ def _info(args: argparse.Namespace) -> int:
             messages = plural(topic.message_count, "message")
             lines.append(f"  {topic.name} | {topic.type} | {messages} | "
                          f"cdr | offered QoS: {qos}")
+        lines += _fri_lines(reader)
     print("\n".join(lines))
     return 0
+
+
+#: Topic name endings of the FRI monitor's streams (any namespace).
+_FRI_SUFFIXES = ("/pegimp/joint_states", "/pegimp/fri/external_torque", "/pegimp/fri/wrench",
+                 "/pegimp/fri/state")
+
+
+def _fri_lines(reader: BagReader) -> list[str]:
+    """Count, mean rate and largest gap of each FRI stream (read from the messages)."""
+    names = sorted(n for n in reader.topics if n.endswith(_FRI_SUFFIXES))
+    if not names:
+        return []
+    first: dict[str, int] = {}
+    last: dict[str, int] = {}
+    gap: dict[str, int] = {}
+    count: dict[str, int] = {}
+    for message in reader.messages(names):
+        topic, at = message.topic, message.log_time_ns
+        if topic in last:
+            gap[topic] = max(gap.get(topic, 0), at - last[topic])
+        first.setdefault(topic, at)
+        last[topic] = at
+        count[topic] = count.get(topic, 0) + 1
+    lines = ["FRI streams:"]
+    for name in names:
+        n = count.get(name, 0)
+        span = (last.get(name, 0) - first.get(name, 0)) / 1e9
+        rate = f"{(n - 1) / span:.1f} Hz" if n > 1 and span > 0 else "-"
+        lines.append(f"  {name} | {plural(n, 'message')} | {rate} over {span:.1f} s | "
+                     f"largest gap {gap.get(name, 0) / 1e6:.1f} ms")
+    return lines
 
 
 def _recover(args: argparse.Namespace) -> int:

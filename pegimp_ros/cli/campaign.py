@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 from pegimp_ros.campaign.bag_check import bag_results, bag_vs_results, campaign_bags
 from pegimp_ros.campaign.bag_check import has_data as _has_data
 from pegimp_ros.campaign.bag_check import next_bag_dir as _next_bag_dir
+from pegimp_ros.cli import campaign_fri
 from pegimp_ros.cli.main import CommandError, plural
 
 __all__ = ["bag_results", "bag_vs_results", "register", "run_campaign"]
@@ -48,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_robot_options(parser)
     _add_trial_options(parser)
     _add_output_options(parser)
+    campaign_fri.add_options(parser)
     parser.set_defaults(handler=run_campaign)
 
 
@@ -230,10 +232,13 @@ class _CellNodes:
     scheduler: NodeProcess
     #: Bags of this run: the recorder's first, then one per recorder restart.
     bag_dirs: list[Path]
+    #: FRI monitors and fake FRI controllers (--fri); restarted like the bridges.
+    fri: list[NodeProcess]
 
     def started_first(self) -> list[NodeProcess]:
-        """The nodes that start before the scheduler: recorder, predictor, bridges."""
-        return [p for p in (self.recorder, self.predictor) if p is not None] + self.bridges
+        """The nodes that start before the scheduler: recorder, predictor, bridges, FRI."""
+        return ([p for p in (self.recorder, self.predictor) if p is not None] + self.bridges
+                + self.fri)
 
 
 def _run_locked(args: argparse.Namespace, config: CampaignConfig, directory: Path,
@@ -272,6 +277,8 @@ def _run_locked(args: argparse.Namespace, config: CampaignConfig, directory: Pat
     if times:
         slowest = max(times, key=lambda label: times[label])
         print(f"nodes stopped: slowest {slowest} {times[slowest]:.2f} s after SIGINT")
+    if nodes.fri and nodes.bag_dirs:
+        campaign_fri.print_recorded(nodes.bag_dirs, config.cells)
     return _summarise(config, directory, nodes.bag_dirs, codes, interrupted.is_set(), before,
                       cell.slow_stops())
 
@@ -320,8 +327,9 @@ def _add_nodes(cell: LocalCell, args: argparse.Namespace, config: CampaignConfig
     scheduler = cell.add("trial_scheduler", "trial_scheduler",
                          _scheduler_parameters(args, config, recording=recorder is not None),
                          pass_fds=(lock.fd,), extra_env={LOCK_FD_ENV: str(lock.fd)})
+    fri = campaign_fri.add_processes(cell, args, config)
     return _CellNodes(recorder, predictor, bridges, scheduler,
-                      [] if bag_dir is None else [bag_dir])
+                      [] if bag_dir is None else [bag_dir], fri)
 
 
 def _scheduler_parameters(args: argparse.Namespace, config: CampaignConfig,
@@ -354,7 +362,8 @@ def _run_scheduler(cell: LocalCell, nodes: _CellNodes, config: CampaignConfig,
                        interrupted, timeout_s=60.0)
     if not interrupted.is_set():
         cell.start(nodes.scheduler)
-        monitor.follow(cell, nodes.scheduler, required, nodes.bridges, optional, interrupted,
+        monitor.follow(cell, nodes.scheduler, required, nodes.bridges + nodes.fri, optional,
+                       interrupted,
                        progress=progress, recorder=recorder, bag_dirs=nodes.bag_dirs)
 
 
@@ -607,8 +616,9 @@ class _Monitor:
                     if process is recorder:
                         self._restart_recorder(cell, recorder, bag_dirs)
                         continue
+                    retried = "" if process.node != "robot_bridge" else "; its trial is retried"
                     print(f"warning: {process.label} exited with code {process.returncode}; "
-                          f"restarting it; its trial is retried", file=sys.stderr)
+                          f"restarting it{retried}", file=sys.stderr)
                     cell.restart(process)
                 for process in optional:
                     if process.returncode is not None and process.label not in warned:

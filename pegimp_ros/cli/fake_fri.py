@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from pegimp_ros.cli._arguments import non_negative_float, probability
 from pegimp_ros.cli.main import CommandError
+
+if TYPE_CHECKING:
+    from pegimp_ros.cli.fri_follow import TrialListener
+    from pegimp_ros.robot.fri.fake_robot import FakeFriRobot
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,6 +48,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "overlay motion started (tests a client's refusal to command)")
     parser.add_argument("--status-interval-s", type=non_negative_float, default=0.0,
                         help="print state and quality every this many seconds (default off)")
+    follow = parser.add_argument_group("following a campaign's simulated trials")
+    follow.add_argument("--follow-namespace", default=None, metavar="NS",
+                        help="move with the sim trials of the cell in namespace NS ('/' for "
+                             "a single cell): each TrialCommand is rebuilt with --sim-seed and "
+                             "played at --time-scale (docs/fri.md); default: a fixed 12 s "
+                             "trial shape")
+    follow.add_argument("--sim-seed", type=int, default=0,
+                        help="the campaign's sim seed (default 0)")
+    follow.add_argument("--time-scale", type=non_negative_float, default=0.0,
+                        help="the sim's time scale (default 0: as fast as possible)")
+    follow.add_argument("--sim-wrench-rate-hz", type=non_negative_float, default=0.0,
+                        help="the sim's wrench rate (default 0: 100 Hz)")
     faults = parser.add_argument_group("fault injection (per message sent)")
     faults.add_argument("--loss", type=probability, default=0.0, help="drop probability")
     faults.add_argument("--delay-ms", type=non_negative_float, default=0.0,
@@ -69,8 +87,14 @@ def _run(args: argparse.Namespace) -> int:
     faults = Faults(loss=args.loss, delay_ms=args.delay_ms,
                     delay_probability=args.delay_probability, reorder=args.reorder,
                     wrong_version=args.wrong_version, garbage=args.garbage, seed=args.seed)
+    trajectory = None
+    if args.follow_namespace is not None:
+        from pegimp_ros.robot.fri.follow import SimTrialFollower
+
+        trajectory = SimTrialFollower(seed=args.sim_seed, time_scale=args.time_scale,
+                                      wrench_rate_hz=args.sim_wrench_rate_hz)
     try:
-        robot = FakeFriRobot(client=(args.client_host, args.client_port),
+        robot = FakeFriRobot(trajectory=trajectory, client=(args.client_host, args.client_port),
                              send_period_ms=args.send_period_ms,
                              version=FriVersion(args.fri_version),
                              receive_multiplier=args.receive_multiplier, faults=faults,
@@ -80,6 +104,7 @@ def _run(args: argparse.Namespace) -> int:
         raise CommandError(f"cannot start: {error}") from error
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
+    listener = _start_follower(args, robot)
     robot.start()
     host, port = robot.address
     print(f"fake FRI {args.fri_version} controller on {host}:{port} sending every "
@@ -87,7 +112,7 @@ def _run(args: argparse.Namespace) -> int:
     end = time.monotonic() + args.duration_s if args.duration_s else float("inf")
     next_status = time.monotonic() + (args.status_interval_s or float("inf"))
     try:
-        while not done.is_set() and time.monotonic() < end:
+        while not done.is_set() and time.monotonic() < end and _parent_alive():
             done.wait(min(0.1, max(0.0, end - time.monotonic())))
             if time.monotonic() >= next_status:
                 print(f"state {robot.state.name} quality {robot.quality.name} "
@@ -97,7 +122,29 @@ def _run(args: argparse.Namespace) -> int:
         pass
     finally:
         robot.stop()
+        if listener is not None:
+            listener.close()
         signal.signal(signal.SIGTERM, previous)
-    print(json.dumps(robot.summary()), flush=True)
+    summary = robot.summary()
+    if trajectory is not None:
+        summary["trials_followed"] = trajectory.trials
+    print(json.dumps(summary), flush=True)
     sys.stdout.flush()
     return 0
+
+
+def _start_follower(args: argparse.Namespace, robot: FakeFriRobot) -> TrialListener | None:
+    """With --follow-namespace: the node that feeds the trajectory the cell's trials."""
+    from pegimp_ros.robot.fri.follow import SimTrialFollower
+
+    if not isinstance(robot.trajectory, SimTrialFollower):
+        return None
+    from pegimp_ros.cli.fri_follow import TrialListener
+
+    return TrialListener(robot.trajectory, args.follow_namespace).start()
+
+
+def _parent_alive() -> bool:
+    """False once the process named in $PEGIMP_PARENT_PID (a campaign) has gone."""
+    parent = os.environ.get("PEGIMP_PARENT_PID", "")
+    return not parent.isdigit() or os.getppid() == int(parent)

@@ -1,0 +1,88 @@
+"""FRI monitoring in a campaign: one ``fri_monitor`` per cell and, for simulated backends, one
+``pegimp fake-fri`` feeding it (ROS-free wiring; ``pegimp campaign --fri``).
+
+Cell ``k`` (1-based) uses UDP port ``base_port + k - 1`` (30200, 30201, ... as on a cell PC that
+serves several controllers) and its namespace (``/cellk`` when there are several cells).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Final
+
+from pegimp_ros.campaign.cell import PARENT_PID_ENV, LocalCell, NodeProcess, _die_with_parent
+
+#: Backends without a real controller: their FRI stream comes from ``pegimp fake-fri``.
+SIMULATED_BACKENDS: Final = frozenset({"sim", "replay", "physics"})
+FRI_BASE_PORT: Final = 30200
+#: FRI topics (relative to the cell's namespace) the recorder keeps.
+FRI_TOPICS: Final = ("pegimp/joint_states", "pegimp/fri/external_torque", "pegimp/fri/wrench",
+                     "pegimp/fri/state")
+
+
+@dataclass(frozen=True)
+class FriOptions:
+    """How a campaign's FRI monitoring is set up."""
+
+    base_port: int = FRI_BASE_PORT
+    version: str = "2.7"
+    send_period_ms: int = 5
+    #: Start a fake controller per cell (simulated backends); False: a real robot sends.
+    fake_robot: bool = True
+    publish_decimation: int = 1
+
+
+class CommandProcess(NodeProcess):
+    """A ``pegimp`` CLI command (not a node) run as a supervised cell process."""
+
+    argv: tuple[str, ...] = ()
+
+    def start(self, env: Mapping[str, str]) -> None:
+        self.log_file.parent.mkdir(parents=True, exist_ok=True)
+        command = [sys.executable, "-m", "pegimp_ros.cli.main", *self.argv]
+        self._log = open(self.log_file, "ab")  # noqa: SIM115 - closed in wait()/stop()
+        parent = os.getpid()
+        self.stop_seconds, self.killed = None, False
+        self.started_at = time.monotonic()
+        self.process = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
+                                        stdin=subprocess.DEVNULL,
+                                        env={**env, PARENT_PID_ENV: str(parent)},
+                                        start_new_session=True,
+                                        preexec_fn=lambda: _die_with_parent(parent))
+
+
+def cell_port(options: FriOptions, index: int) -> int:
+    """UDP port of cell ``index`` (1-based)."""
+    return options.base_port + index - 1
+
+
+def add_fri_processes(cell: LocalCell, cells: tuple[str, ...], options: FriOptions,
+                      follow: tuple[str, ...] = ()) -> list[NodeProcess]:
+    """Declare per cell a ``fri_monitor`` and (``fake_robot``) a fake controller feeding it;
+    ``follow`` (the sim's ``--sim-seed ... --time-scale ...``) makes it move with the trials."""
+    processes: list[NodeProcess] = []
+    for index, namespace in enumerate(cells, start=1):
+        suffix = "" if not namespace else "_" + namespace.strip("/")
+        port = cell_port(options, index)
+        processes.append(cell.add(
+            f"fri_monitor{suffix}", "fri_monitor",
+            {"host": "127.0.0.1", "port": port,
+             "publish_decimation": options.publish_decimation},
+            namespace=namespace))
+        if options.fake_robot:
+            fake = CommandProcess(
+                f"fake_fri{suffix}", "fake-fri", namespace, {},
+                cell.directory / "params" / f"fake_fri{suffix}.yaml",
+                cell.directory / "logs" / f"fake_fri{suffix}.log")
+            fake.argv = ("fake-fri", "--client-port", str(port), "--fri-version",
+                         options.version, "--send-period-ms", str(options.send_period_ms),
+                         *(("--follow-namespace", namespace or "/", *follow) if follow
+                           else ()))
+            cell.processes.append(fake)
+            processes.append(fake)
+    return processes

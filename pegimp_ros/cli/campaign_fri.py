@@ -1,0 +1,71 @@
+"""``pegimp campaign --fri``: options, processes and summary of the FRI monitoring of a campaign
+(the wiring lives in :mod:`pegimp_ros.campaign.fri`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from pegimp_ros.cli.main import CommandError, plural
+
+if TYPE_CHECKING:
+    from pegimp_ros.campaign.cell import LocalCell, NodeProcess
+    from pegimp_ros.campaign.config import CampaignConfig
+
+
+def add_options(parser: argparse.ArgumentParser) -> None:
+    """--fri and its settings."""
+    group = parser.add_argument_group("FRI monitoring")
+    group.add_argument("--fri", action="store_true",
+                       help="start an fri_monitor per cell (UDP port --fri-port + cell - 1) "
+                            "and record joint states, torques and FRI state; with a simulated "
+                            "backend a fake FRI controller per cell moves with the trials "
+                            "(default off)")
+    group.add_argument("--fri-port", type=int, default=30200,
+                       help="FRI UDP port of cell 1 (default 30200)")
+    group.add_argument("--fri-version", choices=("1.x", "2.5", "2.7"), default="2.7",
+                       help="fake controller's FRI version (simulated backends; default 2.7)")
+    group.add_argument("--fri-send-period-ms", type=int, choices=(1, 2, 5, 10), default=5,
+                       help="fake controller's send period (simulated backends; default 5)")
+
+
+def add_processes(cell: LocalCell, args: argparse.Namespace,
+                  config: CampaignConfig) -> list[NodeProcess]:
+    """The FRI processes of the run (none without --fri); declared, not started."""
+    if not getattr(args, "fri", False):
+        return []
+    from pegimp_ros.campaign.fri import SIMULATED_BACKENDS, FriOptions, add_fri_processes
+
+    last = args.fri_port + len(config.cells) - 1
+    if args.fri_port < 1 or last > 65535:
+        raise CommandError(f"--fri-port {args.fri_port}: cells need UDP ports "
+                           f"{args.fri_port}..{last}")
+    options = FriOptions(base_port=args.fri_port, version=args.fri_version,
+                         send_period_ms=args.fri_send_period_ms,
+                         fake_robot=args.backend in SIMULATED_BACKENDS)
+    follow = (("--sim-seed", str(args.seed), "--time-scale", str(args.time_scale),
+               "--sim-wrench-rate-hz", str(args.wrench_rate_hz))
+              if args.backend == "sim" else ())
+    return add_fri_processes(cell, config.cells, options, follow)
+
+
+def print_recorded(bag_dirs: list[Path], cells: tuple[str, ...]) -> None:
+    """One line per cell: how many messages of each FRI topic the run's bags hold."""
+    from pegimp_ros.bag.errors import BagError
+    from pegimp_ros.bag.reader import BagReader
+    from pegimp_ros.campaign.fri import FRI_TOPICS
+
+    counts: dict[str, int] = {}
+    for bag in bag_dirs:
+        try:
+            with BagReader(bag) as reader:
+                for name, topic in reader.topics.items():
+                    counts[name] = counts.get(name, 0) + topic.message_count
+        except BagError as error:
+            print(f"FRI: cannot read {bag}: {error}")
+            return
+    for namespace in cells:
+        parts = [f"{plural(counts.get(f'{namespace}/{t}', 0), 'message')} on "
+                 f"{namespace}/{t}" for t in FRI_TOPICS]
+        print(f"FRI recorded{' ' + namespace if namespace else ''}: " + ", ".join(parts))

@@ -10,7 +10,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -146,15 +145,16 @@ def test_killed_fri_processes_restart_and_nothing_outlives_the_campaign(tmp_path
         # Both come back (new processes), and the campaign goes on.
         assert wait_until(lambda: _pids_with(*fake) not in ([], [fake_pid]), 30.0)
         assert wait_until(lambda: _pids_with(*monitor) not in ([], [monitor_pid]), 30.0)
+        log = out / "logs" / "fake_fri.log"
+        assert wait_until(lambda: log.read_text().count("fake FRI 2.7 controller") == 2, 30.0)
         # Then the campaign command itself is SIGKILLed: every child ends with it.
-        time.sleep(2.0)
         process.send_signal(signal.SIGKILL)
-        process.communicate(timeout=30)
+        _, stderr = process.communicate(timeout=30)
     finally:
         if process.poll() is None:
             process.kill()
             process.wait()
     assert wait_until(lambda: not _pids_with(*fake) and not _pids_with(str(out / "params")),
                       20.0), (_pids_with(*fake), _pids_with(str(out / "params")))
-    log = (out / "logs" / "fake_fri.log").read_text()
-    assert log.count("fake FRI 2.7 controller") == 2, log
+    assert "fake_fri exited with code -9; restarting it" in stderr, stderr
+    assert "fri_monitor exited with code -9; restarting it" in stderr, stderr

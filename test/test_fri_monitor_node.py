@@ -178,7 +178,8 @@ def _check_27(got, summary: dict) -> None:
     # Every monitoring message the controller sent was published once (none before the link).
     idle = got["state"].messages[-1]
     assert len(got["joints"].messages) == idle.received <= summary["sent"] + 1
-    assert idle.replied == idle.received
+    # Every message was answered but the controller's final IDLE one (IDLE: send nothing).
+    assert idle.replied == idle.received - 1
     values = {kv.key: kv.value for kv in _fri_status(got["diagnostics"].messages)[-1].values}
     assert values["version"] == "2.7" and values["session_state"] in ("MONITORING_READY", "IDLE")
 

@@ -108,6 +108,31 @@ def test_campaign_fri_records_joint_motion_in_step_with_the_trials(tmp_path: Pat
     if len(after) > 2:
         assert max(m.position[3] for m in after) - min(m.position[3] for m in after) < 1e-9
     assert all(abs(v) < 1e-9 for _, m in external[-3:] for v in m.effort)
+    _check_bag_info_and_trial_plot(out, len(joints))
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "pegimp_ros.cli.main", *args],
+                          capture_output=True, text=True, timeout=120,
+                          env=dict(ENV, MPLBACKEND="Agg"))
+
+
+def _check_bag_info_and_trial_plot(out: Path, joints: int) -> None:
+    info = _cli("bag", "info", str(out / "bag"))
+    assert info.returncode == 0, info.stderr
+    fri = info.stdout.split("FRI streams:")[1]
+    line = next(x for x in fri.splitlines() if x.strip().startswith("/pegimp/joint_states"))
+    rate = float(line.split("|")[2].split("Hz")[0])
+    assert f"{joints} messages" in line and 150.0 < rate < 230.0, line
+    plot = _cli("analyze", str(out), "--trial", "1", "--out", str(out / "trial"))
+    assert plot.returncode == 0, plot.stderr
+    png = out / "trial" / "trial_1.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    counts = plot.stdout.split(":")[1]
+    assert int(counts.split()[0]) > 200, plot.stdout   # external torques within the trial
+    missing = _cli("analyze", str(out), "--trial", "99", "--out", str(out / "trial"))
+    assert missing.returncode != 0 and "trial 99: no TrialResult" in missing.stderr
+    assert "Traceback" not in missing.stderr
 
 
 def test_campaign_fri_two_cells_one_port_each(tmp_path: Path) -> None:

@@ -43,6 +43,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "draw them)")
     parser.add_argument("--no-progress", action="store_true",
                         help="no step lines on stderr (default: one line per step)")
+    parser.add_argument("--trial", type=int_at_least(0), default=None, metavar="N",
+                        help="only plot trial N of a bag or campaign recorded with --fri: FRI "
+                             "joint torques next to the wrench, OUT/trial_N.png (default: the "
+                             "full analysis)")
     parser.set_defaults(handler=_analyze)
 
 
@@ -57,6 +61,10 @@ def _analyze(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CommandError(f"--out {out} is a file; give a directory (created if missing)")
+    if args.trial is not None:
+        from pegimp_ros.cli.analyze_trial import plot_one_trial
+
+        return plot_one_trial(Path(args.input), args.trial, out)
     try:
         options = AnalysisOptions(bins=args.bins, seed=args.seed, repetitions=args.repetitions,
                                   model=args.model, predicted_samples=args.predicted_samples,

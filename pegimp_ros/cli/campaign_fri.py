@@ -50,6 +50,12 @@ def add_processes(cell: LocalCell, args: argparse.Namespace,
     return add_fri_processes(cell, config.cells, options, follow)
 
 
+def command_subscribers(args: argparse.Namespace) -> int:
+    """TrialCommand subscribers per cell that --fri adds: the fake controller following the
+    sim's trials (the scheduler waits for every one, so the recorder is not counted early)."""
+    return 1 if getattr(args, "fri", False) and args.backend == "sim" else 0
+
+
 def print_recorded(bag_dirs: list[Path], cells: tuple[str, ...]) -> None:
     """One line per cell: how many messages of each FRI topic the run's bags hold."""
     from pegimp_ros.bag.errors import BagError

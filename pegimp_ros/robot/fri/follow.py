@@ -8,7 +8,8 @@ can: the arm jumps to the trial's last pose). Joints: an IK-free, first-order ma
 TCP height, ``q = q0 + J(q0)^+ (0, 0, z - z0, 0, 0, 0)`` with ``J`` the flange Jacobian at the
 start configuration q0 and ``z0`` the TCP height there. External force: the trial's simulated
 wrench at the flange; external joint torques ``J(q)^T F``; measured torques gravity-like plus
-the external ones. Between trials the arm holds the last trial's final pose without contact.
+the external ones. Between trials the arm holds the pose the last trial ended in (lifted),
+without contact.
 """
 
 from __future__ import annotations

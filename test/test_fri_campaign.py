@@ -183,3 +183,15 @@ def test_killed_fri_processes_restart_and_nothing_outlives_the_campaign(tmp_path
                       20.0), (_pids_with(*fake), _pids_with(str(out / "params")))
     assert "fake_fri exited with code -9; restarting it" in stderr, stderr
     assert "fri_monitor exited with code -9; restarting it" in stderr, stderr
+
+
+def test_fri_port_in_use_is_a_one_line_error_before_anything_starts(tmp_path: Path) -> None:
+    out = tmp_path / "busy"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("127.0.0.1", 0))
+        port = holder.getsockname()[1]
+        done = subprocess.run(_campaign(out, port, "--count", "2"), capture_output=True,
+                              text=True, timeout=120, env=ENV)
+    assert done.returncode == 2   # a usage error, like other bad campaign options
+    assert f"UDP port {port} is in use" in done.stderr and "Traceback" not in done.stderr
+    assert not (out / "logs").exists()   # no node was started

@@ -41,6 +41,7 @@ def add_processes(cell: LocalCell, args: argparse.Namespace,
     if args.fri_port < 1 or last > 65535:
         raise CommandError(f"--fri-port {args.fri_port}: cells need UDP ports "
                            f"{args.fri_port}..{last}")
+    _check_ports_free(args.fri_port, last)
     options = FriOptions(base_port=args.fri_port, version=args.fri_version,
                          send_period_ms=args.fri_send_period_ms,
                          fake_robot=args.backend in SIMULATED_BACKENDS)
@@ -48,6 +49,20 @@ def add_processes(cell: LocalCell, args: argparse.Namespace,
                "--sim-wrench-rate-hz", str(args.wrench_rate_hz))
               if args.backend == "sim" else ())
     return add_fri_processes(cell, config.cells, options, follow)
+
+
+def _check_ports_free(first: int, last: int) -> None:
+    """Refuse, before anything starts, UDP ports another program (or campaign) holds."""
+    import socket
+
+    for port in range(first, last + 1):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            try:
+                probe.bind(("127.0.0.1", port))
+            except OSError as error:
+                raise CommandError(f"--fri-port: UDP port {port} is in use ("
+                                   f"{error.strerror or error}); another FRI client or "
+                                   "campaign holds it, choose another --fri-port") from None
 
 
 def command_subscribers(args: argparse.Namespace) -> int:

@@ -104,6 +104,9 @@ def _run(args: argparse.Namespace) -> int:
         raise CommandError(f"cannot start: {error}") from error
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
+    # The send loop shares the interpreter with the follower's ROS thread: a short GIL switch
+    # interval (default 5 ms) keeps its sends and reply reads on time.
+    sys.setswitchinterval(0.0005)
     listener = _start_follower(args, robot)
     robot.start()
     host, port = robot.address

@@ -23,6 +23,7 @@ timer. Topics (relative names, so namespaces work):
 from __future__ import annotations
 
 import collections
+import sys
 import threading
 import time
 from collections.abc import Sequence
@@ -267,8 +268,15 @@ class FriMonitorNode(Node):
         super().destroy_node()
 
 
+#: GIL switch interval of the node's process (CPython's default is 5 ms): the reply thread
+#: must get the interpreter within a fraction of the 1-10 ms send period while the executor
+#: thread publishes.
+SWITCH_INTERVAL_S: Final = 0.0005
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run pegimp_ros fri_monitor``."""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     return run_node(FriMonitorNode, args, parameters=FRI_MONITOR_PARAMETERS,
                     summary="Answers the robot's FRI monitoring messages (monitor only, never "
                             "commands) and publishes joint states, external torques, wrench "

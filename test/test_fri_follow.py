@@ -55,3 +55,19 @@ def test_as_fast_as_possible_shows_the_trials_last_pose_at_once() -> None:
     moved = flange_jacobian(Q0_RAD) @ (np.asarray(state.position) - np.asarray(Q0_RAD))
     assert abs(moved[2] - (float(trace.tcp_z_m[-1]) - Z_START)) < 1e-9
     assert not any(state.external_force)
+
+
+def test_an_aborted_trial_stops_the_arm_where_it_was() -> None:
+    follower = SimTrialFollower(seed=4, time_scale=1.0, wrench_rate_hz=50.0)
+    trace = SimBackend(seed=4, wrench_rate_hz=50.0).simulate(TrialRequest(5, "square",
+                                                                          PARAMETERS))
+    middle = float(trace.t_s[trace.t_s.size // 2])
+    follower.on_command(5, "square", PARAMETERS, received_at=time.monotonic() - middle)
+    during = follower(0.0)
+    follower.on_result(4)   # another trial's result changes nothing
+    assert follower._series is not None
+    follower.on_result(5)
+    stopped = follower(0.0)
+    assert not any(stopped.external_force)
+    assert np.allclose(stopped.position, during.position, atol=1e-3)
+    assert not np.allclose(stopped.position, Q0_RAD, atol=1e-3)

@@ -342,9 +342,8 @@ def _scheduler_parameters(args: argparse.Namespace, config: CampaignConfig,
         "output_dir": config.output_dir, "cells": list(config.cells),
         "design_file": config.design_file, "min_probability": config.min_probability,
         "limit": config.limit, "service_timeout_s": 60.0,
-        "command_subscribers": (2 if recording else 1)
-        + campaign_fri.command_subscribers(args),
-        "result_subscribers": 2 if recording else 1,
+        "command_subscribers": (2 if recording else 1) + campaign_fri.extra_subscribers(args),
+        "result_subscribers": (2 if recording else 1) + campaign_fri.extra_subscribers(args),
         "confirm_recording": recording,
         "max_outage_s": float(args.max_outage),
         "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else

@@ -65,9 +65,10 @@ def _check_ports_free(first: int, last: int) -> None:
                                    "campaign holds it, choose another --fri-port") from None
 
 
-def command_subscribers(args: argparse.Namespace) -> int:
-    """TrialCommand subscribers per cell that --fri adds: the fake controller following the
-    sim's trials (the scheduler waits for every one, so the recorder is not counted early)."""
+def extra_subscribers(args: argparse.Namespace) -> int:
+    """TrialCommand and TrialResult subscribers per cell that --fri adds: the fake controller
+    following the sim's trials (the scheduler waits for every one, so that the recorder is not
+    counted before it listens)."""
     return 1 if getattr(args, "fri", False) and args.backend == "sim" else 0
 
 

@@ -11,7 +11,8 @@ from pegimp_ros.robot.fri.follow import SimTrialFollower
 
 
 class TrialListener:
-    """Subscribes ``<namespace>/pegimp/trial_command`` and hands each command to the follower."""
+    """Hands the cell's TrialCommands and TrialResults (``<namespace>/pegimp/...``) to the
+    follower."""
 
     def __init__(self, follower: SimTrialFollower, namespace: str) -> None:
         import rclpy
@@ -19,8 +20,8 @@ class TrialListener:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
-        from pegimp_msgs.msg import TrialCommand
-        from pegimp_ros.nodes.common import RELIABLE_QOS, TRIAL_COMMAND_TOPIC
+        from pegimp_msgs.msg import TrialCommand, TrialResult
+        from pegimp_ros.nodes.common import RELIABLE_QOS, TRIAL_COMMAND_TOPIC, TRIAL_RESULT_TOPIC
 
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self._follower = follower
@@ -29,6 +30,8 @@ class TrialListener:
         ns = "/" + namespace.strip("/") if namespace.strip("/") else "/"
         self._node = rclpy.create_node("fake_fri_follower", namespace=ns, context=self._context)
         self._node.create_subscription(TrialCommand, TRIAL_COMMAND_TOPIC, self._on_command,
+                                       RELIABLE_QOS)
+        self._node.create_subscription(TrialResult, TRIAL_RESULT_TOPIC, self._on_result,
                                        RELIABLE_QOS)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
@@ -53,6 +56,9 @@ class TrialListener:
             self._follower.on_command(int(command.trial_id), str(command.peg), parameters)
         except (ImpedanceError, ValueError):
             self.errors += 1   # the bridge rejects it too: no trial to follow
+
+    def _on_result(self, result: Any) -> None:
+        self._follower.on_result(int(result.trial_id))
 
     def close(self) -> None:
         if self._closed:

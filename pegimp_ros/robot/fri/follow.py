@@ -8,7 +8,8 @@ can: the arm jumps to the trial's last pose). Joints: an IK-free, first-order ma
 TCP height, ``q = q0 + J(q0)^+ (0, 0, z - z0, 0, 0, 0)`` with ``J`` the flange Jacobian at the
 start configuration q0 and ``z0`` the TCP height there. External force: the trial's simulated
 wrench at the flange; external joint torques ``J(q)^T F``; measured torques gravity-like plus
-the external ones. Between trials the arm holds the pose the last trial ended in (lifted),
+the external ones. A TrialResult that comes before the series' end (an aborted trial) stops
+the arm where it was. Between trials the arm holds the pose the last trial ended in (lifted),
 without contact.
 """
 
@@ -80,9 +81,21 @@ class SimTrialFollower:
             self.trials += 1
             self.last_trial_id = trial_id
 
+    def on_result(self, trial_id: int, received_at: float | None = None) -> None:
+        """The bridge's TrialResult: a trial that ended early (aborted) stops where it was."""
+        now = time.monotonic() if received_at is None else received_at
+        with self._lock:
+            if self._series is None or trial_id != self.last_trial_id:
+                return
+            z, _ = self._lookup_locked(now)
+            self._series, self._final_z = None, z
+
     def _lookup(self, now: float) -> tuple[float, np.ndarray]:
         with self._lock:
-            series, started, final_z = self._series, self._started, self._final_z
+            return self._lookup_locked(now)
+
+    def _lookup_locked(self, now: float) -> tuple[float, np.ndarray]:
+        series, started, final_z = self._series, self._started, self._final_z
         none = np.zeros(6)
         if series is None or not series.t_s.size:
             return final_z, none

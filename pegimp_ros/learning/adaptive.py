@@ -173,7 +173,8 @@ class AdaptiveLearner:
         candidates, prior_p = self._candidates(np.vstack([tried, waiting]), rng)
         if len(candidates) == 0:
             return np.zeros((0, 8))
-        score = self.score(tried, y, candidates, prior_p)
+        score = self.score(tried, y, candidates, prior_p,
+                           resample=rng if self.goal == "successes" else None)
         if score is None:  # nothing learned yet: space-filling random start
             order = rng.permutation(len(candidates))
             return candidates[order[:n]]
@@ -203,11 +204,14 @@ class AdaptiveLearner:
         return candidates[np.asarray(chosen, dtype=np.int64)]
 
     def score(self, tried: np.ndarray, y: np.ndarray, x: np.ndarray,
-              prior_p: np.ndarray | None = None) -> np.ndarray | None:
+              prior_p: np.ndarray | None = None, *,
+              resample: np.random.Generator | None = None) -> np.ndarray | None:
         """Estimated success probability of rows ``x`` after the trials ``(tried, y)``.
 
         ``None`` when there is nothing to score by yet (no prior and fewer than
-        ``START_TRIALS`` trials, or only one outcome seen so far).
+        ``START_TRIALS`` trials, or only one outcome seen so far). With ``resample`` the model
+        is fitted on a bootstrap resample of the trials drawn from it (one posterior-like draw,
+        see :func:`bootstrap_index`); without it, on the trials as they are.
         """
         if self.prior is not None and prior_p is None:
             prior_p = prior_probability(self.prior, self.peg, x)
@@ -219,7 +223,9 @@ class AdaptiveLearner:
         from threadpoolctl import threadpool_limits
 
         with threadpool_limits(FIT_THREADS):
-            model = self.fit(tried, y)
+            fit_rows = (np.arange(len(y)) if resample is None
+                        else bootstrap_index(resample, len(y)))
+            model = self.fit(tried[fit_rows], y[fit_rows])
             ordinal = np.clip(model.predict(self._features(x, prior_p)), 0.0, 2.0)
         # The ordinal estimate in [0, 2] read as a success score: above 1 is success territory.
         p = np.clip(ordinal - 1.0, 0.0, 1.0) * 0.9 + 0.05 * ordinal
@@ -295,6 +301,16 @@ class AdaptiveLearner:
         return candidates, prior_p
 
 
+def bootstrap_index(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Rows of a bootstrap resample of ``n`` trials (drawn with replacement).
+
+    A model fitted on it is one draw of what the trials could mean: proposing that draw's best
+    set is Thompson-like sampling, which keeps exploring where the trials leave the model
+    unsure instead of repeating the first region that looked good.
+    """
+    return rng.integers(0, n, n)
+
+
 def _nearest_distance(points: np.ndarray, anchors: np.ndarray) -> np.ndarray:
     """Distance of each of ``points`` to its nearest anchor."""
     d2 = ((points[:, None, :] - anchors[None, :, :]) ** 2).sum(axis=2)
@@ -309,5 +325,5 @@ def random_order_trials(successes: np.ndarray, target: int, seed: int) -> int:
     return int(reached[0]) + 1 if len(reached) else -1
 
 
-__all__ = ["AdaptiveLearner", "Finished", "GOALS", "finished_from_rows", "prior_probability",
-           "random_order_trials", "draw_free_candidates"]
+__all__ = ["AdaptiveLearner", "Finished", "GOALS", "bootstrap_index", "draw_free_candidates",
+           "finished_from_rows", "prior_probability", "random_order_trials"]

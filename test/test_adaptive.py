@@ -11,6 +11,7 @@ from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters, valid
 from pegimp_ros.learning.adaptive import (
     AdaptiveLearner,
     Finished,
+    bootstrap_index,
     finished_from_rows,
     prior_probability,
     random_order_trials,
@@ -185,3 +186,20 @@ def test_sets_in_flight_on_another_cell_are_not_proposed_again() -> None:
     second = learner.propose(finished, 3, pending=first)
     assert not {tuple(r) for r in first} & {tuple(r) for r in second}
     assert np.array_equal(second, learner.propose(finished, 3, pending=first))
+
+
+def test_proposals_for_successes_are_one_bootstrap_draw_replayable_per_trial_count() -> None:
+    pool = synthetic_pool()
+    finished = run(AdaptiveLearner("square", seed=1, pool=pool), target=3)
+    learner = AdaptiveLearner("square", seed=1, pool=pool)
+    tried = np.array([f.x for f in finished])
+    y = np.array([{"SUCCESS": 2.0, "PARTIAL": 1.0, "FAILURE": 0.0}[f.outcome] for f in finished])
+    plain = learner.score(tried, y, pool)
+    draws = [learner.score(tried, y, pool, resample=np.random.default_rng(s)) for s in range(2)]
+    assert plain is not None and draws[0] is not None and draws[1] is not None
+    assert np.array_equal(plain, learner.score(tried, y, pool)), "without resample: one model"
+    assert not np.allclose(draws[0], draws[1]), "two resamples are two different models"
+    again = learner.score(tried, y, pool, resample=np.random.default_rng(0))
+    assert again is not None and np.array_equal(draws[0], again)
+    index = bootstrap_index(np.random.default_rng(0), 50)
+    assert index.min() >= 0 and index.max() < 50 and len(np.unique(index)) < 50

@@ -173,8 +173,8 @@ class AdaptiveLearner:
         candidates, prior_p = self._candidates(np.vstack([tried, waiting]), rng)
         if len(candidates) == 0:
             return np.zeros((0, 8))
-        score = self.score(tried, y, candidates, prior_p,
-                           resample=rng if self.goal == "successes" else None)
+        explore = self.goal == "successes" and self.prior is None
+        score = self.score(tried, y, candidates, prior_p, resample=rng if explore else None)
         if score is None:  # nothing learned yet: space-filling random start
             order = rng.permutation(len(candidates))
             return candidates[order[:n]]

@@ -48,6 +48,9 @@ FREE_CANDIDATES: Final = 4096
 START_TRIALS: Final = 8
 #: Share of the map goal's proposals drawn uniformly from the candidates (the rest: uncertainty).
 MAP_RANDOM_SHARE: Final = 0.5
+#: Share of the prior in the score once the model is fitted: before and after the first success.
+PRIOR_WEIGHT: Final = 0.5
+PRIOR_WEIGHT_AFTER_SUCCESS: Final = 0.3
 #: Diversity: a candidate within this range-normalised distance of a success is down-weighted.
 DIVERSITY_RADIUS: Final = 0.15
 #: Weight removed from a candidate that sits on top of an earlier success.
@@ -229,8 +232,9 @@ class AdaptiveLearner:
             ordinal = np.clip(model.predict(self._features(x, prior_p)), 0.0, 2.0)
         # The ordinal estimate in [0, 2] read as a success score: above 1 is success territory.
         p = np.clip(ordinal - 1.0, 0.0, 1.0) * 0.9 + 0.05 * ordinal
-        if not has_success and prior_p is not None:
-            p = 0.5 * p + 0.5 * prior_p
+        if prior_p is not None:
+            weight = PRIOR_WEIGHT if not has_success else PRIOR_WEIGHT_AFTER_SUCCESS
+            p = (1.0 - weight) * p + weight * prior_p
         return p
 
     def fit(self, tried: np.ndarray, y: np.ndarray) -> Any:

@@ -89,7 +89,8 @@ def unframe(datagram: bytes) -> tuple[bytes, bool]:
 
 
 def _parse(message: pb.FRIMonitoringMessage | pb.FRICommandMessage, payload: bytes,
-           what: str) -> None:
+           what: str, expected_id: int) -> None:
+    """Fill ``message`` from ``payload``; it must be complete and carry ``expected_id``."""
     try:
         message.ParseFromString(payload)
     except (DecodeError, EncodeError, RuntimeWarning) as error:
@@ -98,6 +99,10 @@ def _parse(message: pb.FRIMonitoringMessage | pb.FRICommandMessage, payload: byt
         # A real Message method that the protobuf type stubs leave out.
         missing = ", ".join(message.FindInitializationErrors())  # type: ignore[union-attr]
         raise FriDecodeError(f"not an FRI {what}: missing required field(s) {missing}")
+    if message.header.messageIdentifier != expected_id:
+        raise FriDecodeError(
+            f"not an FRI {what}: message id 0x{message.header.messageIdentifier:x}"
+            f" (expected 0x{expected_id:x})")
 
 
 def detect_version(message: pb.FRIMonitoringMessage, framed: bool) -> FriVersion:
@@ -117,11 +122,7 @@ def decode_monitoring(datagram: bytes) -> tuple[pb.FRIMonitoringMessage, FriVers
     """Decode one controller datagram; raises :class:`FriDecodeError` when it is not one."""
     payload, framed = unframe(datagram)
     message = pb.FRIMonitoringMessage()
-    _parse(message, payload, "monitoring message")
-    if message.header.messageIdentifier != MONITORING_MESSAGE_ID:
-        raise FriDecodeError(
-            f"not an FRI monitoring message: message id 0x{message.header.messageIdentifier:x}"
-            f" (expected 0x{MONITORING_MESSAGE_ID:x})")
+    _parse(message, payload, "monitoring message", MONITORING_MESSAGE_ID)
     return message, detect_version(message, framed)
 
 
@@ -129,11 +130,7 @@ def decode_command(datagram: bytes) -> tuple[pb.FRICommandMessage, bool]:
     """Decode one client datagram: ``(message, framed)``."""
     payload, framed = unframe(datagram)
     message = pb.FRICommandMessage()
-    _parse(message, payload, "command message")
-    if message.header.messageIdentifier != COMMAND_MESSAGE_ID:
-        raise FriDecodeError(
-            f"not an FRI command message: message id 0x{message.header.messageIdentifier:x}"
-            f" (expected 0x{COMMAND_MESSAGE_ID:x})")
+    _parse(message, payload, "command message", COMMAND_MESSAGE_ID)
     return message, framed
 
 

@@ -452,3 +452,12 @@ def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
         assert any("trial 2" in n and "later results" in n for n in run.notices)
         (rerun,) = run.next_dispatches_for(("",))
         assert (rerun.trial.trial_id, rerun.attempt) == (2, 2)
+        # A live recorder that confirms nothing at all is given up on after two minutes.
+        run.on_result("", AttemptResult(2, 2, Outcome.PARTIAL))
+        now[0] += 119.0
+        run.on_tick()
+        assert run.next_dispatches_for(("",)) == []  # still waiting
+        now[0] += 2.0
+        run.on_tick()
+        assert any("trial 2" in n and "never confirmed" in n for n in run.notices)
+        assert run.next_dispatches_for(("",))[0].attempt == 3

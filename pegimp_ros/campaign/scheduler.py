@@ -15,7 +15,8 @@ result is in the bag (:meth:`CampaignRun.on_recorded`). A result left unconfirme
 ``confirm_timeout_s`` runs its trial again only when it is lost: the recorder that was running
 when it came in is gone (died or restarted before it flushed; the node reports the recorders it
 sees with :meth:`CampaignRun.set_recorders`), or the recorder has since confirmed results that
-came in later. A recorder that is merely slow is waited for.
+came in later, or nothing has confirmed it for :data:`CONFIRM_GIVE_UP_S`. A recorder that is
+merely slow is waited for.
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ CELL_BACKOFF_S: Final = 1.0
 MAX_CELL_BACKOFF_S: Final = 30.0
 #: A result counts as missed by a live recorder once results held this much later are confirmed.
 CONFIRM_ORDER_GRACE_S: Final = 2.0
+#: Even a live recorder that confirms nothing is given up on after this long (nothing else
+#: may arrive to show it missed the result, e.g. an adaptive campaign waiting for it).
+CONFIRM_GIVE_UP_S: Final = 120.0
 
 
 @dataclass
@@ -353,6 +357,8 @@ class CampaignRun:
                 reason = "the recorder that received it is gone (died or restarted)"
             elif self._last_confirmed_since > held.since + CONFIRM_ORDER_GRACE_S:
                 reason = "the recorder confirmed later results but not this one"
+            elif waited > max(CONFIRM_GIVE_UP_S, self.confirm_timeout_s):
+                reason = "the running recorder never confirmed it"
             else:
                 if not held.slow_notice:
                     held.slow_notice = True

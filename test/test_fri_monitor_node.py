@@ -26,17 +26,23 @@ def _listener(ros_context, namespace: str):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile
     from sensor_msgs.msg import JointState
 
     from pegimp_msgs.msg import FriState
     from pegimp_ros.nodes.fri_monitor import STREAM_QOS
 
+    # The monitor's reliable streams, with a reader queue deep enough for the whole test: this
+    # in-process Python listener takes ~1,000 msg/s off five topics more slowly than 5 ms FRI
+    # sends them, and a queue of the publisher's depth (1,000) would drop unread samples.
+    qos = QoSProfile(history=STREAM_QOS.history, depth=50_000,
+                     reliability=STREAM_QOS.reliability)
     node = Node("fri_listener", namespace=namespace, context=ros_context)
     return node, {
-        "joints": Collector(node, JointState, "pegimp/joint_states", STREAM_QOS),
-        "external": Collector(node, JointState, "pegimp/fri/external_torque", STREAM_QOS),
-        "wrench": Collector(node, WrenchStamped, "pegimp/fri/wrench", STREAM_QOS),
-        "state": Collector(node, FriState, "pegimp/fri/state", STREAM_QOS),
+        "joints": Collector(node, JointState, "pegimp/joint_states", qos),
+        "external": Collector(node, JointState, "pegimp/fri/external_torque", qos),
+        "wrench": Collector(node, WrenchStamped, "pegimp/fri/wrench", qos),
+        "state": Collector(node, FriState, "pegimp/fri/state", qos),
         "diagnostics": Collector(node, DiagnosticArray, "/diagnostics", 10),
     }
 
@@ -65,6 +71,20 @@ class _MonitorProcess:
 
 def _matched(listener, namespace: str) -> bool:
     return all(listener.count_publishers(f"{namespace}/{topic}") >= 1 for topic in STREAM_TOPICS)
+
+
+def _streams_reach(got) -> bool:
+    """The monitor's own view: every stream publisher has matched a subscription. Only then
+    does each sample reach the listener (discovery is not symmetric: the listener can see a
+    publisher before that publisher has matched the listener)."""
+    statuses = _fri_status(got["diagnostics"].messages)
+    values = [{kv.key: kv.value for kv in status.values} for status in statuses]
+    return any(int(v.get("stream_subscribers", "0")) >= 1 for v in values)
+
+
+def _wait_matched(listener, got, namespace: str) -> None:
+    assert wait_until(lambda: _matched(listener, namespace), timeout_s=30.0)
+    assert got["diagnostics"].wait_for(lambda m: _streams_reach(got), 30.0)
 
 
 def _serve_robot(connection, client, version_value: str, send_period_ms: int,
@@ -143,8 +163,8 @@ def _run_27(ros_context, monitor, listener, got, namespace) -> dict:
     from diagnostic_msgs.msg import DiagnosticStatus
 
     with Spinner(ros_context, listener):
-        assert wait_until(lambda: _matched(listener, namespace), timeout_s=30.0)
-        robot = _RobotProcess(("127.0.0.1", monitor.port), FriVersion.V2_7, send_period_ms=5)
+        _wait_matched(listener, got, namespace)
+        robot = _RobotProcess(("127.0.0.1", monitor.port), FriVersion.V2_7, send_period_ms=10)
         try:
             assert got["state"].wait_for(lambda m: any(
                 s.session_state_name == "MONITORING_READY" and s.quality >= 2 for s in m),
@@ -155,12 +175,18 @@ def _run_27(ros_context, monitor, listener, got, namespace) -> dict:
         finally:
             summary = robot.stop()
         # Link lost: the state says so and /diagnostics turns to ERROR.
-        assert got["state"].wait_for(lambda m: not m[-1].connected, 10.0)
+        assert got["state"].wait_for(lambda m: not m[-1].connected, 60.0)
         assert got["diagnostics"].wait_for(lambda m: _fri_status(m)[-1].level
                                            == DiagnosticStatus.ERROR, 10.0)
-        # Every sample arrives on both joint streams (reliable, deep queues).
+        # Every sample arrives on both joint streams (reliable, deep queues), once the
+        # listener has caught up with the final link-lost state.
+        assert got["state"].wait_for(lambda m: not m[-1].connected and len(
+            got["joints"].messages) == m[-1].received, 60.0), (len(got["joints"].messages),
+                                                              got["state"].messages[-1].received)
         assert got["external"].wait_for(
-            lambda m: len(m) == len(got["joints"].messages), 10.0)
+            lambda m: len(m) == len(got["joints"].messages), 10.0), (
+            len(got["external"].messages), len(got["joints"].messages),
+            got["state"].messages[-1].received, summary)
     return summary
 
 
@@ -208,7 +234,7 @@ def test_fri_1x_estimated_wrench_and_decimation(ros_context, tmp_path) -> None:
 
 def _run_1x(ros_context, monitor, listener, got, namespace) -> int:
     with Spinner(ros_context, listener):
-        assert wait_until(lambda: _matched(listener, namespace), timeout_s=30.0)
+        _wait_matched(listener, got, namespace)
         robot = _RobotProcess(("127.0.0.1", monitor.port), FriVersion.V1, send_period_ms=2)
         try:
             assert got["joints"].wait_count(150, 60.0)

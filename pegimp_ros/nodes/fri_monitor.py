@@ -17,7 +17,8 @@ timer. Topics (relative names, so namespaces work):
   torques (:mod:`pegimp_ros.robot.fri.wrench`, base frame ``estimated_wrench_frame_id``);
   ``pegimp/fri/state`` says which (``wrench_source``).
 - ``pegimp/fri/state`` (pegimp_msgs/FriState): session state, quality, version, counters.
-- ``/diagnostics``: the same, once per ``diagnostics_period_s`` and when the link changes.
+- ``/diagnostics``: the same, once per ``diagnostics_period_s`` and when the link changes, with
+  ``stream_subscribers``: the fewest subscriptions any stream publisher has matched.
 """
 
 from __future__ import annotations
@@ -257,11 +258,18 @@ class FriMonitorNode(Node):
             "missed_incoming": str(stats.missed_incoming),
             "publish_queue_dropped": str(self._dropped), "last_error": stats.last_error,
             "peer": f"{stats.peer[0]}:{stats.peer[1]}" if stats.peer else "",
+            "stream_subscribers": str(self._stream_subscribers()),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
+
+    def _stream_subscribers(self) -> int:
+        """Fewest subscriptions matched by any of the four stream publishers (0: one stream
+        reaches nobody, e.g. no recorder yet; samples published before a match are lost to it)."""
+        publishers = (self._joint_pub, self._external_pub, self._wrench_pub, self._state_pub)
+        return min(publisher.get_subscription_count() for publisher in publishers)
 
     def destroy_node(self) -> None:
         self._monitor.close()

@@ -7,6 +7,7 @@ what a subscriber received from the same publishers during the campaign.
 from __future__ import annotations
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from helpers import same_float
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -31,6 +32,10 @@ def test_campaign_bag_holds_what_was_published(tmp_path, ros_context):
     results = Collector(watcher, TrialResult, "/pegimp/trial_result", RELIABLE_QOS)
     wrenches = Collector(watcher, WrenchStamped, "/pegimp/wrench",
                          QoSProfile(depth=10000, reliability=ReliabilityPolicy.BEST_EFFORT))
+    # Created last: the bridge's /diagnostics reaches the watcher only after the bridge has
+    # processed the watcher's earlier subscriptions (discovery data arrives in order), so by
+    # then the bridge's result publisher has matched the watcher and misses no result.
+    diagnostics = Collector(watcher, DiagnosticArray, "/diagnostics", 10)
     with Spinner(ros_context, watcher), LocalCell(directory) as cell:
         recorder = cell.add("recorder", "recorder", {"output_dir": str(bag)})
         bridge = cell.add("bridge", "robot_bridge",
@@ -39,6 +44,8 @@ def test_campaign_bag_holds_what_was_published(tmp_path, ros_context):
         cell.start(bridge)
         assert wait_until(lambda: watcher.count_subscribers("/pegimp/trial_result") >= 2, 30.0), \
             recorder.log_tail()
+        assert diagnostics.wait_for(lambda arrays: any(
+            "robot connection" in status.name for a in arrays for status in a.status), 60.0)
         scheduler = cell.add("scheduler", "trial_scheduler", {
             "campaign_id": "rec", "pegs": ["square", "triangle"], "design": "uniform",
             "count": 5, "output_dir": str(directory), "command_subscribers": 2})

@@ -48,11 +48,17 @@ def test_short_netlab_survives_partitions_and_kills_exactly_once(tmp_path):
     reason = _why_not()
     if reason:
         pytest.skip(reason)
-    before = _our_namespaces()
-    run = subprocess.run([sys.executable, str(REPO / "scripts" / "netlab"), "--short",
-                          "--out", str(tmp_path / "lab")], capture_output=True, text=True,
-                         timeout=900,
-                         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    netlab = subprocess.Popen([sys.executable, str(REPO / "scripts" / "netlab"), "--short",
+                               "--out", str(tmp_path / "lab")], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True,
+                              env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    try:
+        stdout, stderr = netlab.communicate(timeout=900)
+    finally:
+        if netlab.poll() is None:
+            netlab.kill()
+            netlab.communicate()
+    run = subprocess.CompletedProcess(netlab.args, netlab.returncode, stdout, stderr)
     report = run.stdout[run.stdout.find("  ["):]
     assert run.returncode == 0, report + run.stderr[-3000:]
     for check in ("every planned trial exactly once", "every outcome is a real outcome",
@@ -60,4 +66,5 @@ def test_short_netlab_survives_partitions_and_kills_exactly_once(tmp_path):
                   "1 faults of every kind", "campaign complete",
                   "no process left in a namespace"):
         assert f"[PASS] {check}" in report, report
-    assert _our_namespaces() == before  # every namespace of the run is gone
+    # Every namespace of this run (named by its pid) is gone; other runs' may exist beside it.
+    assert [n for n in _our_namespaces() if n.startswith(f"pgl-{netlab.pid}-")] == []

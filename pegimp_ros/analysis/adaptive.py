@@ -60,9 +60,11 @@ def load_adaptive(directory: str | Path) -> dict[str, Any] | None:
         pegs[peg] = _peg_summary(peg, mine, config,
                                  unsent=sum(1 for t in plan if t.peg == peg)
                                  - len(mine))
+    from pegimp_ros.campaign.adaptive import read_runs
+
     return {"config": {k: config.get(k) for k in ("target_successes", "budget", "batch", "pool",
                                                    "prior", "goal", "seed")},
-            "pegs": pegs}
+            "runs": read_runs(directory), "pegs": pegs}
 
 
 def _peg_summary(peg: str, rows: Sequence[Any], config: dict[str, Any],
@@ -255,11 +257,9 @@ def _map_figure(peg: str, feasibility: dict[str, Any], path: Path) -> Path:
 def adaptive_section(summary: dict[str, Any], figure_names: Sequence[str]) -> list[str]:
     """The Markdown section "Adaptive campaign"."""
     config = summary["config"]
-    rules = ", ".join(part for part in (
-        f"target {config['target_successes']} successes" if config.get("target_successes")
-        else "", f"budget {config['budget']} trials" if config.get("budget") else "") if part)
     lines = ["## Adaptive campaign", "",
-             f"Goal {config.get('goal')}, {rules}; pool {config.get('pool') or 'free proposals'}"
+             f"Goal {config.get('goal')}, {_stop_rules_text(config, summary.get('runs', []))}"
+             f"; pool {config.get('pool') or 'free proposals'}"
              f"; prior {config.get('prior') or 'none'}; seed {config.get('seed')}. Trials are "
              "counted in trial-id order; REJECTED sets are no trials.", "",
              "| peg | trials | successes | success rate | random reference after as many trials "
@@ -293,6 +293,25 @@ def adaptive_section(summary: dict[str, Any], figure_names: Sequence[str]) -> li
         if name in figure_names:
             lines += [f"![feasibility map, {peg}]({name})", ""]
     return lines
+
+
+def _rules(rules: dict[str, Any]) -> str:
+    return ", ".join(part for part in (
+        f"target {rules['target_successes']} successes" if rules.get("target_successes")
+        else "", f"budget {rules['budget']} trials" if rules.get("budget") else "") if part)
+
+
+def _stop_rules_text(config: dict[str, Any], runs: Sequence[dict[str, Any]]) -> str:
+    """The stop rules the campaign was created with and, after a resume, those of its last run."""
+    created = _rules(config)
+    if len(runs) < 2:
+        return created
+    last = _rules(runs[-1])
+    resumes = len(runs) - 1
+    times = "once" if resumes == 1 else f"{resumes} times"
+    if last == created:
+        return f"{created} (resumed {times} with the same stop rules)"
+    return f"created with {created}; resumed {times}, last run (resumed) with {last}"
 
 
 def add_adaptive_report(directory: str | Path, out: str | Path, results: dict[str, Any],

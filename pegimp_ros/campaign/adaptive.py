@@ -28,6 +28,7 @@ from __future__ import annotations
 import collections
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
 import numpy as np
@@ -41,6 +42,9 @@ if TYPE_CHECKING:
 
 #: A peg stops when this many proposals in a row were refused by the robot side.
 MAX_REJECTED_IN_A_ROW: Final = 50
+#: One row per run of the campaign (created, then each resume): the stop rules it ran with.
+RUNS_FILE: Final = "adaptive_runs.csv"
+RUNS_COLUMNS: Final = ("started_at", "target_successes", "budget")
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,7 @@ class AdaptivePlanner:
         self._reasons: dict[str, str] = {}
         self._state_key: tuple[int, int] = (-1, -1)
         self._pool_empty_at: dict[str, tuple[int, int]] = {}
+        record_run(store.directory, config)
 
     # --- state ----------------------------------------------------------------------------------
     def state(self, peg: str) -> PegState:
@@ -221,6 +226,51 @@ class AdaptivePlanner:
         self.store.add_trials(trials)
         return trials
 
+
+
+def record_run(directory: Path, config: CampaignConfig) -> None:
+    """Append this run's stop rules to ``directory/adaptive_runs.csv`` (flushed to disk).
+
+    ``campaign.yaml`` keeps the rules the campaign was created with; a resumed run may raise
+    them, and the report states both.
+    """
+    import csv
+    import io
+    import os
+    import time
+
+    path = Path(directory) / RUNS_FILE
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    if not path.exists():
+        writer.writerow(RUNS_COLUMNS)
+    elif not path.read_bytes().endswith(b"\n"):
+        buffer.write("\n")  # a torn last line (crash while writing) stays a line of its own
+    writer.writerow([time.strftime("%Y-%m-%dT%H:%M:%S%z"), config.target_successes,
+                     config.budget])
+    with open(path, "a", encoding="utf-8", newline="") as handle:
+        handle.write(buffer.getvalue())
+        handle.flush()
+        os.fsync(handle.fileno())
+
+
+def read_runs(directory: Path) -> list[dict[str, int | str]]:
+    """The runs recorded by :func:`record_run`, oldest first ([] for a campaign without)."""
+    import csv
+
+    path = Path(directory) / RUNS_FILE
+    if not path.is_file():
+        return []
+    runs: list[dict[str, int | str]] = []
+    with open(path, encoding="utf-8", newline="") as handle:
+        for row in csv.DictReader(handle):
+            try:
+                runs.append({"started_at": row["started_at"],
+                             "target_successes": int(row["target_successes"]),
+                             "budget": int(row["budget"])})
+            except (KeyError, TypeError, ValueError):
+                continue  # a torn last line after a crash
+    return runs
 
 
 def _pool_left(pool: np.ndarray, used: list[tuple[float, ...]]) -> int:

@@ -233,7 +233,7 @@ class AdaptiveLearner:
         # The ordinal estimate in [0, 2] read as a success score: above 1 is success territory.
         p = np.clip(ordinal - 1.0, 0.0, 1.0) * 0.9 + 0.05 * ordinal
         if prior_p is not None:
-            weight = PRIOR_WEIGHT if not has_success else PRIOR_WEIGHT_AFTER_SUCCESS
+            weight = prior_share(int((y >= 2.0).sum()))
             p = (1.0 - weight) * p + weight * prior_p
         return p
 
@@ -305,6 +305,15 @@ class AdaptiveLearner:
         return candidates, prior_p
 
 
+def prior_share(successes: int) -> float:
+    """The prior's share of the score once the campaign's own model is fitted.
+
+    Half until the campaign's first verified success, 30 % after it (chosen by measurement,
+    docs/adaptive.md): the score is ``(1 - share) * model + share * prior``.
+    """
+    return PRIOR_WEIGHT if successes <= 0 else PRIOR_WEIGHT_AFTER_SUCCESS
+
+
 def bootstrap_index(rng: np.random.Generator, n: int) -> np.ndarray:
     """Rows of a bootstrap resample of ``n`` trials (drawn with replacement).
 
@@ -330,4 +339,4 @@ def random_order_trials(successes: np.ndarray, target: int, seed: int) -> int:
 
 
 __all__ = ["AdaptiveLearner", "Finished", "GOALS", "bootstrap_index", "draw_free_candidates",
-           "finished_from_rows", "prior_probability", "random_order_trials"]
+           "finished_from_rows", "prior_probability", "prior_share", "random_order_trials"]

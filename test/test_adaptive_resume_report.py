@@ -92,3 +92,20 @@ def test_raised_budget_on_resume_is_reported_beside_the_created_one(paper_data_d
     assert "created with budget 9 trials" in section
     assert "last run (resumed) with budget 13 trials" in section
     assert numbers["pegs"]["square"]["trials"] == 13
+
+
+def test_a_torn_run_record_is_skipped_and_the_next_run_is_kept(tmp_path):
+    from pegimp_ros.campaign.adaptive import RUNS_FILE, read_runs, record_run
+    from pegimp_ros.campaign.config import CampaignConfig
+
+    def config(budget: int) -> CampaignConfig:
+        return CampaignConfig(campaign_id="c", pegs=("square",), design="adaptive",
+                              output_dir=str(tmp_path), budget=budget)
+
+    record_run(tmp_path, config(9))
+    with open(tmp_path / RUNS_FILE, "a", encoding="utf-8") as handle:
+        handle.write("2026-12-16T10:00:00+0000,0")  # a crash in the middle of a line
+    record_run(tmp_path, config(13))
+    assert [(run["target_successes"], run["budget"]) for run in read_runs(tmp_path)] == \
+        [(0, 9), (0, 13)]
+    assert read_runs(tmp_path / "nothing") == []

@@ -13,7 +13,8 @@ Model (chosen by measurement, see docs/adaptive.md): a gradient-boosting regress
 monotone constraints on the ordinal outcome 0 failure / 1 partial / 2 success. Partial
 successes are ten times more frequent than successes, so the ordinal target gives a usable
 signal long before the first success. With a prior, the prior's logit is an extra, monotone
-feature and also the score until the campaign has seen a success.
+feature, the score until the model can be fitted, and keeps a share of the score after that
+(:func:`prior_share`).
 """
 
 from __future__ import annotations

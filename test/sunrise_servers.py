@@ -54,6 +54,23 @@ class ServerOptions:
     write_timeout_s: float = 2.0
     secret: str | None = TEST_SECRET
     env: dict[str, str] = field(default_factory=dict)
+    #: FRI monitoring session to 127.0.0.1:fri_port (None: FRI not configured). The Java dry
+    #: run simulates the session (ready after fri_ready_after_s); the fake runs a fake FRI
+    #: controller sending there.
+    fri_port: int | None = None
+    fri_period_ms: int = 5
+    #: Opening the FRI session fails with this message.
+    fri_fail: str | None = None
+    fri_ready_after_s: float = 0.5
+
+
+def fri_args(options: ServerOptions) -> list[str]:
+    """Command-line options of both server programs for ``options``' FRI session."""
+    if options.fri_port is None:
+        return []
+    args = ["--fri-client-ip", "127.0.0.1", "--fri-port", str(options.fri_port),
+            "--fri-send-period-ms", str(options.fri_period_ms)]
+    return args + (["--fri-fail", options.fri_fail] if options.fri_fail else [])
 
 
 class Server:
@@ -106,18 +123,26 @@ class JavaServer(Server):
                 "--duration", repr(options.duration_s), "--time-scale", repr(options.time_scale),
                 "--client-timeout", repr(options.client_timeout_s),
                 "--handshake-timeout", repr(options.handshake_timeout_s),
-                "--write-timeout", repr(options.write_timeout_s), *extra]
+                "--write-timeout", repr(options.write_timeout_s), *fri_args(options),
+                "--fri-ready-after-s", repr(options.fri_ready_after_s), *extra]
         self.process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                         text=True, env=_secret_env(options))
         assert self.process.stdout is not None
-        line = self.process.stdout.readline()
-        match = re.search(r"listening on 127\.0\.0\.1:(\d+)", line)
+        before: list[str] = []   # the FRI session may log before the server listens
+        match = None
+        while match is None and len(before) < 20:
+            line = self.process.stdout.readline()
+            before.append(line)
+            match = re.search(r"listening on 127\.0\.0\.1:(\d+)", line)
+            if not line:
+                break
         if not match:
             self.process.kill()
             _, err = self.process.communicate(timeout=20)
-            raise AssertionError(f"java server did not start: {line!r} {err}")
+            raise AssertionError(f"java server did not start: {before!r} {err}")
         self.port = int(match.group(1))
         self.log = _drain(self.process)
+        self.log[0:0] = before
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -132,13 +157,16 @@ class FakeServer(Server):
 
     def __init__(self, options: ServerOptions) -> None:
         from pegimp_ros.robot.sunrise.fake_server import FakeSunriseServer
+        from pegimp_ros.robot.sunrise.fri_session import FriSessionOptions
 
+        fri = None if options.fri_port is None else FriSessionOptions(
+            "127.0.0.1", options.fri_port, options.fri_period_ms, fail=options.fri_fail)
         self.server = FakeSunriseServer(
             seed=7, time_scale=options.time_scale, wrench_rate_hz=options.wrench_rate_hz,
             client_timeout_s=options.client_timeout_s,
             handshake_timeout_s=options.handshake_timeout_s,
             write_timeout_s=options.write_timeout_s,
-            secret=options.secret).start()
+            secret=options.secret, fri=fri).start()
         self.port = self.server.port
 
     def stop(self) -> None:
@@ -155,7 +183,7 @@ class FakeProcessServer(Server):
             [sys.executable, "-m", "pegimp_ros.cli.main", "fake-sunrise", "--port", "0",
              "--time-scale", repr(options.time_scale),
              "--wrench-rate-hz", repr(options.wrench_rate_hz),
-             "--client-timeout-s", repr(options.client_timeout_s)],
+             "--client-timeout-s", repr(options.client_timeout_s), *fri_args(options)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_secret_env(options))
         assert self.process.stdout is not None
         line = self.process.stdout.readline()
@@ -292,7 +320,9 @@ def answer_key(line: str) -> tuple[str, ...]:
     if fields[0] == "ERROR":
         return tuple(fields[:3])
     if fields[0] == "WELCOME":
-        return ("WELCOME", fields[-1])
+        return ("WELCOME", fields[2])
+    if fields[0] == "STATUS":
+        return tuple(fields[:3])
     if fields[0] in ("PONG", "OK", "ACCEPTED"):
         return tuple(fields[:3])
     if fields[0] == "RESULT":

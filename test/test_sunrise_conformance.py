@@ -333,7 +333,7 @@ SPECIAL_NUMBERS = ("NaN", "nan", "inf", "-inf", "Infinity", "1e308", "1e309", "-
                    "1000.0000000001", "1000.000001", "0.9000000001", "49.99999999995", "4.9",
                    "200", "0.1", "0.9", "1000", "50", "5", "00350", "3600", "3600.0001", "0.0")
 VERBS = ("RUN", "PING", "PONG", "ABORT", "HELLO", "WELCOME", "W", "RESULT", "ERROR", "OK",
-         "ACCEPTED", "run", "Ping", "STOP", "", "RUN\t", "QUIT")
+         "ACCEPTED", "run", "Ping", "STOP", "", "RUN\t", "QUIT", "STATUS", "status")
 
 
 def _valid_run_fields(rng: random.Random) -> list[str]:
@@ -378,7 +378,7 @@ def _fuzz_line(rng: random.Random) -> tuple[str, bytes]:
         fields[rng.randrange(1, 13)] = "-" + fields[rng.randrange(1, 13)].lstrip("-+")
         return kind, " ".join(fields).encode() + b"\n"
     if kind == "count":
-        verb = rng.choice(("RUN", "PING", "PONG", "ABORT"))
+        verb = rng.choice(("RUN", "PING", "PONG", "ABORT", "STATUS"))
         count = rng.randint(0, 15)
         parts = [verb] + [str(rng.randint(0, 99)) for _ in range(count)]
         return kind, " ".join(parts).encode() + b"\n"
@@ -394,7 +394,8 @@ def _fuzz_line(rng: random.Random) -> tuple[str, bytes]:
         return kind, (head + b"9" * size)[:size] + b"\n"
     return kind, rng.choice((b"PING 1\n", b"PING 0\n", b"PING 2147483647\n", b"PING 2147483648\n",
                              b"ABORT 4 7\n", b"ABORT 4 0\n", b"PONG 3\n", b"PING 007\n",
-                             b"PING 99999999999999999999\n", b"\n", b" \n", b"PING  1\n"))
+                             b"PING 99999999999999999999\n", b"\n", b" \n", b"PING  1\n",
+                             b"STATUS 5\n", b"STATUS 5 none - 0 -\n", b"STATUS 0\n"))
 
 
 def _is_valid_run(line: bytes) -> bool:

@@ -34,6 +34,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "(default: $PEGIMP_SUNRISE_SECRET_FILE, else $PEGIMP_SUNRISE_SECRET)")
     parser.add_argument("--client-timeout-s", type=positive_float, default=5.0,
                         help="drop a client that sent no valid line for this long (default 5)")
+    fri = parser.add_argument_group("FRI monitoring session (reported in WELCOME/STATUS)")
+    fri.add_argument("--fri-client-ip", metavar="IP", default=None,
+                     help="run a fake FRI controller sending to this address (the PC's "
+                          "fri_monitor); default: no FRI (state none)")
+    fri.add_argument("--fri-port", type=int, default=30200,
+                     help="the PC's FRI UDP port (default 30200)")
+    fri.add_argument("--fri-send-period-ms", type=int, choices=(1, 2, 5, 10), default=5,
+                     help="FRI send period (default 5)")
+    fri.add_argument("--fri-version", choices=("1.x", "2.5", "2.7"), default="2.7",
+                     help="FRI version of the fake controller (default 2.7)")
+    fri.add_argument("--fri-fail", metavar="TEXT", default=None,
+                     help="fault injection: opening the FRI session fails with TEXT (state "
+                          "error; trials still run)")
     faults = parser.add_argument_group("fault injection")
     faults.add_argument("--drop-after-samples", type=int_at_least(1), metavar="N",
                         help="drop the connection after N samples of each trial (default: never)")
@@ -51,9 +64,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from pegimp_ros.robot.sunrise import protocol as p
     from pegimp_ros.robot.sunrise.fake_server import FakeSunriseServer
+    from pegimp_ros.robot.sunrise.fri_session import FriSessionOptions
 
     if not 0 <= args.port < 65536:
         raise CommandError(f"--port must be in 0..65535, got {args.port}")
+    if not 0 < args.fri_port < 65536:
+        raise CommandError(f"--fri-port must be in 1..65535, got {args.fri_port}")
+    fri = None if args.fri_client_ip is None and args.fri_fail is None else FriSessionOptions(
+        args.fri_client_ip or "127.0.0.1", args.fri_port, args.fri_send_period_ms,
+        args.fri_version, args.fri_fail)
     try:
         secret = p.load_secret(args.secret_file)
     except p.SecretError as error:
@@ -65,7 +84,7 @@ def _run(args: argparse.Namespace) -> int:
             wrench_rate_hz=args.wrench_rate_hz, rot_damping=args.rot_damping,
             drop_after_samples=args.drop_after_samples, delay_s=args.delay_s,
             garbage_every=args.garbage_every, oversized_every=args.oversized_every,
-            answer_handshake=not args.no_handshake)
+            answer_handshake=not args.no_handshake, fri=fri)
         server.start()
     except ValueError as error:
         raise CommandError(str(error)) from error
@@ -82,7 +101,10 @@ def _run(args: argparse.Namespace) -> int:
         pass
     finally:
         signal.signal(signal.SIGTERM, previous)
+        fri_was_open = server.fri.status().state not in ("none", "error", "closed")
         server.stop()
         print(f"served {server.received_trials} trials ({server.received_invalid} invalid "
               f"parameter sets refused)", file=sys.stderr, flush=True)
+        if fri_was_open:
+            print("FRI session closed", file=sys.stderr, flush=True)
     return 0

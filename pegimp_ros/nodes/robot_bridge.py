@@ -51,6 +51,7 @@ from pegimp_ros.nodes.convert import (
 from pegimp_ros.robot.base import ConnectionState, Outcome, RobotBackend, TrialRequest, WrenchSample
 from pegimp_ros.robot.errors import InvalidRequestError, RobotBusyError, RobotError
 from pegimp_ros.robot.registry import BACKENDS, open_backend
+from pegimp_ros.robot.sunrise.protocol import FriStatus
 
 BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("backend", "sim", "robot backend", choices=tuple(BACKENDS)),
@@ -147,6 +148,7 @@ class RobotBridge(Node):
         self._last_outcome = ""
         self._last_error = ""
         self._failing = False
+        self._fri_logged: FriStatus | None = None
         self._work: queue.Queue[TrialCommand] = queue.Queue(maxsize=1)
         self._stopping = threading.Event()
 
@@ -344,6 +346,11 @@ class RobotBridge(Node):
             level, message = DiagnosticStatus.ERROR, "trial worker stopped; no trial can run"
         elif failing:
             level, message = DiagnosticStatus.ERROR, f"bridge error: {values['last_error']}"
+        fri = self._robot_fri()
+        if fri is not None:
+            values.update(fri.diagnostic_values())
+            if fri.state == "error" and level == DiagnosticStatus.OK:
+                level, message = DiagnosticStatus.WARN, f"{message}; robot FRI session error"
         status = DiagnosticStatus(
             level=level, name=f"{self.get_fully_qualified_name()}: robot connection",
             message=message, hardware_id=self.config.backend,
@@ -351,6 +358,17 @@ class RobotBridge(Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
+
+    def _robot_fri(self) -> FriStatus | None:
+        """The robot application's FRI session (sunrise backend), logged when it changes."""
+        fri = getattr(self._backend, "fri_status", None)
+        if not isinstance(fri, FriStatus):
+            return None
+        if fri != self._fri_logged:
+            self._fri_logged = fri
+            log = self.get_logger().warning if fri.state == "error" else self.get_logger().info
+            log(f"robot FRI session: {fri.describe()}")
+        return fri
 
     # --- shutdown -------------------------------------------------------------------------------
     def destroy_node(self) -> None:

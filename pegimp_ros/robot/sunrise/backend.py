@@ -1,9 +1,10 @@
-"""The ``sunrise`` backend: TCP client of the robot-side Java application (protocol version 1).
+"""The ``sunrise`` backend: TCP client of the robot-side Java application (protocol version 3).
 
 One background thread owns the socket: it connects (with backoff), does the handshake, reads
-and dispatches lines, and sends the heartbeat. The trial runs in the caller's thread, which
-sends ``RUN``/``ABORT`` and consumes the lines of its trial from a queue. See
-``docs/sunrise_protocol.md`` for the contract.
+and dispatches lines, and sends the heartbeat with a ``STATUS`` request (the robot's FRI
+session state, :attr:`SunriseBackend.fri_status`, logged when it changes). The trial runs in
+the caller's thread, which sends ``RUN``/``ABORT`` and consumes the lines of its trial from a
+queue. See ``docs/sunrise_protocol.md`` for the contract.
 """
 
 from __future__ import annotations
@@ -115,6 +116,9 @@ class SunriseBackend(RobotBackend):
         self.connections = 0
         #: Application name the robot side sent in ``WELCOME``.
         self.server_app: str | None = None
+        #: The robot application's FRI session as last reported (``WELCOME``, then ``STATUS``
+        #: with every heartbeat); None before the first handshake.
+        self.fri_status: p.FriStatus | None = None
         self._cond = threading.Condition()
         self._state = ConnectionState.DISCONNECTED
         self._sock: socket.socket | None = None
@@ -392,7 +396,10 @@ class SunriseBackend(RobotBackend):
             self._connect(sock, sockaddr, deadline)
             sock.sendall(p.encode(p.Hello(secret=self._secret)))
             reader = p.LineReader()
-            self.server_app = self._welcome_app(self._read_handshake_line(sock, reader, deadline))
+            welcome = self._welcome(self._read_handshake_line(sock, reader, deadline))
+            self.server_app = welcome.app
+            if welcome.fri is not None:
+                self._note_fri(welcome.fri)
             return sock, reader
         except BaseException as error:
             sock.close()
@@ -430,13 +437,15 @@ class SunriseBackend(RobotBackend):
                     f"handshake")
             reader.feed(data)
 
-    def _welcome_app(self, line: str) -> str:
-        """The server application named by a WELCOME of this protocol version."""
+    def _welcome(self, line: str) -> p.Welcome:
+        """The server's WELCOME of this protocol version (anything else is refused)."""
         message = p.decode(line)
         if isinstance(message, p.Error):
+            hint = (f" (this PC speaks protocol {p.PROTOCOL_VERSION}: install the matching "
+                    f"robot application, sunrise/README.md)" if message.code == "version" else "")
             raise RobotConnectionError(
                 f"the Sunrise app at {self.address} refused the handshake: "
-                f"{message.code}: {message.text}")
+                f"{message.code}: {message.text}{hint}")
         if not isinstance(message, p.Welcome):
             raise RobotConnectionError(
                 f"the Sunrise app at {self.address} answered HELLO with {line[:80]!r}")
@@ -444,7 +453,16 @@ class SunriseBackend(RobotBackend):
             raise RobotConnectionError(
                 f"the Sunrise app at {self.address} speaks protocol {message.version}, "
                 f"this client {p.PROTOCOL_VERSION}")
-        return message.app
+        return message
+
+    def _note_fri(self, fri: p.FriStatus) -> None:
+        """Keep the robot's FRI session state; log it when it changes."""
+        previous, self.fri_status = self.fri_status, fri
+        if previous is not None and (previous.state, previous.quality, previous.text) == \
+                (fri.state, fri.quality, fri.text):
+            return
+        log = _LOG.warning if fri.state == "error" else _LOG.info
+        log("robot FRI session at %s: %s", self.address, fri.describe())
 
     def _open_error(self, error: BaseException) -> RobotError | None:
         """The backend error a failed connection attempt reports (None: ``error`` itself)."""
@@ -489,7 +507,8 @@ class SunriseBackend(RobotBackend):
             now = time.monotonic()
             if now >= next_ping:
                 try:
-                    self._send_bytes(p.encode(p.Ping(self._new_id())))
+                    self._send_bytes(p.encode(p.Ping(self._new_id()))
+                                     + p.encode(p.StatusRequest(self._new_id())))
                 except RobotConnectionError as error:
                     return str(error)
                 next_ping = now + self.heartbeat_period_s
@@ -543,6 +562,9 @@ class SunriseBackend(RobotBackend):
                 _LOG.warning("could not answer PING: %s", error)
             return
         if isinstance(message, (p.Pong, p.Ok)):
+            return
+        if isinstance(message, p.Status):
+            self._note_fri(message.fri)
             return
         if isinstance(message, (p.Accepted, p.Wrench, p.Result, p.Error)):
             if message.request_id == self._active_rid and message.request_id != 0:

@@ -26,6 +26,7 @@ from pegimp_ros.robot.base import BackendResult, Outcome, TrialRequest, WrenchSa
 from pegimp_ros.robot.errors import RobotError
 from pegimp_ros.robot.sim.backend import SimBackend
 from pegimp_ros.robot.sunrise import protocol as p
+from pegimp_ros.robot.sunrise.fri_session import FakeFriSession, FriSessionOptions
 
 _LOG = logging.getLogger(__name__)
 _POLL_S: Final = 0.05
@@ -64,6 +65,8 @@ class FakeSunriseServer:
         its trial).
     :param handshake_timeout_s: limit from accepting to a complete ``HELLO``.
     :param write_timeout_s: a send that makes no progress for this long closes the connection.
+    :param fri: the robot's FRI monitoring session (a fake FRI controller sending to the PC),
+        reported in ``WELCOME`` and ``STATUS``; None: FRI not configured (state ``none``).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *, seed: int = 0,
@@ -73,7 +76,8 @@ class FakeSunriseServer:
                  delay_s: float = 0.0, garbage_every: int | None = None,
                  oversized_every: int | None = None, answer_handshake: bool = True,
                  client_timeout_s: float = 5.0, handshake_timeout_s: float = 10.0,
-                 write_timeout_s: float = 2.0, app_name: str = "PegimpFakeSunrise") -> None:
+                 write_timeout_s: float = 2.0, app_name: str = "PegimpFakeSunrise",
+                 fri: FriSessionOptions | None = None) -> None:
         if rot_damping not in p.ROT_DAMPING_MODES:
             raise ValueError(f"rot_damping must be one of {', '.join(p.ROT_DAMPING_MODES)}")
         for label, value in (("drop_after_samples", drop_after_samples),
@@ -126,6 +130,7 @@ class FakeSunriseServer:
         self._running = 0
         self._session: _Session | None = None
         self._stopped = False
+        self.fri = FakeFriSession(fri)
 
     # --- lifecycle ------------------------------------------------------------------------------
     def start(self) -> FakeSunriseServer:
@@ -146,6 +151,7 @@ class FakeSunriseServer:
         self._thread = threading.Thread(target=self._serve_forever, daemon=True,
                                         name=f"fake-sunrise-{self.port}")
         self._thread.start()
+        self.fri.open()   # after the listener: HELLO is answered whatever FRI does
         return self
 
     def stop(self, timeout_s: float = 5.0) -> None:
@@ -154,6 +160,7 @@ class FakeSunriseServer:
             return
         self._stopped = True
         self._stop.set()
+        self.fri.close()
         self._sim.abort()
         if self._thread is not None:
             self._thread.join(timeout_s)
@@ -568,7 +575,8 @@ class _Session:
                 raise _SessionEnd(f"handshake refused: {refusal.code}")
             server.connections += 1
             greeted_at = time.monotonic()
-            self.send(p.encode(p.Welcome(server.app_name, p.PROTOCOL_VERSION)))
+            self.send(p.encode(p.Welcome(server.app_name, p.PROTOCOL_VERSION,
+                                         server.fri.status())))
             return greeted_at
         return None
 
@@ -633,6 +641,8 @@ class _Session:
         if isinstance(message, p.Ping):
             server.pings += 1
             self.send(p.encode(p.Pong(message.request_id)))
+        elif isinstance(message, p.StatusRequest):
+            self.send(p.encode(p.Status(message.request_id, server.fri.status())))
         elif isinstance(message, p.Abort):
             server.aborts_received += 1
             self.send(p.encode(p.Ok(message.request_id)))

@@ -1,4 +1,4 @@
-"""Codec of the Sunrise command channel, protocol version 1 (see ``docs/sunrise_protocol.md``).
+"""Codec of the Sunrise command channel, protocol version 3 (see ``docs/sunrise_protocol.md``).
 
 ROS-free. :func:`encode` turns a message object into one ``\\n``-terminated US-ASCII line,
 :func:`decode` turns one line (without its ``\\n``) back into a message object, and
@@ -27,8 +27,9 @@ from pegimp_ros.core.impedance import (
 from pegimp_ros.robot.base import WrenchSample
 from pegimp_ros.robot.errors import ProtocolError
 
-#: Protocol version spoken by this codec (2: HELLO carries the shared secret).
-PROTOCOL_VERSION: Final = 2
+#: Protocol version spoken by this codec (2: HELLO carries the shared secret; 3: WELCOME and
+#: STATUS report the robot's FRI session).
+PROTOCOL_VERSION: Final = 3
 #: Application name the PC sends in ``HELLO``.
 CLIENT_APP: Final = "pegimp"
 #: Maximum line length in bytes, including the terminating ``\n``.
@@ -62,7 +63,16 @@ ROBOT_LIMITS: Final[Mapping[str, float]] = {
     "LIFT_TIMEOUT_S": 30.0,
 }
 #: Verbs a client may send after the handshake, with their field counts.
-CLIENT_VERBS: Final = {"RUN": 13, "ABORT": 3, "PING": 2, "PONG": 2}
+CLIENT_VERBS: Final = {"RUN": 13, "ABORT": 3, "PING": 2, "PONG": 2, "STATUS": 2}
+#: FRI session states a robot side reports: ``none`` (FRI not configured), ``opening``, the
+#: controller's own states (lower case), ``closed`` (closed by the application), ``error``
+#: (opening or querying the session failed; the text says why).
+FRI_STATES: Final = ("none", "opening", "idle", "monitoring_wait", "monitoring_ready",
+                     "commanding_wait", "commanding_active", "closed", "error")
+#: FRI connection qualities (the controller's, lower case; ``-``: not known).
+FRI_QUALITIES: Final = ("-", "poor", "fair", "good", "excellent")
+#: Largest FRI send period a robot side may report, ms (0: no session).
+MAX_FRI_PERIOD_MS: Final = 1000
 
 _NUMBER = re.compile(r"[-+]?[0-9]+(\.[0-9]+)?([eE][-+]?[0-9]+)?\Z")
 _ID = re.compile(r"(0|[1-9][0-9]{0,18})\Z")
@@ -145,11 +155,58 @@ class Hello:
 
 
 @dataclass(frozen=True)
+class FriStatus:
+    """The robot application's FRI monitoring session as ``WELCOME`` and ``STATUS`` report it:
+    ``<state> <client> <period_ms> <quality> [<text>]``.
+
+    ``client`` is the PC's FRI address ``ip:port`` (``-`` without FRI), ``period_ms`` the send
+    period (0 without FRI), ``text`` a free-text reason (e.g. why opening failed).
+    """
+
+    state: str = "none"
+    client: str = "-"
+    period_ms: int = 0
+    quality: str = "-"
+    text: str = ""
+
+    def diagnostic_values(self) -> dict[str, str]:
+        """Key/values for ``/diagnostics``."""
+        return {"fri_state": self.state, "fri_client": self.client,
+                "fri_send_period_ms": str(self.period_ms), "fri_quality": self.quality,
+                "fri_detail": self.text}
+
+    def describe(self) -> str:
+        """One line for logs, e.g. ``monitoring_ready (quality good) to 10.0.0.5:30200 every
+        5 ms``."""
+        if self.state == "none":
+            return "none (FRI not configured on the robot)"
+        line = f"{self.state} (quality {self.quality}) to {self.client} every {self.period_ms} ms"
+        return f"{line}: {self.text}" if self.text else line
+
+
+@dataclass(frozen=True)
 class Welcome:
-    """``WELCOME <app> <version>``: handshake accepted."""
+    """``WELCOME <app> <version> <fri...>``: handshake accepted; ``fri`` is None only for a
+    ``WELCOME`` of another protocol version (then the client refuses it)."""
 
     app: str
     version: int = PROTOCOL_VERSION
+    fri: FriStatus | None = FriStatus()
+
+
+@dataclass(frozen=True)
+class StatusRequest:
+    """``STATUS <id>``: the client asks for the robot side's status."""
+
+    request_id: int
+
+
+@dataclass(frozen=True)
+class Status:
+    """``STATUS <id> <fri...>``: the robot side's answer to ``STATUS <id>``."""
+
+    request_id: int
+    fri: FriStatus
 
 
 @dataclass(frozen=True)
@@ -233,7 +290,7 @@ class Error:
 
 
 Message: TypeAlias = (Hello | Welcome | RunTrial | Accepted | Wrench | Result | Abort | Ok | Ping
-                      | Pong | Error)
+                      | Pong | Error | StatusRequest | Status)
 
 
 # --- field helpers ------------------------------------------------------------------------------
@@ -338,15 +395,19 @@ def _encode_fields(message: Message) -> str:
                 f"{_fmt_id(message.version, 'version', 1, MAX_REQUEST_ID)}")
         if isinstance(message, Hello) and message.secret:
             line += " " + check_secret(message.secret)
+        if isinstance(message, Welcome) and message.fri is not None:
+            line += " " + _encode_fri(message.fri)
         return line
+    if isinstance(message, Status):
+        return f"STATUS {_fmt_id(message.request_id, 'request_id')} {_encode_fri(message.fri)}"
     if isinstance(message, Accepted):
         return (f"ACCEPTED {_fmt_id(message.request_id, 'request_id')} "
                 f"{_fmt_id(message.trial_id, 'trial_id', 0, MAX_TRIAL_ID)}")
     if isinstance(message, Abort):
         return (f"ABORT {_fmt_id(message.request_id, 'request_id')} "
                 f"{_fmt_id(message.run_id, 'run_id')}")
-    if isinstance(message, (Ok, Ping, Pong)):
-        verb = {Ok: "OK", Ping: "PING", Pong: "PONG"}[type(message)]
+    if isinstance(message, (Ok, Ping, Pong, StatusRequest)):
+        verb = {Ok: "OK", Ping: "PING", Pong: "PONG", StatusRequest: "STATUS"}[type(message)]
         return f"{verb} {_fmt_id(message.request_id, 'request_id')}"
     raise TypeError(f"not a protocol message: {message!r}")
 
@@ -364,6 +425,18 @@ def _encode_run(message: RunTrial) -> str:
     return (f"RUN {_fmt_id(message.request_id, 'request_id')} "
             f"{_fmt_id(message.trial_id, 'trial_id', 0, MAX_TRIAL_ID)} {peg} "
             f"{_fmt_num(timeout, 'timeout_s')} {values}")
+
+
+def _encode_fri(fri: FriStatus) -> str:
+    if fri.state not in FRI_STATES:
+        raise ValueError(f"FRI state must be one of {', '.join(FRI_STATES)}, got {fri.state!r}")
+    if fri.quality not in FRI_QUALITIES:
+        raise ValueError(f"FRI quality must be one of {', '.join(FRI_QUALITIES)}")
+    if not _PRINTABLE.match(fri.text):
+        raise ValueError("FRI text must be printable ASCII")
+    line = (f"{fri.state} {_fmt_token(fri.client, 'fri_client')} "
+            f"{_fmt_id(fri.period_ms, 'fri_period_ms', 0, MAX_FRI_PERIOD_MS)} {fri.quality}")
+    return f"{line} {fri.text}" if fri.text else line
 
 
 def _encode_wrench(message: Wrench) -> str:
@@ -395,14 +468,14 @@ def _encode_result(message: Result) -> str:
 
 # --- decoding -----------------------------------------------------------------------------------
 _FIELD_COUNTS: Final = {
-    "HELLO": 3, "WELCOME": 3, "RUN": 13, "ACCEPTED": 3, "W": 10, "ABORT": 3,
-    "OK": 2, "PING": 2, "PONG": 2,
+    "HELLO": 3, "RUN": 13, "ACCEPTED": 3, "W": 10, "ABORT": 3,
+    "OK": 2, "PING": 2, "PONG": 2, "STATUS": 2,
 }
 
 
 #: Messages that carry only a request id, by verb.
-_ID_ONLY: Final[dict[str, type[Ok] | type[Ping] | type[Pong]]] = {
-    "OK": Ok, "PING": Ping, "PONG": Pong}
+_ID_ONLY: Final[dict[str, type[Ok] | type[Ping] | type[Pong] | type[StatusRequest]]] = {
+    "OK": Ok, "PING": Ping, "PONG": Pong, "STATUS": StatusRequest}
 
 
 def decode(line: str | bytes) -> Message:
@@ -428,11 +501,13 @@ def decode(line: str | bytes) -> Message:
     verb, _, rest = line.partition(" ")
     if verb in ("RESULT", "ERROR"):
         return _decode_with_text(verb, rest)
+    if verb == "WELCOME" or (verb == "STATUS" and rest.count(" ") >= 4):
+        return _decode_fri_line(verb, rest)
     if verb not in _FIELD_COUNTS:
         raise MalformedLineError(f"unknown verb {verb[:32]!r}")
     fields = line.split(" ")
     request_id = 0
-    if verb not in ("HELLO", "WELCOME") and len(fields) > 1 and _ID.match(fields[1]):
+    if verb != "HELLO" and len(fields) > 1 and _ID.match(fields[1]):
         request_id = int(fields[1]) if int(fields[1]) <= MAX_REQUEST_ID else 0
     if verb == "HELLO" and len(fields) == 4 and fields[3]:
         return Hello(_parse_token(fields[1], "app"),
@@ -441,10 +516,9 @@ def decode(line: str | bytes) -> Message:
         raise MalformedLineError(
             f"{verb} needs {_FIELD_COUNTS[verb] - 1} single-space-separated fields, "
             f"got {len(fields) - 1}", request_id)
-    if verb in ("HELLO", "WELCOME"):
-        app = _parse_token(fields[1], "app")
-        version = _parse_int(fields[2], "version", MAX_REQUEST_ID, 1)
-        return Hello(app, version) if verb == "HELLO" else Welcome(app, version)
+    if verb == "HELLO":
+        return Hello(_parse_token(fields[1], "app"),
+                     _parse_int(fields[2], "version", MAX_REQUEST_ID, 1))
     rid = _parse_int(fields[1], "request_id", MAX_REQUEST_ID, 1)
     if verb == "RUN":
         return _decode_run(rid, fields[2:])
@@ -472,6 +546,12 @@ def decode_request(line: str) -> Message:
     verb = line.split(" ", 1)[0]
     if verb not in CLIENT_VERBS:
         raise MalformedLineError(f"unknown or unexpected verb {verb[:32]!r}")
+    if verb == "STATUS" and line.count(" ") != 1:
+        # A client's STATUS is the 2-field request (the 6-field form is the robot's answer).
+        fields = line.split(" ")
+        rid = int(fields[1]) if _ID.match(fields[1]) and int(fields[1]) <= MAX_REQUEST_ID else 0
+        raise MalformedLineError(f"STATUS needs 1 single-space-separated fields, got "
+                                 f"{len(fields) - 1}", rid)
     return decode(line)
 
 
@@ -492,6 +572,44 @@ def _decode_run(rid: int, fields: list[str]) -> RunTrial:
     except ImpedanceError as error:
         raise InvalidParametersError(str(error), rid) from None
     return RunTrial(rid, trial_id, peg, timeout, parameters)
+
+
+def _decode_fri_line(verb: str, rest: str) -> Welcome | Status:
+    """``WELCOME <app> <version> <fri...>`` (a bare ``WELCOME <app> <version>`` of another
+    version decodes with ``fri`` None) or ``STATUS <id> <fri...>``."""
+    fixed = 6 if verb == "WELCOME" else 5   # fields before the free text
+    parts = rest.split(" ", fixed)
+    if "" in parts[:fixed]:
+        raise MalformedLineError(f"{verb}: empty field")
+    if verb == "WELCOME":
+        if len(parts) < 2:
+            raise MalformedLineError("WELCOME needs <app> <version> <fri_state> <fri_client> "
+                                     "<fri_period_ms> <fri_quality> [text]")
+        app = _parse_token(parts[0], "app")
+        version = _parse_int(parts[1], "version", MAX_REQUEST_ID, 1)
+        if len(parts) == 2 and version != PROTOCOL_VERSION:
+            return Welcome(app, version, None)
+        return Welcome(app, version, _decode_fri(parts[2:], "WELCOME"))
+    rid = _parse_int(parts[0], "request_id", MAX_REQUEST_ID, 1)
+    try:
+        return Status(rid, _decode_fri(parts[1:], "STATUS"))
+    except MalformedLineError as error:
+        raise MalformedLineError(str(error), rid) from None
+
+
+def _decode_fri(parts: list[str], verb: str) -> FriStatus:
+    """The FRI block ``<state> <client> <period_ms> <quality> [text]`` (the rest of the line)."""
+    if len(parts) < 4:
+        raise MalformedLineError(f"{verb} needs <fri_state> <fri_client> <fri_period_ms> "
+                                 f"<fri_quality> [text]")
+    state, client, period, quality = parts[:4]
+    if state not in FRI_STATES:
+        raise MalformedLineError(f"unknown FRI state {state[:32]!r}")
+    if quality not in FRI_QUALITIES:
+        raise MalformedLineError(f"unknown FRI quality {quality[:32]!r}")
+    text = " ".join(parts[4:])
+    return FriStatus(state, _parse_token(client, "fri_client"),
+                     _parse_int(period, "fri_period_ms", MAX_FRI_PERIOD_MS), quality, text)
 
 
 def _decode_with_text(verb: str, rest: str) -> Message:

@@ -252,12 +252,64 @@ public final class DryRunExecutor implements TrialExecutor {
     }
 
     /**
+     * A simulated FRI monitoring session for the dry run (no UDP): MONITORING_WAIT with quality
+     * POOR for {@code readyAfterMs}, then MONITORING_READY with GOOD. {@code failure} non-null
+     * makes opening fail with that message.
+     */
+    static FriReport.Opener dryFri(final long openMs, final long readyAfterMs,
+                                   final String failure) {
+        return new FriReport.Opener() {
+            @Override
+            public FriReport.Session open(FriSettings settings) throws Exception {
+                Thread.sleep(openMs);
+                if (failure != null) {
+                    throw new IllegalStateException(failure);
+                }
+                final long opened = System.nanoTime();
+                return new FriReport.Session() {
+                    private boolean ready() {
+                        return System.nanoTime() - opened >= readyAfterMs * 1000000L;
+                    }
+
+                    @Override
+                    public boolean await(int seconds) throws InterruptedException {
+                        long limit = opened + seconds * 1000000000L;
+                        while (!ready() && System.nanoTime() < limit) {
+                            Thread.sleep(10);
+                        }
+                        return ready();
+                    }
+
+                    @Override
+                    public String state() {
+                        return ready() ? "MONITORING_READY" : "MONITORING_WAIT";
+                    }
+
+                    @Override
+                    public String quality() {
+                        return ready() ? "GOOD" : "POOR";
+                    }
+
+                    @Override
+                    public void close() {
+                        System.out.println("dry-run FRI: session.close()");
+                        System.out.flush();
+                    }
+                };
+            }
+        };
+    }
+
+    /**
      * Serve the protocol without a robot. Options (all optional): {@code --bind ADDRESS}
      * (127.0.0.1), {@code --port N} (30001; 0 picks one), {@code --duration S} (1.0, virtual
      * trial time), {@code --time-scale X} (0: as fast as possible), {@code --client-timeout S},
      * {@code --handshake-timeout S}, {@code --write-timeout S}, {@code --abort-at STEP},
-     * {@code --fail-at STEP}, {@code --force-at STEP}. The secret comes from the environment
-     * (PEGIMP_SUNRISE_SECRET_FILE or PEGIMP_SUNRISE_SECRET), never from the command line.
+     * {@code --fail-at STEP}, {@code --force-at STEP}; a simulated FRI session (no UDP) with
+     * {@code --fri-client-ip IP} ({@code --fri-send-period-ms N} 5, {@code --fri-port N} 30200,
+     * {@code --fri-open-s S} 0, {@code --fri-ready-after-s S} 0.5, {@code --fri-fail TEXT}: opening
+     * fails). The secret comes from the environment (PEGIMP_SUNRISE_SECRET_FILE or
+     * PEGIMP_SUNRISE_SECRET), never from the command line. SIGTERM closes the FRI session.
      */
     public static void main(String[] args) throws Exception {
         RobotLimits.check();
@@ -268,6 +320,12 @@ public final class DryRunExecutor implements TrialExecutor {
         String abortAt = null;
         String failAt = null;
         String forceAt = null;
+        String friIp = null;
+        int friPeriod = 5;
+        int friPort = FriSettings.MIN_PORT;
+        double friOpenS = 0.0;
+        double friReadyS = 0.5;
+        String friFail = null;
         for (int i = 0; i + 1 < args.length; i += 2) {
             String key = args[i];
             String value = args[i + 1];
@@ -291,24 +349,69 @@ public final class DryRunExecutor implements TrialExecutor {
                 failAt = value;
             } else if (key.equals("--force-at")) {
                 forceAt = value;
+            } else if (key.equals("--fri-client-ip")) {
+                friIp = value;
+            } else if (key.equals("--fri-send-period-ms")) {
+                friPeriod = Integer.parseInt(value);
+            } else if (key.equals("--fri-port")) {
+                friPort = Integer.parseInt(value);
+            } else if (key.equals("--fri-open-s")) {
+                friOpenS = Double.parseDouble(value);
+            } else if (key.equals("--fri-ready-after-s")) {
+                friReadyS = Double.parseDouble(value);
+            } else if (key.equals("--fri-fail")) {
+                friFail = value;
             } else {
                 throw new IllegalArgumentException("unknown option " + key);
             }
         }
         config.secret = Protocol.secretFromEnvironment();
-        final TrialServer server = new TrialServer(config, new DryRunExecutor(duration, scale,
-                step(abortAt), step(failAt), step(forceAt)), new TrialServer.Log() {
-                    @Override
-                    public void info(String message) {
-                        System.out.println(message);
-                        System.out.flush();
-                    }
+        final FriReport fri = new FriReport(FriSettings.of(friIp, friPeriod, friPort,
+                FriSettings.MIN_PORT));
+        config.fri = fri;
+        final TrialServer.Log log = new TrialServer.Log() {
+            @Override
+            public void info(String message) {
+                System.out.println(message);
+                System.out.flush();
+            }
 
-                    @Override
-                    public void warn(String message) {
-                        System.err.println(message);
-                    }
-                });
-        server.serve();
+            @Override
+            public void warn(String message) {
+                System.err.println(message);
+                System.err.flush();
+            }
+        };
+        final TrialServer server = new TrialServer(config, new DryRunExecutor(duration, scale,
+                step(abortAt), step(failAt), step(forceAt)), log);
+        Runtime.getRuntime().addShutdownHook(new Thread("pegimp-dry-run-stop") {
+            @Override
+            public void run() {
+                closeFri(fri, log);
+                server.stop();
+            }
+        });
+        final FriReport.Opener opener = dryFri((long) (friOpenS * 1000.0),
+                (long) (friReadyS * 1000.0), friFail);
+        Thread friOpener = new Thread("pegimp-fri-open") {
+            @Override
+            public void run() {
+                fri.open(opener, log);
+            }
+        };
+        friOpener.setDaemon(true);
+        friOpener.start();
+        try {
+            server.serve();
+        } finally {
+            closeFri(fri, log);
+        }
+    }
+
+    /** Closes the FRI session exactly once (when serve() ends and from the shutdown hook). */
+    private static void closeFri(FriReport fri, TrialServer.Log log) {
+        if (fri.close()) {
+            log.info("FRI session closed");
+        }
     }
 }

@@ -18,19 +18,14 @@ import com.kuka.roboticsAPI.deviceModel.LBR;
  * {@code createFriConfiguration(lbr, clientIp)} and {@code createFriSession(configuration)}
  * (com.kuka.fri.api.monitoring); the calls below map one to one.
  */
-final class FriMonitoringSession {
+final class FriMonitoringSession implements FriReport.Session {
     private final FRISession session;
-    private boolean closed;
 
     private FriMonitoringSession(FRISession session) {
         this.session = session;
     }
 
-    /**
-     * Opens the session and waits up to {@link FriSettings#AWAIT_SECONDS} for the PC's replies.
-     * A PC that does not answer yet is logged, not fatal: the session stays open and the PC may
-     * start its monitor later.
-     */
+    /** Opens the session (monitoring only: no overlay is ever added); throws when it cannot. */
     static FriMonitoringSession open(LBR lbr, FriSettings settings, TrialServer.Log log) {
         FRIConfiguration configuration =
                 FRIConfiguration.createRemoteConfiguration(lbr, settings.clientIp);
@@ -38,42 +33,40 @@ final class FriMonitoringSession {
         configuration.setReceiveMultiplier(1);
         configuration.setPortOnRemote(settings.portOnRemote);
         configuration.setPortOnController(settings.portOnController);
-        FriMonitoringSession opened = new FriMonitoringSession(new FRISession(configuration));
         log.info("pegimp " + settings);
+        return new FriMonitoringSession(new FRISession(configuration));
+    }
+
+    @Override
+    public boolean await(int seconds) {
         try {
-            opened.session.await(FriSettings.AWAIT_SECONDS, TimeUnit.SECONDS);
-            log.info("FRI session " + opened.state());
+            session.await(seconds, TimeUnit.SECONDS);
+            return true;
         } catch (TimeoutException e) {
-            log.warn("FRI: no replies from " + settings.clientIp + " within "
-                    + FriSettings.AWAIT_SECONDS + " s (session stays open): " + opened.state());
-        }
-        return opened;
-    }
-
-    /** Session state and quality, e.g. "MONITORING_READY quality GOOD"; "closed" after close. */
-    synchronized String state() {
-        if (closed) {
-            return "closed";
-        }
-        try {
-            FRIChannelInformation channel = session.getFRIChannelInformation();
-            return channel.getFRISessionState() + " quality " + channel.getQuality();
-        } catch (RuntimeException e) {
-            return "unknown (" + e.getMessage() + ")";
-        }
-    }
-
-    /** Closes the session once; true only for the call that closed it. */
-    synchronized boolean close() {
-        if (closed) {
             return false;
         }
-        closed = true;
+    }
+
+    @Override
+    public String state() {
+        return String.valueOf(channel().getFRISessionState());
+    }
+
+    @Override
+    public String quality() {
+        return String.valueOf(channel().getQuality());
+    }
+
+    private FRIChannelInformation channel() {
+        return session.getFRIChannelInformation();
+    }
+
+    @Override
+    public void close() {
         try {
             session.close();
         } catch (IllegalStateException e) {
             // already closed by the controller (e.g. after a connection loss)
         }
-        return true;
     }
 }

@@ -98,7 +98,7 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
     private ForceCondition contactForce;
     private ForceCondition insertForce;
     private volatile TrialServer server;
-    private volatile FriMonitoringSession fri;
+    private volatile FriReport fri;
     private volatile boolean disposing;
     /** Trials accepted by the server, run one by one by the main thread. */
     private final LinkedBlockingQueue<Job> jobs = new LinkedBlockingQueue<Job>();
@@ -166,23 +166,25 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
                 logger.warn(message);
             }
         };
-        // Optional FRI monitoring (process data pegimp_fri_*; an empty client IP = off).
+        // Optional FRI monitoring (process data pegimp_fri_*; an empty client IP = off). A bad
+        // value stops the application here, before anything opens.
         FriSettings friSettings = FriSettings.of(
                 this.<String>optionalProcessData(FriSettings.KEY_CLIENT_IP),
                 this.<Integer>optionalProcessData(FriSettings.KEY_SEND_PERIOD_MS),
                 this.<Integer>optionalProcessData(FriSettings.KEY_PORT_ON_REMOTE),
                 this.<Integer>optionalProcessData(FriSettings.KEY_PORT_ON_CONTROLLER));
-        if (friSettings != null) {
-            fri = FriMonitoringSession.open(lbr, friSettings, log);
-        }
+        FriReport report = new FriReport(friSettings);
+        fri = report;
+        config.fri = report;
         try {
-            serveTrials(config, log);
+            serveTrials(config, log, report);
         } finally {
             closeFri();
         }
     }
 
-    private void serveTrials(TrialServer.Config config, TrialServer.Log log) {
+    private void serveTrials(TrialServer.Config config, final TrialServer.Log log,
+                             final FriReport report) {
         final TrialServer current = new TrialServer(config, this, log);
         server = current;
         final Throwable[] failed = {null};
@@ -198,6 +200,21 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         };
         channel.setDaemon(true);
         channel.start();
+        // FRI opens beside the channel: HELLO is answered ("opening") and trials run while the
+        // session waits for the PC; a failure is reported as state "error", trials go on.
+        Thread friOpener = new Thread("pegimp-fri-open") {
+            @Override
+            public void run() {
+                report.open(new FriReport.Opener() {
+                    @Override
+                    public FriReport.Session open(FriSettings settings) {
+                        return FriMonitoringSession.open(lbr, settings, log);
+                    }
+                }, log);
+            }
+        };
+        friOpener.setDaemon(true);
+        friOpener.start();
         // The main thread commands every motion.
         while (!disposing && channel.isAlive()) {
             Job job;
@@ -240,9 +257,10 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         }
     }
 
+    /** Closes the FRI session exactly once: called when run() ends and from dispose(). */
     private void closeFri() {
-        FriMonitoringSession session = fri;
-        if (session != null && session.close()) {
+        FriReport report = fri;
+        if (report != null && report.close()) {
             logger.info("FRI session closed");
         }
     }

@@ -3,12 +3,13 @@ package pegimp.sunrise;
 import java.util.regex.Pattern;
 
 /**
- * Protocol version 1 of the pegimp command channel (docs/sunrise_protocol.md): constants,
+ * Protocol version 3 of the pegimp command channel (docs/sunrise_protocol.md): constants,
  * number grammar, range checks and line formatting. Plain Java, no Sunrise API.
  */
 public final class Protocol {
 
-    public static final int VERSION = 2;
+    /** 2: HELLO carries the shared secret; 3: WELCOME and STATUS report the FRI session. */
+    public static final int VERSION = 3;
     public static final String CLIENT_APP = "pegimp";
     /** Maximum line length in bytes, including the terminating newline. */
     public static final int MAX_LINE_BYTES = 1024;
@@ -175,7 +176,7 @@ public final class Protocol {
         return 0;
     }
 
-    /** One parsed client request: PING, PONG, ABORT or RUN. */
+    /** One parsed client request: PING, PONG, STATUS, ABORT or RUN. */
     public static final class Request {
         public final String verb;
         public final long requestId;
@@ -212,7 +213,7 @@ public final class Protocol {
             expected = 13;
         } else if (verb.equals("ABORT")) {
             expected = 3;
-        } else if (verb.equals("PING") || verb.equals("PONG")) {
+        } else if (verb.equals("PING") || verb.equals("PONG") || verb.equals("STATUS")) {
             expected = 2;
         } else {
             throw new BadLineException("bad_request", 0,

@@ -19,8 +19,9 @@ import java.util.concurrent.atomic.AtomicReference;
 
 /**
  * TCP server of the pegimp command channel (docs/sunrise_protocol.md): one client at a time,
- * handshake with a shared secret, RUN/ABORT/PING, wrench stream, watchdog. Plain Java (no
- * Sunrise API); the motion is delegated to a {@link TrialExecutor}.
+ * handshake with a shared secret, RUN/ABORT/PING/STATUS, wrench stream, watchdog. Plain Java
+ * (no Sunrise API); the motion is delegated to a {@link TrialExecutor}, the FRI session is
+ * reported from a {@link FriReport}.
  *
  * <p>Safety rules it keeps: one trial slot for the whole server, owned by the running trial and
  * released exactly once, after its RESULT was written; the PC counts as gone when no complete,
@@ -49,6 +50,8 @@ public final class TrialServer {
         public long clientTimeoutMs = 5000;
         public long handshakeTimeoutMs = 10000;
         public long writeTimeoutMs = 2000;
+        /** The FRI session reported in WELCOME and STATUS (default: FRI not configured). */
+        public FriReport fri = new FriReport(null);
     }
 
     private static final int POLL_MS = 50;
@@ -405,7 +408,8 @@ public final class TrialServer {
                         + ": wrong or missing secret");
                 return "wrong or missing secret";
             }
-            send("WELCOME " + Protocol.token(config.appName) + " " + Protocol.VERSION);
+            send("WELCOME " + Protocol.token(config.appName) + " " + Protocol.VERSION + " "
+                    + config.fri.fields());
             log.info("client connected: " + socket.getRemoteSocketAddress());
             return null;
         }
@@ -416,6 +420,8 @@ public final class TrialServer {
                 Protocol.Request request = Protocol.parseRequest(line);
                 if (request.verb.equals("PING")) {
                     send("PONG " + request.requestId);
+                } else if (request.verb.equals("STATUS")) {
+                    send("STATUS " + request.requestId + " " + config.fri.fields());
                 } else if (request.verb.equals("ABORT")) {
                     send("OK " + request.requestId);
                     Trial running = trial;

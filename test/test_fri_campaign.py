@@ -195,3 +195,22 @@ def test_fri_port_in_use_is_a_one_line_error_before_anything_starts(tmp_path: Pa
     assert done.returncode == 2   # a usage error, like other bad campaign options
     assert f"UDP port {port} is in use" in done.stderr and "Traceback" not in done.stderr
     assert not (out / "logs").exists()   # no node was started
+
+
+def test_bag_holds_every_fri_sample_the_monitor_received(tmp_path: Path) -> None:
+    """No sample is lost before the recorder subscribes (or after): the bag's joint states are
+    exactly the monitoring messages the monitor received (its last FriState's ``received``)."""
+    out = tmp_path / "fri_all"
+    port = _free_udp_ports(1)
+    done = subprocess.run(_campaign(out, port, "--count", "2", "--time-scale", "0.05",
+                                    "--wrench-rate-hz", "20"),
+                          capture_output=True, text=True, timeout=300, env=ENV)
+    assert done.returncode == 0, done.stderr + done.stdout
+    topics = _read_bag(out / "bag")
+    joints = topics.get("/pegimp/joint_states", [])
+    states = topics.get("/pegimp/fri/state", [])
+    assert joints and states, sorted(topics)
+    received = states[-1][1].received
+    print(f"\nbag: {len(joints)} joint states, monitor received {received}")
+    assert len(joints) == received, (len(joints), received)
+    assert len(topics.get("/pegimp/fri/external_torque", [])) == received

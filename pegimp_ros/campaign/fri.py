@@ -35,6 +35,9 @@ class FriOptions:
     #: Start a fake controller per cell (simulated backends); False: a real robot sends.
     fake_robot: bool = True
     publish_decimation: int = 1
+    #: The fake controller sends its first sample once the monitor's streams reach the
+    #: recorder (False: at once, e.g. nothing records).
+    wait_for_recorder: bool = True
 
 
 class CommandProcess(NodeProcess):
@@ -79,8 +82,11 @@ def add_fri_processes(cell: LocalCell, cells: tuple[str, ...], options: FriOptio
                 f"fake_fri{suffix}", "fake-fri", namespace, {},
                 cell.directory / "params" / f"fake_fri{suffix}.yaml",
                 cell.directory / "logs" / f"fake_fri{suffix}.log")
+            # The fake's first sample waits until the monitor's streams reach the recorder,
+            # so that the bag holds every sample the monitor received.
             fake.argv = ("fake-fri", "--client-port", str(port), "--fri-version",
                          options.version, "--send-period-ms", str(options.send_period_ms),
+                         "--wait-stream-subscribers", "1" if options.wait_for_recorder else "0",
                          *(("--follow-namespace", namespace or "/", *follow) if follow
                            else ()))
             cell.processes.append(fake)

@@ -44,7 +44,8 @@ def add_processes(cell: LocalCell, args: argparse.Namespace,
     _check_ports_free(args.fri_port, last)
     options = FriOptions(base_port=args.fri_port, version=args.fri_version,
                          send_period_ms=args.fri_send_period_ms,
-                         fake_robot=args.backend in SIMULATED_BACKENDS)
+                         fake_robot=args.backend in SIMULATED_BACKENDS,
+                         wait_for_recorder=not getattr(args, "no_record", False))
     follow = (("--sim-seed", str(args.seed), "--time-scale", str(args.time_scale),
                "--sim-wrench-rate-hz", str(args.wrench_rate_hz))
               if args.backend == "sim" else ())

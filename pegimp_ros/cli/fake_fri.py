@@ -48,6 +48,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "overlay motion started (tests a client's refusal to command)")
     parser.add_argument("--status-interval-s", type=non_negative_float, default=0.0,
                         help="print state and quality every this many seconds (default off)")
+    parser.add_argument("--wait-stream-subscribers", type=int, default=0, metavar="N",
+                        help="send nothing until the fri_monitor at --client-host:--client-port "
+                             "reports N matched subscriptions on each stream (its /diagnostics; "
+                             "a campaign passes 1: the recorder); default 0: send at once")
+    parser.add_argument("--wait-timeout-s", type=non_negative_float, default=60.0,
+                        help="give up waiting for the subscribers after this long and send "
+                             "anyway, with a warning (default 60)")
     follow = parser.add_argument_group("following a campaign's simulated trials")
     follow.add_argument("--follow-namespace", default=None, metavar="NS",
                         help="move with the sim trials of the cell in namespace NS ('/' for "
@@ -104,6 +111,8 @@ def _run(args: argparse.Namespace) -> int:
         raise CommandError(f"cannot start: {error}") from error
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
+    if args.wait_stream_subscribers > 0:
+        _wait_for_subscribers(args, done)
     # The send loop shares the interpreter with the follower's ROS thread: a short GIL switch
     # interval (default 5 ms) keeps its sends and reply reads on time.
     sys.setswitchinterval(0.0005)
@@ -145,6 +154,24 @@ def _start_follower(args: argparse.Namespace, robot: FakeFriRobot) -> TrialListe
     from pegimp_ros.cli.fri_follow import TrialListener
 
     return TrialListener(robot.trajectory, args.follow_namespace).start()
+
+
+def _wait_for_subscribers(args: argparse.Namespace, done: threading.Event) -> None:
+    """Hold the first sample until the monitor's streams are matched (see cli/fri_wait.py)."""
+    from pegimp_ros.cli.fri_wait import wait_for_stream_subscribers
+
+    address = f"{args.client_host}:{args.client_port}"
+    started = time.monotonic()
+    matched = wait_for_stream_subscribers(
+        address, args.wait_stream_subscribers, args.wait_timeout_s,
+        lambda: done.is_set() or not _parent_alive())
+    if matched is None:
+        print(f"warning: the fri_monitor at {address} reported fewer than "
+              f"{args.wait_stream_subscribers} stream subscribers within "
+              f"{args.wait_timeout_s:g} s; sending anyway", file=sys.stderr, flush=True)
+    else:
+        print(f"fri_monitor at {address} has {matched} stream subscriber(s) after "
+              f"{time.monotonic() - started:.2f} s; sending", flush=True)
 
 
 def _parent_alive() -> bool:

@@ -18,7 +18,13 @@ timer. Topics (relative names, so namespaces work):
   ``pegimp/fri/state`` says which (``wrench_source``).
 - ``pegimp/fri/state`` (pegimp_msgs/FriState): session state, quality, version, counters.
 - ``/diagnostics``: the same, once per ``diagnostics_period_s`` and when the link changes, with
-  ``stream_subscribers``: the fewest subscriptions any stream publisher has matched.
+  ``stream_subscribers``: the fewest subscriptions any stream publisher has matched (before the
+  first sample also as soon as it changes: ``pegimp fake-fri --wait-stream-subscribers`` starts
+  sending on it) and ``address``, the ``host:port`` the monitor listens on.
+
+On shutdown the monitor stops receiving, publishes what is still queued and a last
+``pegimp/fri/state`` (whose ``received`` then equals the samples published) and waits up to
+``ACK_TIMEOUT_S`` for the subscribers to acknowledge.
 """
 
 from __future__ import annotations
@@ -58,6 +64,8 @@ JOINT_NAMES: Final = tuple(f"lbr_A{i}" for i in range(1, 8))
 STREAM_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                                reliability=ReliabilityPolicy.RELIABLE)
 QUEUE_LIMIT: Final = 20_000
+#: On shutdown, how long the streams wait (in all) for their subscribers to acknowledge, s.
+ACK_TIMEOUT_S: Final = 0.5
 
 FRI_MONITOR_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("host", "127.0.0.1", "address the FRI client binds (the controller sends here)"),
@@ -102,6 +110,7 @@ class FriMonitorNode(Node):
         self._count_lock = threading.Lock()
         self._wrench_source = ""
         self._connected = False
+        self._subscribers_reported = -1
         self._joint_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, STREAM_QOS)
         self._external_pub = self.create_publisher(JointState, EXTERNAL_TORQUE_TOPIC, STREAM_QOS)
         self._wrench_pub = self.create_publisher(WrenchStamped, FRI_WRENCH_TOPIC, STREAM_QOS)
@@ -140,6 +149,8 @@ class FriMonitorNode(Node):
             received_at, sample = self._queue.popleft()
             self._publish(received_at, sample)
         self._check_link()
+        if self._count == 0 and self._stream_subscribers() != self._subscribers_reported:
+            self._publish_diagnostics()   # a controller may wait for the recorder to match
 
     def _publish(self, received_at: float, sample: FriSample) -> None:
         stamp = _stamp(received_at)
@@ -259,7 +270,9 @@ class FriMonitorNode(Node):
             "publish_queue_dropped": str(self._dropped), "last_error": stats.last_error,
             "peer": f"{stats.peer[0]}:{stats.peer[1]}" if stats.peer else "",
             "stream_subscribers": str(self._stream_subscribers()),
+            "address": "{}:{}".format(*self._monitor.address),
         }
+        self._subscribers_reported = int(values["stream_subscribers"])
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
@@ -272,8 +285,41 @@ class FriMonitorNode(Node):
         return min(publisher.get_subscription_count() for publisher in publishers)
 
     def destroy_node(self) -> None:
+        """Stop receiving, publish what is queued and a last state, wait for the acks."""
+        started = time.monotonic()
         self._monitor.close()
+        for timer in (self._drain_timer, self._diagnostics_timer):
+            timer.cancel()   # the flush below publishes the rest, alone
+        closed = time.monotonic()
+        published, acked = self._flush_on_close()
+        self.get_logger().info(
+            f"FRI monitor stopped: receiving closed in {closed - started:.3f} s, {published} "
+            f"queued samples published, streams acknowledged: {acked} "
+            f"({time.monotonic() - started:.3f} s in all)")
         super().destroy_node()
+
+    def _flush_on_close(self) -> tuple[int, bool]:
+        """Publish the queue and a last state; (samples published, all acknowledged in time)."""
+        from rclpy.duration import Duration
+
+        published = 0
+        try:
+            while self._queue:
+                received_at, sample = self._queue.popleft()
+                self._publish(received_at, sample)
+                published += 1
+            if self._monitor.stats().received:
+                self._publish_idle_state()
+            deadline = time.monotonic() + ACK_TIMEOUT_S
+            acked = True
+            for publisher in (self._joint_pub, self._external_pub, self._wrench_pub,
+                              self._state_pub):
+                remaining = max(0.0, deadline - time.monotonic())
+                acked = publisher.wait_for_all_acked(Duration(seconds=remaining)) and acked
+            return published, acked
+        except Exception as error:  # noqa: BLE001 - shutting down: report, never hang
+            self.get_logger().warning(f"FRI streams not flushed on shutdown: {error}")
+            return published, False
 
 
 #: GIL switch interval of the node's process (CPython's default is 5 ms): the reply thread

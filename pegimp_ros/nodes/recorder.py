@@ -303,17 +303,23 @@ class RecorderNode(Node):
         writer, self._writer = self._writer, None
         if writer is None:
             return
+        started = time.monotonic()
         writer.close()
+        finished = time.monotonic()
         try:
             self._confirm_results()
         except Exception as error:  # noqa: BLE001 - the context may be shut down already
             self.get_logger().warning(f"could not confirm the last results: {error}")
         self._log_counts(final=True)
-        self.get_logger().info(f"bag written: {writer.directory}")
+        self.get_logger().info(f"bag written: {writer.directory} (finished in "
+                               f"{finished - started:.3f} s, results confirmed in "
+                               f"{time.monotonic() - finished:.3f} s)")
 
     def destroy_node(self) -> None:
         self.close()
+        started = time.monotonic()
         super().destroy_node()
+        self.get_logger().info(f"recorder node destroyed in {time.monotonic() - started:.3f} s")
 
 
 def main(args: Sequence[str] | None = None) -> int:

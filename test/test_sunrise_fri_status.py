@@ -175,6 +175,8 @@ def test_pc_backend_reports_the_fri_state_and_logs_each_change(
             report = backend.run_trial(TrialRequest(1, "square", PARAMS))
             assert report.outcome is not Outcome.REJECTED, report.detail
             assert backend.protocol_errors == 0
+            server.stop()   # the robot side goes away: its FRI state is no longer known
+            assert wait_until(lambda: backend.fri_status is None, 10.0), backend.fri_status
         changes = [r.getMessage() for r in caplog.records if "robot FRI session" in r.getMessage()]
         assert any("monitoring_ready" in line for line in changes), changes
         assert any(f"127.0.0.1:{port} every 5 ms" in line for line in changes), changes

@@ -351,6 +351,8 @@ class RobotBridge(Node):
             values.update(fri.diagnostic_values())
             if fri.state == "error" and level == DiagnosticStatus.OK:
                 level, message = DiagnosticStatus.WARN, f"{message}; robot FRI session error"
+        elif hasattr(self._backend, "fri_status"):
+            values["fri_state"] = "unknown (robot not connected)"
         status = DiagnosticStatus(
             level=level, name=f"{self.get_fully_qualified_name()}: robot connection",
             message=message, hardware_id=self.config.backend,
@@ -363,6 +365,7 @@ class RobotBridge(Node):
         """The robot application's FRI session (sunrise backend), logged when it changes."""
         fri = getattr(self._backend, "fri_status", None)
         if not isinstance(fri, FriStatus):
+            self._fri_logged = None
             return None
         if fri != self._fri_logged:
             self._fri_logged = fri

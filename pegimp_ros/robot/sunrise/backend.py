@@ -117,7 +117,7 @@ class SunriseBackend(RobotBackend):
         #: Application name the robot side sent in ``WELCOME``.
         self.server_app: str | None = None
         #: The robot application's FRI session as last reported (``WELCOME``, then ``STATUS``
-        #: with every heartbeat); None before the first handshake.
+        #: with every heartbeat); None while not connected.
         self.fri_status: p.FriStatus | None = None
         self._cond = threading.Condition()
         self._state = ConnectionState.DISCONNECTED
@@ -371,6 +371,7 @@ class SunriseBackend(RobotBackend):
             with self._cond:
                 self._sock = None
                 self._state = ConnectionState.DISCONNECTED
+            self.fri_status = None   # not known until the next WELCOME
             with self._send_lock:
                 sock.close()
             self._inbox.put(_Lost(reason))

@@ -325,3 +325,36 @@ def test_config_file_lists_exactly_the_declared_parameters() -> None:
     assert set(parameters) == set(declared)
     for name, value in parameters.items():
         assert type(value) is type(declared[name].default), name
+
+
+def test_stopping_the_monitor_mid_stream_publishes_every_received_sample(
+        ros_context, tmp_path) -> None:
+    """SIGINT while the controller still sends at 5 ms: the samples still queued and a last
+    state are published before the node ends, so the last state's ``received`` equals the joint
+    states delivered, and ``address`` in /diagnostics names the port it listens on."""
+    namespace = _namespace(tmp_path)
+    monitor = _MonitorProcess(namespace)
+    listener, got = _listener(ros_context, namespace)
+    robot = None
+    try:
+        with Spinner(ros_context, listener):
+            _wait_matched(listener, got, namespace)
+            values = [{kv.key: kv.value for kv in s.values}
+                      for s in _fri_status(got["diagnostics"].messages)]
+            assert values[-1]["address"] == f"127.0.0.1:{monitor.port}", values[-1]
+            robot = _RobotProcess(("127.0.0.1", monitor.port), FriVersion.V2_7,
+                                  send_period_ms=5)
+            assert got["joints"].wait_count(300, 30.0)
+            code, err = monitor.stop()   # the robot keeps sending meanwhile
+            assert code == 0, err
+            assert got["state"].wait_for(lambda m: not m[-1].connected, 10.0)
+            time.sleep(0.5)
+            last = got["state"].messages[-1]
+            print(f"\nmonitor stopped mid-stream: received {last.received}, joint states "
+                  f"delivered {len(got['joints'].messages)}")
+            assert len(got["joints"].messages) == last.received > 300
+    finally:
+        if robot is not None:
+            robot.stop()
+        monitor.stop()
+        listener.destroy_node()

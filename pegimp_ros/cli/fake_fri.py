@@ -111,6 +111,8 @@ def _run(args: argparse.Namespace) -> int:
         raise CommandError(f"cannot start: {error}") from error
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
+    # Also when started with SIGINT ignored (a background job): a campaign stops it with SIGINT.
+    previous_int = signal.signal(signal.SIGINT, lambda *_: done.set())
     if args.wait_stream_subscribers > 0:
         _wait_for_subscribers(args, done)
     # The send loop shares the interpreter with the follower's ROS thread: a short GIL switch
@@ -137,6 +139,7 @@ def _run(args: argparse.Namespace) -> int:
         if listener is not None:
             listener.close()
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
     summary = robot.summary()
     if trajectory is not None:
         summary["trials_followed"] = trajectory.trials

@@ -261,12 +261,16 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     rclpy.init(args=list(args) if args is not None else None,
                signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
-    previous_sigterm = signal.getsignal(signal.SIGTERM)
+    previous = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
 
-    def on_sigterm(_signum: int, _frame: object) -> None:
+    def on_stop_signal(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt
 
-    signal.signal(signal.SIGTERM, on_sigterm)
+    # SIGINT explicitly too: a process started from a background job (nohup, `cmd &` in a
+    # script, some CI runners) inherits SIGINT ignored, and Python then installs no handler,
+    # so the node would never stop on SIGINT (seen: a recorder still recording 120 s after it).
+    for signum in previous:
+        signal.signal(signum, on_stop_signal)
     watch_parent()
     fatal: tuple[type[Exception], ...] = (NodeParameterError, *fatal_errors)
     code: int | None = None
@@ -284,7 +288,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         print(f"[ERROR] {error}", file=sys.stderr)
         code = 2
     finally:
-        signal.signal(signal.SIGTERM, previous_sigterm)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

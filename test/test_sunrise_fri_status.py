@@ -334,3 +334,27 @@ def test_bridge_diagnostics_and_log_show_the_robot_fri_state(
         assert "FRI port in use" in last["fri_detail"] and last["level"] == "1", last  # WARN
         assert "robot FRI session error" in last["message"], last
         assert "robot FRI session: error" in log, log
+
+
+def test_fake_sunrise_started_with_sigint_ignored_stops_on_sigint_and_closes_fri(
+        monitor: FriMonitor) -> None:
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PEGIMP_SUNRISE_SECRET=TEST_SECRET)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pegimp_ros.cli.main", "fake-sunrise", "--port", "0",
+         "--fri-client-ip", "127.0.0.1", "--fri-port", str(monitor.address[1])],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        assert process.stdout is not None and "listening on" in process.stdout.readline()
+        assert wait_until(lambda: monitor.stats().replied > 20, 10.0)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=15)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10)
+    assert process.returncode == 0 and err.count("FRI session closed") == 1, err

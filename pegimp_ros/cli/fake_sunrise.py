@@ -93,6 +93,8 @@ def _run(args: argparse.Namespace) -> int:
                            f"{error.strerror or error}") from error
     stop = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # Also when started with SIGINT ignored (a background job), SIGINT stops it.
+    previous_int = signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
         print(f"fake Sunrise server listening on {args.host}:{server.port}", flush=True)
         while not stop.wait(0.5):
@@ -101,6 +103,7 @@ def _run(args: argparse.Namespace) -> int:
         pass
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
         fri_was_open = server.fri.status().state not in ("none", "error", "closed")
         server.stop()
         print(f"served {server.received_trials} trials ({server.received_invalid} invalid "

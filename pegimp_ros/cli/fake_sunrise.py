@@ -46,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="FRI version of the fake controller (default 2.7)")
     fri.add_argument("--fri-fail", metavar="TEXT", default=None,
                      help="fault injection: opening the FRI session fails with TEXT (state "
-                          "error; trials still run)")
+                          "error; trials still run); default: it opens")
     faults = parser.add_argument_group("fault injection")
     faults.add_argument("--drop-after-samples", type=int_at_least(1), metavar="N",
                         help="drop the connection after N samples of each trial (default: never)")

@@ -48,13 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "overlay motion started (tests a client's refusal to command)")
     parser.add_argument("--status-interval-s", type=non_negative_float, default=0.0,
                         help="print state and quality every this many seconds (default off)")
-    parser.add_argument("--wait-stream-subscribers", type=int, default=0, metavar="N",
-                        help="send nothing until the fri_monitor at --client-host:--client-port "
-                             "reports N matched subscriptions on each stream (its /diagnostics; "
-                             "a campaign passes 1: the recorder); default 0: send at once")
-    parser.add_argument("--wait-timeout-s", type=non_negative_float, default=60.0,
-                        help="give up waiting for the subscribers after this long and send "
-                             "anyway, with a warning (default 60)")
+    _add_wait_options(parser)
     follow = parser.add_argument_group("following a campaign's simulated trials")
     follow.add_argument("--follow-namespace", default=None, metavar="NS",
                         help="move with the sim trials of the cell in namespace NS ('/' for "
@@ -83,7 +77,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_run)
 
 
-def _run(args: argparse.Namespace) -> int:
+def _add_wait_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--wait-stream-subscribers", type=int, default=0, metavar="N",
+                        help="send nothing until the fri_monitor at --client-host:--client-port "
+                             "reports N matched subscriptions on each stream (its /diagnostics; "
+                             "a campaign passes 1: the recorder); default 0: send at once")
+    parser.add_argument("--wait-timeout-s", type=non_negative_float, default=60.0,
+                        help="give up waiting for the subscribers after this long and send "
+                             "anyway, with a warning (default 60)")
+
+
+def _make_robot(args: argparse.Namespace) -> FakeFriRobot:
+    """The fake controller the options describe (not started)."""
     from pegimp_ros.robot.fri.codec import FriVersion
     from pegimp_ros.robot.fri.fake_robot import FakeFriRobot, Faults
 
@@ -101,14 +106,21 @@ def _run(args: argparse.Namespace) -> int:
         trajectory = SimTrialFollower(seed=args.sim_seed, time_scale=args.time_scale,
                                       wrench_rate_hz=args.sim_wrench_rate_hz)
     try:
-        robot = FakeFriRobot(trajectory=trajectory, client=(args.client_host, args.client_port),
-                             send_period_ms=args.send_period_ms,
-                             version=FriVersion(args.fri_version),
-                             receive_multiplier=args.receive_multiplier, faults=faults,
-                             command_after_s=args.command_after_s,
-                             bind=(args.bind_host, args.bind_port))
+        return FakeFriRobot(trajectory=trajectory, client=(args.client_host, args.client_port),
+                            send_period_ms=args.send_period_ms,
+                            version=FriVersion(args.fri_version),
+                            receive_multiplier=args.receive_multiplier, faults=faults,
+                            command_after_s=args.command_after_s,
+                            bind=(args.bind_host, args.bind_port))
     except (OSError, ValueError) as error:
         raise CommandError(f"cannot start: {error}") from error
+
+
+def _run(args: argparse.Namespace) -> int:
+    from pegimp_ros.robot.fri.follow import SimTrialFollower
+
+    robot = _make_robot(args)
+    trajectory = robot.trajectory if isinstance(robot.trajectory, SimTrialFollower) else None
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
     # Also when started with SIGINT ignored (a background job): a campaign stops it with SIGINT.

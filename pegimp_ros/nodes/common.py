@@ -232,6 +232,24 @@ def _spin(spinner: Executor, node: Node, until: Callable[[], bool] | None, linge
         raise
 
 
+def _raise_interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _install_stop_signals() -> dict[int, Any]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt; returns the handlers they had.
+
+    SIGINT explicitly too: a process started from a background job (nohup, ``cmd &`` in a
+    script, some CI runners) inherits SIGINT ignored, and Python then installs no handler, so
+    the node would never stop on SIGINT (seen: a recorder still recording 120 s after it).
+    """
+    previous: dict[int, Any] = {signum: signal.getsignal(signum)
+                                for signum in (signal.SIGINT, signal.SIGTERM)}
+    for signum in previous:
+        signal.signal(signum, _raise_interrupt)
+    return previous
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
@@ -261,16 +279,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     rclpy.init(args=list(args) if args is not None else None,
                signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
-    previous = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
-
-    def on_stop_signal(_signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt
-
-    # SIGINT explicitly too: a process started from a background job (nohup, `cmd &` in a
-    # script, some CI runners) inherits SIGINT ignored, and Python then installs no handler,
-    # so the node would never stop on SIGINT (seen: a recorder still recording 120 s after it).
-    for signum in previous:
-        signal.signal(signum, on_stop_signal)
+    previous = _install_stop_signals()
     watch_parent()
     fatal: tuple[type[Exception], ...] = (NodeParameterError, *fatal_errors)
     code: int | None = None

@@ -109,6 +109,19 @@ class FakeSunriseServer:
         self.handshake_timeout_s = handshake_timeout_s
         self.write_timeout_s = write_timeout_s
         self.app_name = p.sanitize_token(app_name)
+        self._zero_counters()
+        self._sim = SimBackend(seed=seed, time_scale=time_scale, wrench_rate_hz=wrench_rate_hz)
+        self._listener: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._slot_lock = threading.Lock()
+        self._slot: _Trial | None = None
+        self._running = 0
+        self._session: _Session | None = None
+        self._stopped = False
+        self.fri = FakeFriSession(fri)
+
+    def _zero_counters(self) -> None:
         self.received_trials = 0
         self.received_invalid = 0
         self.completed_trials = 0
@@ -121,16 +134,6 @@ class FakeSunriseServer:
         self.max_concurrent_trials = 0
         #: Outcome names of completed trials by trial id, in order of completion.
         self.outcomes: dict[int, str] = {}
-        self._sim = SimBackend(seed=seed, time_scale=time_scale, wrench_rate_hz=wrench_rate_hz)
-        self._listener: socket.socket | None = None
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
-        self._slot_lock = threading.Lock()
-        self._slot: _Trial | None = None
-        self._running = 0
-        self._session: _Session | None = None
-        self._stopped = False
-        self.fri = FakeFriSession(fri)
 
     # --- lifecycle ------------------------------------------------------------------------------
     def start(self) -> FakeSunriseServer:

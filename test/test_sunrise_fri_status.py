@@ -98,10 +98,12 @@ def test_without_fri_welcome_and_status_say_none(kind: str, classes: Path | None
         with LineClient(server.port) as client:
             welcome = client.hello()
             assert re.fullmatch(rf"WELCOME \S+ {p.PROTOCOL_VERSION} none - 0 -", welcome)
-            client.send(b"STATUS 7\nSTATUS 8 x\nSTATUS 0\n")
+            client.send(b"STATUS 7\nSTATUS 8 x\nSTATUS 0\nSTATUS\nPING 9\n")
             assert client.line() == "STATUS 7 none - 0 -"
             assert (client.line() or "").startswith("ERROR 8 bad_request")
             assert (client.line() or "").startswith("ERROR 0 bad_request")
+            assert (client.line() or "").startswith("ERROR 0 bad_request")   # bare STATUS
+            assert client.line() == "PONG 9"   # and the session goes on
     finally:
         server.stop()
 

@@ -549,7 +549,8 @@ def decode_request(line: str) -> Message:
     if verb == "STATUS" and line.count(" ") != 1:
         # A client's STATUS is the 2-field request (the 6-field form is the robot's answer).
         fields = line.split(" ")
-        rid = int(fields[1]) if _ID.match(fields[1]) and int(fields[1]) <= MAX_REQUEST_ID else 0
+        rid = int(fields[1]) if len(fields) > 1 and _ID.match(fields[1]) \
+            and int(fields[1]) <= MAX_REQUEST_ID else 0
         raise MalformedLineError(f"STATUS needs 1 single-space-separated fields, got "
                                  f"{len(fields) - 1}", rid)
     return decode(line)

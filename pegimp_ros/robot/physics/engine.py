@@ -22,7 +22,12 @@ import numpy as np
 
 from pegimp_ros.core.impedance import ImpedanceParameters
 from pegimp_ros.robot.base import Outcome
-from pegimp_ros.robot.physics.model import PhysicsParameters, SolverSettings, build_mjcf
+from pegimp_ros.robot.physics.model import (
+    PEG_LENGTH_M,
+    PhysicsParameters,
+    SolverSettings,
+    build_mjcf,
+)
 from pegimp_ros.robot.sim.trajectory import (
     ALIGN_LOWER_M,
     ALIGN_S,
@@ -48,8 +53,6 @@ from pegimp_ros.robot.sim.trajectory import (
     SimTrace,
 )
 
-#: Step 3 starts this far from the hole centre (world x, y): the slide path ends above the hole.
-SLIDE_START_XY: Final = (0.012, 0.016)
 #: Position-controlled motion (steps 1-4) rendered as a stiff impedance.
 POSITION_GAINS: Final = (20000.0, 20000.0, 20000.0, 2000.0, 2000.0, 2000.0)
 #: Step 7 (joint impedance, 400 Nm/rad per joint) as an equivalent stiff Cartesian hold.
@@ -139,6 +142,7 @@ class _Stepper:
     def advance(self, setpoint: np.ndarray, sine: float = 0.0) -> None:
         """One control period towards ``setpoint`` (with ``sine`` Nm about A); samples it."""
         model, data = self.cell.model, self.cell.data
+        self.cell.update_fit_friction()
         data.ctrl[:6] = setpoint
         data.ctrl[6] = sine
         mujoco.mj_step(model, data, self.n_sub)
@@ -178,6 +182,8 @@ class PegCell:
         self._tip_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tip")
         peg_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "peg")
         self._peg_body = peg_body
+        #: This trial's factor on the fit friction (drawn per trial, ``fit_scatter``).
+        self.fit_factor = 1.0
 
     # --- low-level helpers ----------------------------------------------------------------------
     def _set_gains(self, stiffness: tuple[float, ...] | np.ndarray,
@@ -196,6 +202,17 @@ class PegCell:
                          math.sin(a) * math.sin(b) * math.cos(c) - math.cos(a) * math.sin(c),
                          math.cos(b) * math.cos(c)])
         return np.concatenate([tip + self.physics.compliance_offset_m * axis, angles])
+
+    def engaged_length_m(self) -> float:
+        """Length of the peg inside the hole (below the entry), metres."""
+        return min(max(Z_ENTRY - self.tip_z(), 0.0), PEG_LENGTH_M)
+
+    def update_fit_friction(self) -> None:
+        """Set the dry friction of the axial (z) joint to the fit friction of the length now
+        engaged; MuJoCo's constraint solver applies it as Coulomb friction (static and
+        sliding) against the peg's axial motion."""
+        self.model.dof_frictionloss[2] = (self.physics.fit_friction_n_per_m * self.fit_factor
+                                          * self.engaged_length_m())
 
     def tip_z(self) -> float:
         return float(self.data.site_xpos[self._tip_site][2])
@@ -222,6 +239,9 @@ class PegCell:
         """The trial, phase by phase (Algorithm-1 steps); yields at each chunk's end."""
         mujoco.mj_resetData(self.model, self.data)
         align_to = self._taught_setpoint(rng)
+        # Static load moment about B and C (drawn after the teaching error).
+        self.data.qfrc_applied[4:6] = rng.normal(0.0, self.physics.load_moment_nm, size=2)
+        self.fit_factor = math.exp(rng.normal(0.0, self.physics.fit_scatter))
         samples = _Samples(rate)
         self.samples = samples
         control_dt = self.model.opt.timestep * self.solver.control_period_steps
@@ -282,7 +302,10 @@ class PegCell:
                 1.0 - _min_jerk((t_free - PTP_S) / DOWN_S))
             samples.offer(t_free, zero, z)
             t_free += control_dt
-        start_tip = np.array([SLIDE_START_XY[0], SLIDE_START_XY[1], Z_ABOVE])
+        # The slide path (-15, -20 mm) ends `slide_overshoot_m` past the hole centre.
+        direction = np.array(SLIDE_XY_M) / math.hypot(*SLIDE_XY_M)
+        start_xy = -np.array(SLIDE_XY_M) - direction * self.physics.slide_overshoot_m
+        start_tip = np.array([start_xy[0], start_xy[1], Z_ABOVE])
         self.data.qpos[:6] = self._centre_from_tip(start_tip, np.zeros(3))
         self.data.ctrl[:6] = self.data.qpos[:6]
         mujoco.mj_forward(self.model, self.data)

@@ -46,6 +46,16 @@ class PhysicsParameters:
         beyond the nominal half-clearance an interference fit held by the soft contact).
     :param sine_rot_damping: rotational damping ratio during insertion (Sunrise default; the
         TrainingApp never sets the sine mode's rotational damping).
+    :param fit_friction_n_per_m: dry friction of the printed fit per metre of engaged length
+        (N/m): the axial force needed to slide the peg with ``L`` metres inside the hole is
+        ``fit_friction_n_per_m * L`` (docs/physics.md, "Fit friction").
+    :param load_moment_nm: standard deviation per axis (B, C) of a static moment on the peg,
+        drawn per trial: the residual of the controller's tool-load compensation and of the
+        arm's joint friction; it tilts a rotationally soft peg by ``moment / k``.
+    :param fit_scatter: standard deviation of the log of a per-trial factor on the fit friction
+        (trial-to-trial scatter of the printed fit: which faces touch, dust, wear).
+    :param slide_overshoot_m: how far past the hole centre the step-3 slide path ends (along
+        the slide direction); 0 puts the path's end over the centre.
     """
 
     friction: float = 0.30
@@ -53,12 +63,16 @@ class PhysicsParameters:
     pose_error_m: float = 0.0005
     angle_error_deg: float = 0.5
     tilt_deg: float = 1.0
-    compliance_offset_m: float = 0.0
+    compliance_offset_m: float = 0.12
     contact_timeconst_s: float = 0.002
     mass_kg: float = 4.0
     inertia_kgm2: float = 0.05
     peg_oversize_m: float = 0.0
     sine_rot_damping: float = 0.7
+    fit_friction_n_per_m: float = 800.0
+    load_moment_nm: float = 0.3
+    fit_scatter: float = 0.0
+    slide_overshoot_m: float = 0.005
 
     def with_(self, **changes: float) -> PhysicsParameters:
         return replace(self, **changes)
@@ -120,7 +134,11 @@ def _hole_geoms(peg: str) -> str:
     """
     sides = SIDES[peg]
     apothem = hole_apothem(peg)
-    lateral = 0.070
+    # Half-length of a box along its side: long enough that neighbouring boxes overlap out to
+    # the wall's outer radius (the union stays solid), at most 70 mm. Short boxes keep the
+    # 32-sided cylinder hole from sending every box to the narrow phase.
+    spread = math.tan(math.pi / sides)
+    wall_lateral = min(0.070, (apothem + CHAMFER_M + WALL_M * 2.0) * spread + 0.001)
     ch_half = CHAMFER_M * math.sqrt(2.0) / 2.0
     plate_half_z = 0.005
     out: list[str] = []
@@ -129,17 +147,20 @@ def _hole_geoms(peg: str) -> str:
         cx, cy = math.cos(angle), math.sin(angle)
         deg = math.degrees(angle)
         r = apothem + WALL_M
-        out.append(f'<geom type="box" size="{WALL_M:.6f} {lateral} {HOLE_DEPTH_M / 2:.6f}" '
+        out.append(f'<geom type="box" size="{WALL_M:.6f} {wall_lateral:.6f} '
+                   f'{HOLE_DEPTH_M / 2:.6f}" '
                    f'pos="{r * cx:.7f} {r * cy:.7f} {-HOLE_DEPTH_M / 2:.6f}" '
                    f'euler="0 0 {deg:.6f}" class="part"/>')
         mid_r = apothem + CHAMFER_M / 2.0 + WALL_M / math.sqrt(2.0)
         mid_z = CHAMFER_M / 2.0 - WALL_M / math.sqrt(2.0)
         out.append(f'<body pos="{mid_r * cx:.7f} {mid_r * cy:.7f} {mid_z:.7f}" '
                    f'euler="0 0 {deg:.6f}"><geom type="box" '
-                   f'size="{WALL_M:.6f} {lateral} {ch_half:.7f}" euler="0 45 0" class="part"/>'
+                   f'size="{WALL_M:.6f} {wall_lateral:.6f} {ch_half:.7f}" euler="0 45 0" '
+                   f'class="part"/>'
                    f'</body>')
         rp = apothem + CHAMFER_M + 0.03
-        out.append(f'<geom type="box" size="0.03 {lateral} {plate_half_z}" '
+        plate_lateral = min(0.070, (rp + 0.03) * spread + 0.001)
+        out.append(f'<geom type="box" size="0.03 {plate_lateral:.6f} {plate_half_z}" '
                    f'pos="{rp * cx:.7f} {rp * cy:.7f} {CHAMFER_M - plate_half_z:.6f}" '
                    f'euler="0 0 {deg:.6f}" class="part"/>')
     out.append(f'<geom type="box" size="0.03 0.03 0.005" pos="0 0 {-HOLE_DEPTH_M - 0.005:.6f}" '

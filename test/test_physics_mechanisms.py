@@ -27,7 +27,7 @@ from pegimp_ros.robot.sim.trajectory import ALIGN_LOWER_M, INSERT_TRAVEL_M, Z_EN
 
 #: Free of the plate and the teaching errors: the peg slides to the bottom without fit friction.
 CLEAN = PhysicsParameters(pose_error_m=0.0, angle_error_deg=0.0, tilt_deg=0.0,
-                          load_moment_nm=0.0)
+                          load_moment_nm=0.0, fit_friction_n_per_m=0.0, compliance_offset_m=0.0)
 SOFT_Z = ImpedanceParameters(900.0, 900.0, 300.0, 150.0, 150.0, 150.0, 0.7, 0.7)
 
 
@@ -60,14 +60,19 @@ def test_a_stiff_z_peg_pushes_through_the_same_fit_friction() -> None:
     assert trace.outcome is Outcome.SUCCESS
 
 
-def test_load_moment_is_drawn_per_trial_and_jams_a_rotationally_soft_peg() -> None:
-    soft = ImpedanceParameters(500.0, 500.0, 1000.0, 100.0, 10.0, 10.0, 0.7, 0.7)
-    upright = PegCell("square", CLEAN).run(soft, np.random.default_rng(4), 0.0, 55.0)
-    assert upright.outcome is Outcome.SUCCESS
-    cell = PegCell("square", CLEAN.with_(load_moment_nm=1.0))
-    tilted = cell.run(soft, np.random.default_rng(4), 0.0, 55.0)
-    # About 0.1 rad of tilt (moment / 10 Nm/rad): far beyond the hole's clearance angle.
-    assert tilted.outcome is not Outcome.SUCCESS
+def test_load_moment_jams_a_rotationally_soft_peg_and_not_a_stiff_one() -> None:
+    outcomes = {}
+    for k_rot in (10.0, 150.0):
+        parameters = ImpedanceParameters(900.0, 900.0, 600.0, 100.0, k_rot, k_rot, 0.7, 0.7)
+        for moment in (0.0, 1.0):
+            cell = PegCell("square", CLEAN.with_(load_moment_nm=moment))
+            trace = cell.run(parameters, np.random.default_rng(4), 0.0, 55.0)
+            outcomes[k_rot, moment] = trace.outcome
+    # Without the moment both insert; with it (-1.6 Nm drawn about B) the soft peg tilts by
+    # about 0.16 rad and jams at the entry, the stiff one by 0.01 rad and goes in.
+    assert outcomes[10.0, 0.0] is Outcome.SUCCESS and outcomes[150.0, 0.0] is Outcome.SUCCESS
+    assert outcomes[10.0, 1.0] is Outcome.FAILURE
+    assert outcomes[150.0, 1.0] is Outcome.SUCCESS
     # The moment comes from the trial's generator, drawn after the teaching error.
     check = np.random.default_rng(4)
     check.normal(size=2)

@@ -69,7 +69,7 @@ class PhysicsParameters:
     inertia_kgm2: float = 0.05
     peg_oversize_m: float = 0.0
     sine_rot_damping: float = 0.7
-    fit_friction_n_per_m: float = 800.0
+    fit_friction_n_per_m: float = 400.0
     load_moment_nm: float = 0.3
     fit_scatter: float = 0.0
     slide_overshoot_m: float = 0.005
@@ -168,6 +168,11 @@ def _hole_geoms(peg: str) -> str:
     return "\n        ".join(out)
 
 
+#: Constraint settings of the joints' dry friction (the fit friction on z): the stiffest the
+#: solver allows at 1 ms (time constant 2 steps, impedance 0.99-0.9999), so a held peg creeps
+#: little; with MuJoCo's defaults a peg slid 13-17 mm past the static force balance.
+FIT_FRICTION_SOLVER: Final = 'solreffriction="0.002 1" solimpfriction="0.99 0.9999 0.001 0.5 2"'
+
 #: The six joints at the compliance centre (name, type, axis): slides x, y, z carry it; hinges
 #: A (z), B (y), C (x) nest as KUKA's ZYX angles.
 _JOINTS: Final = (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"), ("z", "slide", "0 0 1"),
@@ -182,7 +187,7 @@ def _joint_chain_open(physics: PhysicsParameters) -> str:
         tags.append(
             f'<body name="j{name}"><inertial pos="0 0 0" mass="1e-4" diaginertia="1e-8 1e-8 1e-8"/>'
             f'<joint name="{name}" type="{kind}" axis="{axis}" armature="{armature:.6f}" '
-            f'damping="0"/>')
+            f'damping="0" {FIT_FRICTION_SOLVER}/>')
     return "".join(tags)
 
 

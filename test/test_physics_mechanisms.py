@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,8 @@ from pegimp_ros.robot.sim.trajectory import ALIGN_LOWER_M, INSERT_TRAVEL_M, Z_EN
 
 #: Free of the plate and the teaching errors: the peg slides to the bottom without fit friction.
 CLEAN = PhysicsParameters(pose_error_m=0.0, angle_error_deg=0.0, tilt_deg=0.0,
-                          load_moment_nm=0.0, fit_friction_n_per_m=0.0, compliance_offset_m=0.0)
+                          load_moment_nm=0.0, fit_friction_n_per_m=0.0, compliance_offset_m=0.0,
+                          fit_scatter=0.0)
 SOFT_Z = ImpedanceParameters(900.0, 900.0, 300.0, 150.0, 150.0, 150.0, 0.7, 0.7)
 
 
@@ -38,12 +40,16 @@ def _equilibrium_z(k_z: float, fit: float) -> float:
     return (k_z * z_set + fit * Z_ENTRY) / (k_z + fit)
 
 
-def test_fit_friction_stops_a_soft_z_peg_where_its_spring_balances_the_friction() -> None:
+@pytest.mark.parametrize(("base", "factor"), [(1000.0, 1.0), (400.0, 2.5)])
+def test_fit_friction_stops_a_soft_z_peg_where_its_spring_balances_the_friction(
+        base: float, factor: float) -> None:
     free = PegCell("square", CLEAN).run(SOFT_Z, np.random.default_rng(0), 0.0, 55.0)
     assert free.outcome is Outcome.SUCCESS
-    fit = 1000.0
-    held = PegCell("square", CLEAN.with_(fit_friction_n_per_m=fit)).run(
-        SOFT_Z, np.random.default_rng(0), 0.0, 55.0)
+    fit = base * factor     # the peg's own factor scales the base fit friction
+    physics = CLEAN.with_(fit_friction_n_per_m=base, fit_factor_square=factor)
+    assert physics.fit_friction_of("square") == fit
+    assert physics.fit_friction_of("triangle") == base
+    held = PegCell("square", physics).run(SOFT_Z, np.random.default_rng(0), 0.0, 55.0)
     expected = _equilibrium_z(SOFT_Z.k_z, fit)
     assert expected > -0.180          # the balance lies above the partial depth: a failure
     assert held.outcome is Outcome.FAILURE
@@ -117,3 +123,53 @@ def test_physics_campaign_through_the_graph_is_deterministic_for_a_seed(tmp_path
     second = _campaign(tmp_path / "b")
     assert len(first) == 3 and first == second
     assert {outcome for outcome, _ in first.values()} <= {"SUCCESS", "PARTIAL", "FAILURE"}
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(item) for item in text.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_sweep_workers_end_when_the_sweep_process_is_killed() -> None:
+    # 200 rows in 4 chunks of 50: each worker is busy for tens of seconds when its parent dies.
+    script = ("from pegimp_ros.campaign.designs import paper_design\n"
+              "from pegimp_ros.robot.physics.model import PhysicsParameters\n"
+              "from pegimp_ros.robot.physics.sweep import run_sweep, subsample_rows\n"
+              "if __name__ == '__main__':\n"
+              "    rows = subsample_rows(200, 0)\n"
+              "    run_sweep(PhysicsParameters(), ['cylinder'], rows, paper_design(0)[rows],"
+              " processes=2)\n")
+    parent = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.monotonic() + 60.0
+        workers: list[int] = []
+        while time.monotonic() < deadline and len(workers) < 2:
+            # The spawn context also starts a resource tracker; the workers import MuJoCo.
+            workers = [pid for pid in _children(parent.pid)
+                       if "mujoco" in Path(f"/proc/{pid}/maps").read_text()]
+            time.sleep(0.2)
+        assert len(workers) == 2, "the sweep's two workers did not start"
+        others = [pid for pid in _children(parent.pid) if pid not in workers]
+        time.sleep(1.0)
+        parent.kill()
+        parent.wait(timeout=10.0)
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and any(_alive(pid) for pid in workers + others):
+            time.sleep(0.1)
+        assert [pid for pid in workers + others if _alive(pid)] == []
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()

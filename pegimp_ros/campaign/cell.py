@@ -13,7 +13,6 @@ parent dies (Linux ``PR_SET_PDEATHSIG``) and, as a second line, watches the pare
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import os
 import signal
 import subprocess
@@ -26,23 +25,13 @@ from typing import Any, BinaryIO, Final
 
 import yaml
 
+from pegimp_ros.core.processes import die_with_parent
+
 _STOP_TIMEOUT_S: Final = 15.0
 #: How long a node may take to end after SIGINT before it counts as not stopping in time.
 STOP_GOAL_S: Final = 2.0
 #: Environment variable naming the PID whose death ends a node.
 PARENT_PID_ENV: Final = "PEGIMP_PARENT_PID"
-_PR_SET_PDEATHSIG: Final = 1
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    """In the child before exec: SIGTERM when the parent dies (and now, if it already did)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    except (OSError, AttributeError):
-        pass  # not Linux: the node's parent watch still ends it
-    if os.getppid() != parent_pid:
-        os.kill(os.getpid(), signal.SIGTERM)
 
 
 class CellProcessError(RuntimeError):
@@ -89,7 +78,7 @@ class NodeProcess:
         self.process = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
                                         stdin=subprocess.DEVNULL, env=child_env,
                                         start_new_session=True, pass_fds=self.pass_fds,
-                                        preexec_fn=lambda: _die_with_parent(parent))
+                                        preexec_fn=lambda: die_with_parent(parent))
 
     @property
     def running(self) -> bool:

@@ -15,7 +15,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
 
-from pegimp_ros.campaign.cell import PARENT_PID_ENV, LocalCell, NodeProcess, _die_with_parent
+from pegimp_ros.campaign.cell import PARENT_PID_ENV, LocalCell, NodeProcess
+from pegimp_ros.core.processes import die_with_parent
 
 #: Backends without a real controller: their FRI stream comes from ``pegimp fake-fri``.
 SIMULATED_BACKENDS: Final = frozenset({"sim", "replay", "physics"})
@@ -56,7 +57,7 @@ class CommandProcess(NodeProcess):
                                         stdin=subprocess.DEVNULL,
                                         env={**env, PARENT_PID_ENV: str(parent)},
                                         start_new_session=True,
-                                        preexec_fn=lambda: _die_with_parent(parent))
+                                        preexec_fn=lambda: die_with_parent(parent))
 
 
 def cell_port(options: FriOptions, index: int) -> int:

@@ -27,6 +27,9 @@ from pegimp_ros.robot.physics.model import (
     PhysicsParameters,
     SolverSettings,
     build_mjcf,
+    slide_start_tip,
+    workpiece_rotation,
+    zyx_angles,
 )
 from pegimp_ros.robot.sim.trajectory import (
     ALIGN_LOWER_M,
@@ -45,7 +48,6 @@ from pegimp_ros.robot.sim.trajectory import (
     SLIDE_SPEED,
     SLIDE_XY_M,
     SLIDE_Z_M,
-    Z_ABOVE,
     Z_ENTRY,
     Z_PARTIAL,
     Z_SUCCESS,
@@ -184,6 +186,9 @@ class PegCell:
         self._peg_body = peg_body
         #: This trial's factor on the fit friction (drawn per trial, ``fit_scatter``).
         self.fit_factor = 1.0
+        self._fit_friction = self.physics.fit_friction_of(peg)
+        self._hole_angles = zyx_angles(workpiece_rotation(self.physics))
+        self._slide_start = slide_start_tip(peg, self.physics, SLIDE_XY_M, SLIDE_Z_M)
 
     # --- low-level helpers ----------------------------------------------------------------------
     def _set_gains(self, stiffness: tuple[float, ...] | np.ndarray,
@@ -211,7 +216,7 @@ class PegCell:
         """Set the dry friction of the axial (z) joint to the fit friction of the length now
         engaged; MuJoCo's constraint solver applies it as Coulomb friction (static and
         sliding) against the peg's axial motion."""
-        self.model.dof_frictionloss[2] = (self.physics.fit_friction_n_per_m * self.fit_factor
+        self.model.dof_frictionloss[2] = (self._fit_friction * self.fit_factor
                                           * self.engaged_length_m())
 
     def tip_z(self) -> float:
@@ -286,9 +291,8 @@ class PegCell:
         err_xy = rng.normal(0.0, self.physics.pose_error_m, size=2)
         err_bc = np.radians(rng.normal(0.0, self.physics.angle_error_deg, size=2))
         taught_tip = np.array([err_xy[0], err_xy[1], Z_ENTRY - ALIGN_LOWER_M])
-        # Hole axis tilted about world x by `tilt`: ZYX angles (A, B, C) = (0, 0, tilt).
-        tilt = math.radians(self.physics.tilt_deg)
-        taught_angles = np.array([0.0, err_bc[0], tilt + err_bc[1]])
+        # The hole axis (the workpiece's inclination) in KUKA's ZYX angles, plus the error.
+        taught_angles = self._hole_angles + np.array([0.0, err_bc[0], err_bc[1]])
         return self._centre_from_tip(taught_tip, taught_angles)
 
     def _free_approach(self, samples: _Samples, control_dt: float) -> float:
@@ -296,16 +300,13 @@ class PegCell:
         force, sampled in closed form; puts the peg at the slide start. Returns the end time."""
         free_s = PTP_S + DOWN_S
         zero = np.zeros(6)
+        start_tip = self._slide_start
         t_free = 0.0
         while t_free < free_s - 1e-12:
-            z = Z_ABOVE + 0.020 if t_free < PTP_S else Z_ABOVE + 0.020 * (
+            z = start_tip[2] + 0.020 if t_free < PTP_S else start_tip[2] + 0.020 * (
                 1.0 - _min_jerk((t_free - PTP_S) / DOWN_S))
             samples.offer(t_free, zero, z)
             t_free += control_dt
-        # The slide path (-15, -20 mm) ends `slide_overshoot_m` past the hole centre.
-        direction = np.array(SLIDE_XY_M) / math.hypot(*SLIDE_XY_M)
-        start_xy = -np.array(SLIDE_XY_M) - direction * self.physics.slide_overshoot_m
-        start_tip = np.array([start_xy[0], start_xy[1], Z_ABOVE])
         self.data.qpos[:6] = self._centre_from_tip(start_tip, np.zeros(3))
         self.data.ctrl[:6] = self.data.qpos[:6]
         mujoco.mj_forward(self.model, self.data)

@@ -13,6 +13,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from typing import Final
 
+import numpy as np
+
 from pegimp_ros.robot.sim.trajectory import Z_BOTTOM, Z_ENTRY, Z_SURFACE
 
 #: Nominal diametral clearances of the published pegs, metres (hole width - peg width).
@@ -37,7 +39,10 @@ class PhysicsParameters:
     :param torsional_friction: MuJoCo torsional coefficient, metres (contact patch radius).
     :param pose_error_m: standard deviation per horizontal axis of the taught hole frame.
     :param angle_error_deg: standard deviation per axis (B, C) of the taught hole orientation.
-    :param tilt_deg: inclination of the workpiece about world x (hole axis tilted in y-z).
+    :param tilt_deg: inclination of the workpiece about a horizontal axis through the entry
+        centre (the hole axis leans from world z by this angle).
+    :param tilt_axis_deg: direction of that axis in the world x-y plane, degrees from world x
+        (0: about x, the hole axis leans in y-z; 90: about y).
     :param compliance_offset_m: compliance centre above the peg tip, along the peg axis.
     :param contact_timeconst_s: MuJoCo solref time constant of the contacts (softness).
     :param mass_kg: apparent translational inertia of the arm at the TCP.
@@ -54,8 +59,13 @@ class PhysicsParameters:
         arm's joint friction; it tilts a rotationally soft peg by ``moment / k``.
     :param fit_scatter: standard deviation of the log of a per-trial factor on the fit friction
         (trial-to-trial scatter of the printed fit: which faces touch, dust, wear).
+    :param fit_factor_triangle: this peg's factor on ``fit_friction_n_per_m`` (each peg and its
+        hole are printed parts with their own fit; set per peg from its published success
+        rate by ``scripts/calibrate_physics --fit-per-peg``). Likewise the next three.
     :param slide_overshoot_m: how far past the hole centre the step-3 slide path ends (along
-        the slide direction); 0 puts the path's end over the centre.
+        the slide direction); 0 puts the path's end over the centre. The path's height is
+        taught so that the peg clears the top plate until it is over the hole
+        (:func:`slide_start_tip`).
     """
 
     friction: float = 0.30
@@ -63,6 +73,7 @@ class PhysicsParameters:
     pose_error_m: float = 0.0005
     angle_error_deg: float = 0.5
     tilt_deg: float = 1.0
+    tilt_axis_deg: float = 0.0
     compliance_offset_m: float = 0.12
     contact_timeconst_s: float = 0.002
     mass_kg: float = 4.0
@@ -72,13 +83,22 @@ class PhysicsParameters:
     fit_friction_n_per_m: float = 400.0
     load_moment_nm: float = 0.3
     fit_scatter: float = 0.0
-    slide_overshoot_m: float = 0.005
+    fit_factor_triangle: float = 1.0
+    fit_factor_square: float = 1.0
+    fit_factor_hexagon: float = 1.0
+    fit_factor_cylinder: float = 1.0
+    slide_overshoot_m: float = 0.001
 
     def with_(self, **changes: float) -> PhysicsParameters:
         return replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
+
+    def fit_friction_of(self, peg: str) -> float:
+        """Fit friction per metre of engaged length of ``peg``'s fit, N/m."""
+        factor: float = getattr(self, f"fit_factor_{peg}")
+        return self.fit_friction_n_per_m * factor
 
 
 @dataclass(frozen=True)
@@ -90,6 +110,78 @@ class SolverSettings:
     iterations: int = 30
     cone: str = "elliptic"
     impratio: float = 1.0
+
+
+def workpiece_rotation(physics: PhysicsParameters) -> np.ndarray:
+    """Rotation matrix of the workpiece (hole frame) in the world: ``tilt_deg`` about the
+    horizontal axis at ``tilt_axis_deg`` from world x (Rodrigues' formula)."""
+    axis_angle = math.radians(physics.tilt_axis_deg)
+    u = np.array([math.cos(axis_angle), math.sin(axis_angle), 0.0])
+    angle = math.radians(physics.tilt_deg)
+    cross = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * cross @ cross
+
+
+def zyx_angles(rotation: np.ndarray) -> np.ndarray:
+    """KUKA's (A, B, C) of a rotation matrix: R = Rz(A) Ry(B) Rx(C)."""
+    return np.array([math.atan2(rotation[1, 0], rotation[0, 0]),
+                     -math.asin(max(-1.0, min(1.0, float(rotation[2, 0])))),
+                     math.atan2(rotation[2, 1], rotation[2, 2])])
+
+
+def _footprint(peg: str, apothem: float, step_m: float = 2.5e-4) -> np.ndarray:
+    """Points on the rim of the peg's end face (x, y relative to the tip), ``step_m`` apart."""
+    if peg == "cylinder":
+        count = max(16, int(2.0 * math.pi * apothem / step_m))
+        angles = np.linspace(0.0, 2.0 * math.pi, count, endpoint=False)
+        return np.column_stack([apothem * np.cos(angles), apothem * np.sin(angles)])
+    vertices = np.array(_polygon_vertices(SIDES[peg], apothem))
+    points = []
+    for start, end in zip(vertices, np.roll(vertices, -1, axis=0)):
+        count = max(2, int(np.linalg.norm(end - start) / step_m))
+        points.append(start + np.outer(np.linspace(0.0, 1.0, count, endpoint=False), end - start))
+    return np.concatenate(points)
+
+
+def slide_start_tip(peg: str, physics: PhysicsParameters, slide_xy_m: tuple[float, float],
+                    slide_z_m: float, samples: int = 200) -> np.ndarray:
+    """Tip position where the step-3 slide starts, as the cell's start pose is taught.
+
+    The path (``slide_xy_m``, ``slide_z_m``) ends ``slide_overshoot_m`` past the hole centre,
+    and its height is the lowest at which the rim of the peg's end face stays above the top
+    plate of the (inclined) part for every point of the path up to the hole centre: the peg
+    slides in over the hole without catching the plate, and what stops it is the far side of
+    the chamfer or of the plate. (The cell's layout is not published; on the robot a peg with
+    50 N/m lateral stiffness, which cannot be dragged across the plate, does succeed.)
+    """
+    slide = np.array(slide_xy_m, dtype=float)
+    length = float(np.hypot(*slide))
+    direction = slide / length
+    end_xy = direction * physics.slide_overshoot_m
+    start_xy = end_xy - slide
+    rotation = workpiece_rotation(physics)
+    normal = rotation[:, 2]
+    plane_point = np.array([0.0, 0.0, Z_ENTRY]) + rotation @ np.array([0.0, 0.0, CHAMFER_M])
+    opening = hole_apothem(peg) + CHAMFER_M
+    rim = _footprint(peg, PEG_APOTHEM_M + physics.peg_oversize_m)
+    sides = SIDES[peg]
+    normals = np.array([[math.cos(2.0 * math.pi * i / sides), math.sin(2.0 * math.pi * i / sides)]
+                        for i in range(sides)])
+    to_centre = float(np.dot(-start_xy, direction))
+    lowest = -math.inf
+    for travelled in np.linspace(0.0, max(0.0, min(to_centre, length)), samples):
+        xy = start_xy + direction * travelled + rim
+        plane_z = plane_point[2] - (normal[0] * (xy[:, 0] - plane_point[0])
+                                    + normal[1] * (xy[:, 1] - plane_point[1])) / normal[2]
+        local = (np.column_stack([xy, plane_z]) - plane_point) @ rotation
+        on_plate = np.max(local[:, :2] @ normals.T, axis=1) > opening
+        if np.any(on_plate):
+            # Tip height needed here, carried back to the start along the path's descent.
+            needed = float(np.max(plane_z[on_plate])) - slide_z_m * travelled / length
+            lowest = max(lowest, needed)
+    if lowest == -math.inf:
+        lowest = Z_SURFACE
+    return np.array([start_xy[0], start_xy[1], lowest + 1e-4])
 
 
 def hole_apothem(peg: str) -> float:
@@ -194,7 +286,8 @@ def _joint_chain_open(physics: PhysicsParameters) -> str:
 def build_mjcf(peg: str, physics: PhysicsParameters, solver: SolverSettings) -> str:
     """The MJCF text of one peg's cell. Impedance gains are set per trial by the engine."""
     peg_apothem = PEG_APOTHEM_M + physics.peg_oversize_m
-    tilt = physics.tilt_deg
+    tilt_axis = math.radians(physics.tilt_axis_deg)
+    axisangle = f"{math.cos(tilt_axis):.9f} {math.sin(tilt_axis):.9f} 0 {physics.tilt_deg:.6f}"
     off = physics.compliance_offset_m
     friction = f"{physics.friction:.4f} {physics.torsional_friction:.6f} 0.0001"
     solref = f"{physics.contact_timeconst_s:.6f} 1"
@@ -221,7 +314,7 @@ def build_mjcf(peg: str, physics: PhysicsParameters, solver: SolverSettings) -> 
     </default>
   </default>
   <worldbody>
-    <body name="workpiece" pos="0 0 {Z_ENTRY}" euler="{tilt:.6f} 0 0">
+    <body name="workpiece" pos="0 0 {Z_ENTRY}" axisangle="{axisangle}">
         {_hole_geoms(peg)}
     </body>
     <body name="base" pos="0 0 0">

@@ -2,17 +2,20 @@
 
 Each worker builds its own :class:`~.engine.PegCell` per peg and runs the rows it is given; a
 trial depends only on (seed, peg, row, parameters), so the split over workers does not change
-any outcome. Workers are started with ``spawn`` and joined before the call returns.
+any outcome. Workers are started with ``spawn`` and joined before the call returns; a worker
+whose parent dies (a sweep script killed) gets SIGTERM from the kernel.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from pegimp_ros.core.processes import die_with_parent
 from pegimp_ros.robot.physics.model import PhysicsParameters
 
 #: Outcome codes in the result arrays (as pegimp_ros.analysis.table.OUTCOME_CODES).
@@ -70,7 +73,8 @@ def run_sweep(physics: PhysicsParameters, pegs: Sequence[str], rows: np.ndarray,
         done = [_work(job) for job in jobs]
     else:
         context = multiprocessing.get_context("spawn")
-        with context.Pool(processes) as pool:
+        with context.Pool(processes, initializer=die_with_parent,
+                          initargs=(os.getpid(),)) as pool:
             done = pool.map(_work, jobs, chunksize=1)
     results: dict[str, SweepResult] = {}
     for peg in pegs:

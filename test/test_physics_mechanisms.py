@@ -29,7 +29,8 @@ from pegimp_ros.robot.sim.trajectory import ALIGN_LOWER_M, INSERT_TRAVEL_M, Z_EN
 #: Free of the plate and the teaching errors: the peg slides to the bottom without fit friction.
 CLEAN = PhysicsParameters(pose_error_m=0.0, angle_error_deg=0.0, tilt_deg=0.0,
                           load_moment_nm=0.0, fit_friction_n_per_m=0.0, compliance_offset_m=0.0,
-                          fit_scatter=0.0)
+                          fit_scatter=0.0, fit_factor_triangle=1.0, fit_factor_square=1.0,
+                          fit_factor_hexagon=1.0, fit_factor_cylinder=1.0)
 SOFT_Z = ImpedanceParameters(900.0, 900.0, 300.0, 150.0, 150.0, 150.0, 0.7, 0.7)
 
 

@@ -80,15 +80,15 @@ class PhysicsParameters:
     inertia_kgm2: float = 0.05
     peg_oversize_m: float = 0.0
     sine_rot_damping: float = 0.7
-    fit_friction_n_per_m: float = 800.0
-    load_moment_nm: float = 0.3
+    fit_friction_n_per_m: float = 400.0
+    load_moment_nm: float = 1.0
     fit_scatter: float = 0.3
     # From `scripts/calibrate_physics --fit-per-peg 5` (docs/physics.md): powers of 2 on its
     # bisection grid, each the measured one closest to the peg's published rate.
     fit_factor_triangle: float = 2.0
-    fit_factor_square: float = 2.0 ** -0.25
-    fit_factor_hexagon: float = 2.0 ** 0.375
-    fit_factor_cylinder: float = 2.0 ** 0.5
+    fit_factor_square: float = 2.0 ** -1.375
+    fit_factor_hexagon: float = 2.0
+    fit_factor_cylinder: float = 2.0 ** 1.25
     slide_overshoot_m: float = 0.001
 
     def with_(self, **changes: float) -> PhysicsParameters:

@@ -60,6 +60,15 @@ def _read_bag(bag: Path) -> dict[str, list]:
     return topics
 
 
+def _run_with_bag(out: Path, port: int, *extra: str
+                  ) -> tuple[subprocess.CompletedProcess[str], dict[str, list]]:
+    """Run a FRI campaign that must succeed; its output and its bag's messages by topic."""
+    done = subprocess.run(_campaign(out, port, *extra), capture_output=True, text=True,
+                          timeout=300, env=ENV)
+    assert done.returncode == 0, done.stderr + done.stdout
+    return done, _read_bag(out / "bag")
+
+
 def _pids_with(*fragments: str) -> list[int]:
     pids = []
     for entry in Path("/proc").iterdir():
@@ -76,11 +85,8 @@ def _pids_with(*fragments: str) -> list[int]:
 def test_campaign_fri_records_joint_motion_in_step_with_the_trials(tmp_path: Path) -> None:
     out = tmp_path / "fri"
     port = _free_udp_ports(1)
-    done = subprocess.run(_campaign(out, port, "--count", "3", "--time-scale", "0.1",
-                                    "--wrench-rate-hz", "20"),
-                          capture_output=True, text=True, timeout=300, env=ENV)
-    assert done.returncode == 0, done.stderr + done.stdout
-    topics = _read_bag(out / "bag")
+    done, topics = _run_with_bag(out, port, "--count", "3", "--time-scale", "0.1",
+                                 "--wrench-rate-hz", "20")
     joints = topics.get("/pegimp/joint_states", [])
     external = topics.get("/pegimp/fri/external_torque", [])
     wrench = topics.get("/pegimp/fri/wrench", [])
@@ -138,11 +144,8 @@ def _check_bag_info_and_trial_plot(out: Path, joints: int) -> None:
 def test_campaign_fri_two_cells_one_port_each(tmp_path: Path) -> None:
     out = tmp_path / "fri2"
     port = _free_udp_ports(2)
-    done = subprocess.run(_campaign(out, port, "--count", "4", "--cells", "2",
-                                    "--time-scale", "0.05"),
-                          capture_output=True, text=True, timeout=300, env=ENV)
-    assert done.returncode == 0, done.stderr + done.stdout
-    topics = _read_bag(out / "bag")
+    done, topics = _run_with_bag(out, port, "--count", "4", "--cells", "2",
+                                 "--time-scale", "0.05")
     for cell in ("/cell1", "/cell2"):
         joints = topics.get(f"{cell}/pegimp/joint_states", [])
         assert len(joints) > 100, (cell, sorted(topics))
@@ -163,6 +166,11 @@ def test_killed_fri_processes_restart_and_nothing_outlives_the_campaign(tmp_path
         monitor = (str(out / "params" / "fri_monitor.yaml"),)
         assert wait_until(lambda: len(_pids_with(*monitor)) == 1, 60.0)
         assert wait_until(lambda: (out / "results.csv").is_file(), 60.0)
+        # The first controller is sending (it waits for the monitor's streams first): killed
+        # before that, it leaves no line of its own and the restart could not be told apart.
+        log = out / "logs" / "fake_fri.log"
+        banner = "fake FRI 2.7 controller"
+        assert wait_until(lambda: log.read_text().count(banner) == 1, 60.0)
         (fake_pid,) = _pids_with(*fake)
         os.kill(fake_pid, signal.SIGKILL)
         (monitor_pid,) = _pids_with(*monitor)
@@ -170,8 +178,8 @@ def test_killed_fri_processes_restart_and_nothing_outlives_the_campaign(tmp_path
         # Both come back (new processes), and the campaign goes on.
         assert wait_until(lambda: _pids_with(*fake) not in ([], [fake_pid]), 30.0)
         assert wait_until(lambda: _pids_with(*monitor) not in ([], [monitor_pid]), 30.0)
-        log = out / "logs" / "fake_fri.log"
-        assert wait_until(lambda: log.read_text().count("fake FRI 2.7 controller") == 2, 30.0)
+        assert wait_until(lambda: log.read_text().count(banner) == 2, 30.0), \
+            log.read_text()[-3000:]
         # Then the campaign command itself is SIGKILLed: every child ends with it.
         process.send_signal(signal.SIGKILL)
         _, stderr = process.communicate(timeout=30)
@@ -202,11 +210,8 @@ def test_bag_holds_every_fri_sample_the_monitor_received(tmp_path: Path) -> None
     exactly the monitoring messages the monitor received (its last FriState's ``received``)."""
     out = tmp_path / "fri_all"
     port = _free_udp_ports(1)
-    done = subprocess.run(_campaign(out, port, "--count", "2", "--time-scale", "0.05",
-                                    "--wrench-rate-hz", "20"),
-                          capture_output=True, text=True, timeout=300, env=ENV)
-    assert done.returncode == 0, done.stderr + done.stdout
-    topics = _read_bag(out / "bag")
+    _, topics = _run_with_bag(out, port, "--count", "2", "--time-scale", "0.05",
+                              "--wrench-rate-hz", "20")
     joints = topics.get("/pegimp/joint_states", [])
     states = topics.get("/pegimp/fri/state", [])
     assert joints and states, sorted(topics)

@@ -15,13 +15,13 @@ import argparse
 import os
 import re
 import signal
-import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pegimp_ros.cli._arguments import int_at_least, non_negative_float, positive_float
 from pegimp_ros.cli.main import CommandError
+from pegimp_ros.core.processes import StopFlag
 
 if TYPE_CHECKING:
     from pegimp_ros.campaign.cell import LocalCell, NodeProcess
@@ -111,7 +111,7 @@ def run_cell(args: argparse.Namespace) -> int:
     directory.mkdir(parents=True, exist_ok=True)
     cell = LocalCell(directory.resolve())
     nodes = _declare_nodes(cell, args)
-    stop = threading.Event()
+    stop = StopFlag()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         with cell:
@@ -132,7 +132,7 @@ def run_cell(args: argparse.Namespace) -> int:
     return 0
 
 
-def _supervise(cell: LocalCell, nodes: list[NodeProcess], stop: threading.Event) -> None:
+def _supervise(cell: LocalCell, nodes: list[NodeProcess], stop: StopFlag) -> None:
     """Start each node again when it dies, until ``stop``; pause after a crash loop."""
     quick: dict[str, int] = {}
     not_before: dict[str, float] = {}

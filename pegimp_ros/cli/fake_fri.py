@@ -7,12 +7,12 @@ import json
 import os
 import signal
 import sys
-import threading
 import time
 from typing import TYPE_CHECKING
 
 from pegimp_ros.cli._arguments import non_negative_float, probability
 from pegimp_ros.cli.main import CommandError
+from pegimp_ros.core.processes import StopFlag
 
 if TYPE_CHECKING:
     from pegimp_ros.cli.fri_follow import TrialListener
@@ -121,7 +121,7 @@ def _run(args: argparse.Namespace) -> int:
 
     robot = _make_robot(args)
     trajectory = robot.trajectory if isinstance(robot.trajectory, SimTrialFollower) else None
-    done = threading.Event()
+    done = StopFlag()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
     # Also when started with SIGINT ignored (a background job): a campaign stops it with SIGINT.
     previous_int = signal.signal(signal.SIGINT, lambda *_: done.set())
@@ -171,7 +171,7 @@ def _start_follower(args: argparse.Namespace, robot: FakeFriRobot) -> TrialListe
     return TrialListener(robot.trajectory, args.follow_namespace).start()
 
 
-def _wait_for_subscribers(args: argparse.Namespace, done: threading.Event) -> None:
+def _wait_for_subscribers(args: argparse.Namespace, done: StopFlag) -> None:
     """Hold the first sample until the monitor's streams are matched (see cli/fri_wait.py)."""
     from pegimp_ros.cli.fri_wait import wait_for_stream_subscribers
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import threading
 
 from pegimp_ros.cli._arguments import int_at_least, non_negative_float, positive_float
 from pegimp_ros.cli.main import CommandError
+from pegimp_ros.core.processes import StopFlag
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -91,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
     except OSError as error:
         raise CommandError(f"cannot listen on {args.host}:{args.port}: "
                            f"{error.strerror or error}") from error
-    stop = threading.Event()
+    stop = StopFlag()
     previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
     # Also when started with SIGINT ignored (a background job), SIGINT stops it.
     previous_int = signal.signal(signal.SIGINT, lambda *_: stop.set())

@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrialResult.msg"
   "msg/CampaignStatus.msg"
   "msg/FriState.msg"
+  "msg/RecorderStatus.msg"
   "srv/PredictSuccess.srv"
   "srv/SuggestImpedance.srv"
   DEPENDENCIES std_msgs geometry_msgs

@@ -76,7 +76,7 @@ def test_small_campaign_every_trial_once_and_status_agrees(tmp_path, ros_context
     final = next(s for s in statuses.messages if s.finished)
     counts = collections.Counter(row.outcome for row in rows.values())
     assert (final.trials_total, final.trials_done) == (30, 30)
-    assert (final.succeeded, final.partial, final.failed, final.aborted) == (
+    assert (final.succeeded, final.partial, final.failed, final.aborted_attempts) == (
         counts["SUCCESS"], counts["PARTIAL"], counts["FAILURE"], counts["ABORTED"])
     assert final.success_rate == pytest.approx(counts["SUCCESS"] / 30)
 

@@ -8,7 +8,9 @@ uint32 trials_done
 uint32 succeeded
 uint32 partial
 uint32 failed
-uint32 aborted
+# Attempts that ended ABORTED in this run (an attempt, not a trial: an aborted trial runs again,
+# so one trial can add several).
+uint32 aborted_attempts
 uint32 rejected
 # succeeded / trials_done (0 when nothing is done yet).
 float64 success_rate

@@ -381,7 +381,7 @@ class TrialScheduler(Node):
         status.elapsed_s = progress.elapsed_s
         status.eta_s = progress.eta_s
         status.finished = self.done
-        status.aborted = progress.aborted_attempts
+        status.aborted_attempts = progress.aborted_attempts
         status.trials_not_run = progress.not_run
         for waiting in self.run.waiting():
             status.waiting_cells.append(waiting.cell or "/")

@@ -16,7 +16,7 @@ class CampaignStatus:
     succeeded: int
     partial: int
     failed: int
-    aborted: int
+    aborted_attempts: int
     rejected: int
     success_rate: float
     elapsed_s: float
@@ -46,7 +46,7 @@ class CampaignStatus:
         succeeded: int = ...,
         partial: int = ...,
         failed: int = ...,
-        aborted: int = ...,
+        aborted_attempts: int = ...,
         rejected: int = ...,
         success_rate: float = ...,
         elapsed_s: float = ...,
@@ -131,6 +131,35 @@ class ImpedanceParameters:
         k_c: float = ...,
         zeta_t: float = ...,
         zeta_r: float = ...,
+    ) -> None: ...
+    @classmethod
+    def get_fields_and_field_types(cls) -> dict[str, str]: ...
+    def __eq__(self, other: object) -> bool: ...
+
+class RecorderStatus:
+    header: Header
+    output_dir: str
+    flushed_messages: int
+    trial_results: int
+    @property
+    def topics(self) -> list[str]: ...
+    @topics.setter
+    def topics(self, value: Sequence[str]) -> None: ...
+    @property
+    def topic_counts(self) -> array.array[int]: ...
+    @topic_counts.setter
+    def topic_counts(self, value: array.array[int] | Sequence[int]) -> None: ...
+    closed: bool
+    def __init__(
+        self,
+        *,
+        header: Header = ...,
+        output_dir: str = ...,
+        flushed_messages: int = ...,
+        trial_results: int = ...,
+        topics: Sequence[str] = ...,
+        topic_counts: array.array[int] | Sequence[int] = ...,
+        closed: bool = ...,
     ) -> None: ...
     @classmethod
     def get_fields_and_field_types(cls) -> dict[str, str]: ...

@@ -11,6 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import PARAMETER_NAMES, renderable_bounds
 
 THRESHOLD = 0.5
@@ -22,7 +23,7 @@ class SuccessPredictor(Protocol):
     def predict(self, peg: str, x: np.ndarray) -> np.ndarray: ...
 
 
-class PredictorUnavailable(RuntimeError):
+class PredictorUnavailable(PegimpError, RuntimeError):
     """The learning package or the requested model cannot be loaded."""
 
 

@@ -25,6 +25,7 @@ from typing import Final, cast
 
 import numpy as np
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,
     PEG_FILE_STEMS,
@@ -50,7 +51,7 @@ TRIAL_RESULT_TYPE: Final = "pegimp_msgs/msg/TrialResult"
 CSV_REQUIRED: Final = ("peg", *PARAMETER_NAMES, "outcome")
 
 
-class AnalysisInputError(ValueError):
+class AnalysisInputError(PegimpError, ValueError):
     """An analysis input that cannot be read: wrong kind, missing columns, bad values."""
 
 

@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from pegimp_ros.analysis.figures import _figure, _save
+from pegimp_ros.core.errors import PegimpError
 
 
-class TrialPlotError(ValueError):
+class TrialPlotError(PegimpError, ValueError):
     """The bags cannot give the requested trial's plot (one-line reason)."""
 
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from pegimp_ros.core.errors import PegimpError
 
-class BagError(RuntimeError):
+
+class BagError(PegimpError, RuntimeError):
     """Base class of every bag error: the message is meant for the user as it is."""
 
 

@@ -23,12 +23,13 @@ from rclpy.qos import (
 
 from pegimp_ros.bag.errors import DefinitionNotFoundError
 from pegimp_ros.bag.qos import QosProfile
+from pegimp_ros.core.errors import PegimpError
 
 #: Subscription queue depth: room for bursts while the callback writes.
 SUBSCRIPTION_DEPTH: Final = 1000
 
 
-class RecorderError(ValueError):
+class RecorderError(PegimpError, ValueError):
     """A recorder configuration that cannot work (bad pattern, bad parameter)."""
 
 

@@ -25,6 +25,7 @@ from typing import Any, BinaryIO, Final
 
 import yaml
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.processes import die_with_parent
 
 _STOP_TIMEOUT_S: Final = 15.0
@@ -34,7 +35,7 @@ STOP_GOAL_S: Final = 2.0
 PARENT_PID_ENV: Final = "PEGIMP_PARENT_PID"
 
 
-class CellProcessError(RuntimeError):
+class CellProcessError(PegimpError, RuntimeError):
     """A node process of the cell failed to start or died."""
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from pegimp_ros.campaign.designs import DESIGNS
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import ImpedanceError, validate_peg
 
 _NAMESPACE: Final = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)*$")
@@ -22,7 +23,7 @@ RUNTIME_FIELDS: Final = frozenset({"limit", "output_dir", "target_successes", "b
 ADAPTIVE_GOALS: Final = ("successes", "map")
 
 
-class CampaignConfigError(ValueError):
+class CampaignConfigError(PegimpError, ValueError):
     """A campaign configuration that cannot run."""
 
 

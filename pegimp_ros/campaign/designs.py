@@ -21,6 +21,7 @@ from typing import Final
 import numpy as np
 import yaml
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import (
     AUTHORS_COLUMNS,
     CATEGORIES,
@@ -35,7 +36,7 @@ DESIGNS: Final[tuple[str, ...]] = ("paper", "uniform", "file", "suggested", "ada
 PAPER_DESIGN_SIZE: Final[int] = len(CATEGORIES) ** len(PARAMETER_NAMES)
 
 
-class DesignError(ValueError):
+class DesignError(PegimpError, ValueError):
     """A design that cannot be built from the given configuration."""
 
 

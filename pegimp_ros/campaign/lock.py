@@ -14,12 +14,14 @@ import time
 from pathlib import Path
 from typing import Final
 
+from pegimp_ros.core.errors import PegimpError
+
 LOCK_FILE: Final = ".lock"
 #: Environment variable through which a parent hands its locked descriptor to a child.
 LOCK_FD_ENV: Final = "PEGIMP_CAMPAIGN_LOCK_FD"
 
 
-class CampaignLockedError(RuntimeError):
+class CampaignLockedError(PegimpError, RuntimeError):
     """Another process writes to this campaign directory."""
 
 

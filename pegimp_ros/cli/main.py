@@ -15,9 +15,10 @@ import sys
 from collections.abc import Sequence
 
 import pegimp_ros.cli as cli_package
+from pegimp_ros.core.errors import PegimpError
 
 
-class CommandError(Exception):
+class CommandError(PegimpError):
     """A user error: printed as one line without a traceback, exit code 2."""
 
 

@@ -19,6 +19,8 @@ from typing import ClassVar, Final
 
 import numpy as np
 
+from pegimp_ros.core.errors import PegimpError
+
 #: Field names in canonical order (identical to the authors' column order).
 PARAMETER_NAMES: Final[tuple[str, ...]] = (
     "k_x", "k_y", "k_z", "k_a", "k_b", "k_c", "zeta_t", "zeta_r",
@@ -90,7 +92,7 @@ CATEGORY_STEP: Final[Mapping[str, float]] = {
 }
 
 
-class ImpedanceError(ValueError):
+class ImpedanceError(PegimpError, ValueError):
     """A parameter set or peg name that must not reach a robot."""
 
 

@@ -17,13 +17,14 @@ from typing import Final
 
 import numpy as np
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import AUTHORS_COLUMNS, PEG_FILE_STEMS, PEGS, validate_peg
 
 DATA_DIR_ENV: Final = "PEGIMP_DATA_DIR"
 _HEADER: Final = AUTHORS_COLUMNS + ("success", "partialSuccess")
 
 
-class PaperDataError(ValueError):
+class PaperDataError(PegimpError, ValueError):
     """A data file that is not in the authors' format, or a missing data directory."""
 
 

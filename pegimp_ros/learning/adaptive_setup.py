@@ -13,6 +13,7 @@ import os
 
 import numpy as np
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import validate_peg
 from pegimp_ros.learning.adaptive import AdaptiveLearner
 
@@ -20,7 +21,7 @@ from pegimp_ros.learning.adaptive import AdaptiveLearner
 POOL_REPLAY = "replay"
 
 
-class AdaptiveSetupError(ValueError):
+class AdaptiveSetupError(PegimpError, ValueError):
     """Options that do not make a learner (missing replay data, empty pool, bad model)."""
 
 

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 import yaml
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import NETWORK_BOUNDS, PARAMETER_NAMES, PEGS, RENDERABLE_LIMITS
 from pegimp_ros.learning.paper_net import PaperNetwork, check_state_dict, load_authors_weights
 from pegimp_ros.learning.pegnet import PegNet
@@ -29,7 +30,7 @@ ARCHITECTURES: Final = ("paper", "pegimp")
 SHIPPED_MODEL_DIR: Final = Path(__file__).resolve().parent.parent / "models" / "pegimp_feasibility"
 
 
-class ModelError(ValueError):
+class ModelError(PegimpError, ValueError):
     """A model artifact that is corrupt, inconsistent or of an unknown kind."""
 
 

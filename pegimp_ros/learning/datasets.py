@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Final, Protocol, cast
 
 import numpy as np
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import PARAMETER_NAMES, PEG_FILE_STEMS, PEGS, validate_peg
 from pegimp_ros.core.paper_data import (
     PaperDataError,
@@ -38,7 +39,7 @@ REJECTED: Final = 5
 _BAG_SUFFIXES: Final = (".mcap", ".db3")
 
 
-class DatasetError(ValueError):
+class DatasetError(PegimpError, ValueError):
     """Training data that cannot be read or holds no usable trials."""
 
 

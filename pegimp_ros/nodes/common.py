@@ -29,6 +29,8 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
+from pegimp_ros.core.errors import PegimpError
+
 # Relative names: a node started in namespace /cell1 uses /cell1/pegimp/...
 TRIAL_COMMAND_TOPIC: Final = "pegimp/trial_command"
 TRIAL_RESULT_TOPIC: Final = "pegimp/trial_result"
@@ -66,7 +68,7 @@ LATCHED_QOS: Final = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class NodeParameterError(ValueError):
+class NodeParameterError(PegimpError, ValueError):
     """A node parameter value that the node cannot run with."""
 
 

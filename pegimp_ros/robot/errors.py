@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from pegimp_ros.core.errors import PegimpError
 
-class RobotError(Exception):
+
+class RobotError(PegimpError):
     """Base class of every robot backend error."""
 
 

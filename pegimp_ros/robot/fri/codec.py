@@ -18,6 +18,7 @@ from typing import Final
 
 from google.protobuf.message import DecodeError, EncodeError
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.robot.fri import fri_messages_pb2 as pb
 
 #: ``header.messageIdentifier`` of the controller's monitoring messages.
@@ -64,7 +65,7 @@ class Quality(enum.IntEnum):
     EXCELLENT = 3
 
 
-class FriDecodeError(ValueError):
+class FriDecodeError(PegimpError, ValueError):
     """A datagram that is not a valid FRI message of the expected kind."""
 
 

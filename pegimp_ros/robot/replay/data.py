@@ -15,6 +15,7 @@ from typing import Final
 
 import numpy as np
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import PARAMETER_NAMES, PEGS, ImpedanceParameters, validate_peg
 from pegimp_ros.robot.base import Outcome
 
@@ -22,7 +23,7 @@ from pegimp_ros.robot.base import Outcome
 MAX_DECIMALS: Final = 6
 
 
-class ReplayDataError(ValueError):
+class ReplayDataError(PegimpError, ValueError):
     """A replay source that cannot be read or holds no trial with an outcome."""
 
 

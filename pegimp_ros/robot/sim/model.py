@@ -17,6 +17,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import (
     CATEGORIES,
     CATEGORY_BINS,
@@ -48,7 +49,7 @@ FEATURE_NAMES: Final[tuple[str, ...]] = tuple(
     + [f"{name}@{category}" for name in PARAMETER_NAMES for category in CATEGORIES])
 
 
-class SimModelError(ValueError):
+class SimModelError(PegimpError, ValueError):
     """A sim outcome model file that is missing or not in the expected format."""
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Final, TypeAlias
 
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,
     ImpedanceError,
@@ -102,7 +103,7 @@ class InvalidParametersError(MalformedLineError):
     """A ``RUN`` line whose parameter set, peg or timeout fails the range check."""
 
 
-class SecretError(ValueError):
+class SecretError(PegimpError, ValueError):
     """No usable shared secret (the message names the source, never the value)."""
 
 

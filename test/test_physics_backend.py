@@ -14,15 +14,15 @@ import time
 
 import numpy as np
 import pytest
-from helpers import unchecked
 
 pytest.importorskip("mujoco")
 
 from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters
+from pegimp_ros.core.outcome import outcome_from_final_z
 from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
 from pegimp_ros.robot.errors import BackendClosedError, RobotBusyError
 from pegimp_ros.robot.physics.backend import PhysicsBackend
-from pegimp_ros.robot.physics.engine import PegCell, classify
+from pegimp_ros.robot.physics.engine import PegCell
 from pegimp_ros.robot.physics.model import CLEARANCE_M, PhysicsParameters, hole_apothem
 from pegimp_ros.robot.registry import backend_class, open_backend
 from pegimp_ros.robot.sim.trajectory import Z_BOTTOM, Z_ENTRY, Z_SURFACE
@@ -51,8 +51,9 @@ def test_registry_opens_physics_and_importing_the_registry_does_not_load_mujoco(
     assert backend_class("physics") is PhysicsBackend
     with open_backend("physics", seed=1) as opened:
         assert opened.name == "physics"
-    code = ("import sys; import pegimp_ros.robot.registry, pegimp_ros.robot.sim.backend; "
-            "print('mujoco' in sys.modules)")
+    # Describing every backend (the bridge's parameters, --backend help) loads no MuJoCo.
+    code = ("import sys; from pegimp_ros.robot import registry; registry.all_backend_options(); "
+            "registry.backend_help(); print('mujoco' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True)
     assert out.stdout.strip() == "False"
@@ -80,7 +81,7 @@ def test_outcome_is_the_depth_rule_and_differs_with_the_impedance(backend) -> No
     for index, parameters in enumerate(SETS):
         report = sim.run_trial(TrialRequest(index, "square", parameters))
         assert report.backend == "physics"
-        assert report.outcome is classify(report.final_z_m)
+        assert report.outcome is outcome_from_final_z(report.final_z_m)
         assert report.insertion_depth_m == pytest.approx(max(0.0, Z_ENTRY - report.final_z_m))
         assert Z_BOTTOM - 0.001 < report.final_z_m < Z_SURFACE + 0.001
         assert report.detail.startswith(report.outcome.name.lower())
@@ -164,7 +165,7 @@ def test_invalid_sets_never_reach_the_simulation_and_one_trial_at_a_time(backend
     sim = backend(time_scale=0.5)
     for bad in ([math.nan, 300, 300, 10, 10, 10, 0.5, 0.5], [5000, 300, 300, 10, 10, 10, 0.5, 0.5]):
         with pytest.raises(ImpedanceError):
-            sim.run_trial(TrialRequest(1, "square", unchecked(bad)))
+            sim.run_trial(TrialRequest(1, "square", ImpedanceParameters.from_sequence(bad)))
     with pytest.raises(ImpedanceError):
         sim.run_trial(TrialRequest(1, "octagon", STIFF))
     assert sim._cells == {}, "nothing was simulated for a rejected request"

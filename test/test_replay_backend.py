@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from pegimp_ros.core.impedance import ImpedanceParameters
+from pegimp_ros.core.outcome import Z_PARTIAL_M, Z_SUCCESS_M
 from pegimp_ros.core.paper_data import write_paper_file
 from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
 from pegimp_ros.robot.registry import backend_class, open_backend
 from pegimp_ros.robot.replay.backend import NOT_IN_DATA, ReplayBackend
 from pegimp_ros.robot.replay.data import ReplayData, ReplayDataError
-from pegimp_ros.robot.sim.trajectory import Z_PARTIAL, Z_SUCCESS
 
 ROWS = np.array([
     [100, 120, 900, 6, 8, 150, 0.2, 0.8],   # success, then failure (recorded twice)
@@ -52,7 +52,7 @@ def test_recorded_outcomes_and_several_trials_of_one_set_in_turn(authors_dir: Pa
                             Outcome.SUCCESS]
         partial = backend.run_trial(request(9, ROWS[1]))
         assert partial.outcome is Outcome.PARTIAL
-        assert Z_SUCCESS < partial.final_z_m < Z_PARTIAL
+        assert Z_SUCCESS_M < partial.final_z_m < Z_PARTIAL_M
         first = backend.run_trial(request(10, ROWS[0]))
         assert "recorded trial 2 of 2" in first.detail
 
@@ -90,7 +90,7 @@ def test_series_is_deterministic_and_ends_where_the_outcome_says(authors_dir: Pa
 
     first, series = run()
     second, again = run()
-    assert first.outcome is Outcome.SUCCESS and first.final_z_m < Z_SUCCESS
+    assert first.outcome is Outcome.SUCCESS and first.final_z_m < Z_SUCCESS_M
     assert series == again and len(series) == first.wrench_samples > 1000
     assert min(s.tcp_z_m for s in series) == pytest.approx(first.final_z_m)
     assert first.peak_force[2] > 0.0

@@ -170,14 +170,18 @@ def test_close_twice_and_closed_backend_refuses_trials(make: Factory) -> None:
                                           (7, 0.95), (4, 4.0)])
 def test_invalid_parameters_raise_before_anything_is_sent(make: Factory, index: int,
                                                           value: float) -> None:
+    """An invalid set or peg cannot become a request; one that bypasses the value object
+    anyway is refused by the Sunrise encoder, the last guard before the robot's socket."""
     harness = make()
     values = list(SETS[0].as_tuple())
     values[index] = value
     with pytest.raises(ImpedanceError, match=PARAMETER_NAMES[index]):
-        harness.backend.run_trial(TrialRequest(1, "square", unchecked(values)))
+        TrialRequest(1, "square", ImpedanceParameters.from_sequence(values))
     with pytest.raises(ImpedanceError, match="peg"):
-        harness.backend.run_trial(TrialRequest(2, "star", SETS[0]))
+        TrialRequest(2, "star", SETS[0])
     if harness.server is not None:
+        with pytest.raises(ImpedanceError, match=PARAMETER_NAMES[index]):
+            harness.backend.run_trial(TrialRequest(1, "square", unchecked(values)))
         assert harness.server.received_trials == 0
         assert harness.server.received_invalid == 0
     # The backend is not left busy or broken.

@@ -11,11 +11,13 @@ import pytest
 
 from pegimp_ros.campaign.designs import paper_design
 from pegimp_ros.core.impedance import PEGS, ImpedanceError, ImpedanceParameters
+from pegimp_ros.core.outcome import outcome_from_final_z
 from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
+from pegimp_ros.robot.errors import InvalidRequestError
 from pegimp_ros.robot.registry import open_backend
 from pegimp_ros.robot.sim.backend import SimBackend
 from pegimp_ros.robot.sim.model import SimModelError
-from pegimp_ros.robot.sim.trajectory import Z_ENTRY, Z_PARTIAL, Z_SUCCESS
+from pegimp_ros.robot.sim.trajectory import Z_ENTRY
 
 DESIGN = paper_design(0)
 
@@ -50,14 +52,6 @@ def test_registry_opens_the_sim() -> None:
     assert report.backend == "sim" and report.wrench_samples == 0
 
 
-def _outcome_of_z(final_z: float) -> Outcome:
-    if final_z < Z_SUCCESS:
-        return Outcome.SUCCESS
-    if final_z < Z_PARTIAL:
-        return Outcome.PARTIAL
-    return Outcome.FAILURE
-
-
 def test_series_ends_where_the_outcome_says() -> None:
     """Across pegs and designs rows: the final z is the authors' rule applied to the series."""
     seen = set()
@@ -71,7 +65,7 @@ def test_series_ends_where_the_outcome_says() -> None:
                 z = np.array([s.tcp_z_m for s in samples])
                 t = np.array([s.t_s for s in samples])
                 seen.add(report.outcome)
-                assert report.outcome is _outcome_of_z(report.final_z_m)
+                assert report.outcome is outcome_from_final_z(report.final_z_m)
                 assert z.min() == pytest.approx(report.final_z_m, abs=1e-9)
                 assert report.insertion_depth_m == pytest.approx(Z_ENTRY - report.final_z_m)
                 assert report.wrench_samples == len(samples)
@@ -157,20 +151,19 @@ def test_deadline_gives_aborted() -> None:
     assert time.monotonic() - started < 2.0
 
 
-def test_invalid_parameters_are_rejected_before_the_sim_runs() -> None:
-    bad = ImpedanceParameters.from_sequence(DESIGN[0])
-    object.__setattr__(bad, "k_z", 5000.0)  # bypass the constructor's check, as a bad caller
-    nan = ImpedanceParameters.from_sequence(DESIGN[0])
-    object.__setattr__(nan, "zeta_t", math.nan)
-    calls: list[WrenchSample] = []
-    with SimBackend() as backend:
-        for parameters in (bad, nan):
-            with pytest.raises(ImpedanceError):
-                backend.run_trial(TrialRequest(1, "square", parameters), calls.append)
-        with pytest.raises(ImpedanceError, match="unknown peg"):
-            backend.run_trial(TrialRequest(1, "star", ImpedanceParameters.from_sequence(
-                DESIGN[0])), calls.append)
-        assert not calls and not backend.busy
+def test_an_invalid_trial_cannot_even_be_requested() -> None:
+    """What run_trial takes is valid by construction: no invalid set, peg or limit gets in."""
+    good = ImpedanceParameters.from_sequence(DESIGN[0])
+    for name, value in (("k_z", 5000.0), ("zeta_t", math.nan)):
+        with pytest.raises(ImpedanceError, match=name):
+            ImpedanceParameters(**(good.as_dict() | {name: value}))
+    with pytest.raises(ImpedanceError, match="unknown peg"):
+        TrialRequest(1, "star", good)
+    for timeout_s in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(InvalidRequestError, match="timeout_s"):
+            TrialRequest(1, "square", good, timeout_s=timeout_s)
+    with pytest.raises(InvalidRequestError, match="ImpedanceParameters"):
+        TrialRequest(1, "square", good.as_tuple())  # type: ignore[arg-type]
 
 
 def test_bad_constructor_arguments_are_clear(tmp_path) -> None:

@@ -36,6 +36,7 @@ from pegimp_ros.cli.campaign_adaptive import (
     check_adaptive,
 )
 from pegimp_ros.cli.main import CommandError, plural
+from pegimp_ros.robot.registry import BACKENDS, backend_help
 
 __all__ = ["bag_results", "bag_vs_results", "register", "run_campaign"]
 
@@ -88,11 +89,8 @@ def _add_robot_options(parser: argparse.ArgumentParser) -> None:
     """Which robots: cells, backend and the backends' settings."""
     parser.add_argument("--cells", type=int, default=1,
                         help="robots working in parallel, one bridge each (default 1)")
-    parser.add_argument("--backend", default="sim",
-                        choices=("sim", "sunrise", "replay", "physics"),
-                        help="sim: the simulated robot; sunrise: a KUKA Sunrise controller "
-                             "over TCP; replay: answers from recorded data (--replay-data); "
-                             "physics: MuJoCo contact simulation (default sim)")
+    parser.add_argument("--backend", default="sim", choices=tuple(BACKENDS),
+                        help=f"{backend_help()} (default sim)")
     parser.add_argument("--replay-data", default="", metavar="PATH",
                         help="replay: a directory of the authors' parameters_<peg>.txt, one "
                              "such file, a bag or a campaign directory (required with "

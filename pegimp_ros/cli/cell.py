@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 from pegimp_ros.cli._arguments import int_at_least, non_negative_float, positive_float
 from pegimp_ros.cli.main import CommandError
 from pegimp_ros.core.processes import StopFlag
+from pegimp_ros.robot.registry import BACKENDS, backend_help
 
 if TYPE_CHECKING:
     from pegimp_ros.campaign.cell import LocalCell, NodeProcess
@@ -42,9 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "`pegimp campaign --remote-cells NS,...`; see README 'Several PCs'.")
     parser.add_argument("--namespace", required=True,
                         help="the cell's namespace, e.g. /cell1 (required)")
-    parser.add_argument("--backend", default="sunrise",
-                        choices=("sim", "sunrise", "replay", "physics"),
-                        help="robot backend (default sunrise)")
+    parser.add_argument("--backend", default="sunrise", choices=tuple(BACKENDS),
+                        help=f"{backend_help()} (default sunrise)")
     parser.add_argument("--host", default="127.0.0.1",
                         help="Sunrise controller address (sunrise; default 127.0.0.1)")
     parser.add_argument("--port", type=int_at_least(1), default=30001,

@@ -2,8 +2,11 @@
 
 Subscribes ``pegimp/trial_command``; publishes ``pegimp/wrench`` (sensor-data QoS) during trials,
 ``pegimp/trial_result`` (reliable; exactly one result per command, echoing campaign_id, trial_id
-and attempt) and ``/diagnostics``. An invalid parameter set is answered REJECTED and never reaches
-the backend; a command while a trial runs is REJECTED; shutdown aborts a running trial.
+and attempt) and ``/diagnostics``. A command is checked once, as it comes in
+(:func:`~pegimp_ros.nodes.convert.request_from_command`): an invalid parameter set, peg or time
+limit is answered REJECTED and never reaches the backend; a command while a trial runs is
+REJECTED; shutdown aborts a running trial. The parameters are the registry's: ``backend`` and
+each registered backend's declared options (:func:`bridge_parameters`).
 
 Whatever goes wrong, each command gets exactly one result: REJECTED when it cannot run (invalid
 set, peg or time limit, busy, shutting down), ABORTED when the backend failed while running it.
@@ -12,11 +15,10 @@ The trial worker never dies; ``/diagnostics`` goes ERROR while the bridge cannot
 
 from __future__ import annotations
 
-import math
 import queue
 import threading
 import traceback
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -28,7 +30,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 
 from pegimp_msgs.msg import TrialCommand, TrialResult
-from pegimp_ros.core.impedance import ImpedanceError, validate_peg
+from pegimp_ros.core.impedance import ImpedanceError
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.nodes.common import (
     DIAGNOSTICS_TOPIC,
     RELIABLE_QOS,
@@ -42,42 +45,33 @@ from pegimp_ros.nodes.common import (
     result_qos,
     run_node,
 )
-from pegimp_ros.nodes.convert import (
-    parameters_from_msg,
-    result_for_command,
-    result_from_report,
-    wrench_to_msg,
+from pegimp_ros.nodes.convert import NotRun, request_from_command, trial_result, wrench_to_msg
+from pegimp_ros.robot.base import (
+    ConnectionState,
+    FriSessionState,
+    OptionValue,
+    ReportsFriStatus,
+    RobotBackend,
+    TrialRequest,
+    WrenchSample,
 )
-from pegimp_ros.robot.base import ConnectionState, Outcome, RobotBackend, TrialRequest, WrenchSample
-from pegimp_ros.robot.errors import InvalidRequestError, RobotBusyError, RobotError
-from pegimp_ros.robot.registry import BACKENDS, open_backend
-from pegimp_ros.robot.sunrise.protocol import FriStatus
+from pegimp_ros.robot.errors import (
+    BackendOptionError,
+    InvalidRequestError,
+    RobotBusyError,
+    RobotError,
+)
+from pegimp_ros.robot.registry import (
+    BACKENDS,
+    all_backend_options,
+    backend_arguments,
+    backend_help,
+    open_backend,
+)
 
-BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
-    ParameterSpec("backend", "sim", "robot backend", choices=tuple(BACKENDS)),
-    ParameterSpec("host", "127.0.0.1", "address of the Sunrise application (sunrise backend)"),
-    ParameterSpec("port", 30001, "TCP port of the Sunrise application", 1, 65535),
-    ParameterSpec("replay_data", "",
-                  "recorded data the replay backend answers from: a directory of the authors' "
-                  "parameters_<peg>.txt, one such file, a bag or a campaign directory (replay)"),
-    ParameterSpec("seed", 0, "seed of the simulated robot (sim, replay, physics)", 0, 2**31 - 1),
-    ParameterSpec("time_scale", 1.0,
-                  "simulated time per wall time: 1 = real time, 0 = as fast as possible "
-                  "(sim, replay, physics)",
-                  0.0, 1000.0),
-    ParameterSpec("wrench_rate_hz", 100.0,
-                  "wrench samples per second of trial time (sim, replay, physics); 0 streams "
-                  "none", 0.0, 1000.0),
+#: The bridge's own parameters; the backends' options come from the registry.
+COMMON_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("frame_id", "lbr_tcp", "frame_id of the published wrench"),
-    ParameterSpec("force_limit_n", 55.0,
-                  "insertion stops at this force along tool z, N (sim, replay, physics)",
-                  1.0, 150.0),
-    ParameterSpec("secret_file", "",
-                  "file holding the Sunrise shared secret; empty: $PEGIMP_SUNRISE_SECRET_FILE or "
-                  "$PEGIMP_SUNRISE_SECRET (sunrise)"),
-    ParameterSpec("connect_timeout_s", 5.0, "TCP connect timeout (sunrise)", 0.1, 120.0),
-    ParameterSpec("read_timeout_s", 2.0, "silence after which the link counts as lost (sunrise)",
-                  0.1, 120.0),
     ParameterSpec("default_trial_timeout_s", 60.0,
                   "trial time limit when a command gives timeout_s = 0", 0.1, 3600.0),
     ParameterSpec("diagnostics_period_s", 1.0, "period of /diagnostics messages", 0.05, 60.0),
@@ -85,6 +79,23 @@ BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
                   "keep the last N results for subscribers that join or come back later "
                   "(transient-local; a cell on another PC); 0 = volatile", 0, 1000),
 )
+
+
+def bridge_parameters() -> tuple[ParameterSpec, ...]:
+    """The bridge's parameter table, from the registry as it is now: ``backend`` (one of the
+    registered names), every option of every registered backend (once, naming the backends
+    that take it), then :data:`COMMON_PARAMETERS`."""
+    backend = ParameterSpec("backend", "sim", f"robot backend: {backend_help()}",
+                            choices=tuple(BACKENDS))
+    options = tuple(ParameterSpec(option.name, option.default,
+                                  f"{option.help} ({', '.join(users)})",
+                                  option.min_value, option.max_value)
+                    for option, users in all_backend_options())
+    return (backend, *options, *COMMON_PARAMETERS)
+
+
+#: The parameter table of the registered backends (``--help``, the shipped config file).
+BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = bridge_parameters()
 
 _JOIN_TIMEOUT_S: Final = 10.0
 _ACK_TIMEOUT_S: Final = 0.7
@@ -95,33 +106,27 @@ class BridgeConfig:
     """Validated parameters of the robot bridge."""
 
     backend: str
-    host: str
-    port: int
-    replay_data: str
-    seed: int
-    time_scale: float
-    wrench_rate_hz: float
     frame_id: str
-    force_limit_n: float
-    secret_file: str
-    connect_timeout_s: float
-    read_timeout_s: float
     default_trial_timeout_s: float
     diagnostics_period_s: float
-    result_history: int = 0
+    result_history: int
+    #: The chosen backend's declared options, as its constructor takes them.
+    backend_options: Mapping[str, OptionValue]
 
-    def backend_options(self) -> dict[str, Any]:
-        simulated = {"seed": self.seed, "time_scale": self.time_scale,
-                     "wrench_rate_hz": self.wrench_rate_hz, "force_limit_n": self.force_limit_n}
-        if self.backend in ("sim", "physics"):
-            return simulated
-        if self.backend == "replay":
-            if not self.replay_data:
-                raise NodeParameterError("the replay backend needs replay_data (a path)")
-            return {"replay_data": self.replay_data, **simulated}
-        return {"host": self.host, "port": self.port,
-                "connect_timeout_s": self.connect_timeout_s,
-                "read_timeout_s": self.read_timeout_s, "secret_file": self.secret_file}
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any]) -> BridgeConfig:
+        """The configuration from the declared parameters' ``values``.
+
+        :raises NodeParameterError: the chosen backend lacks a required option.
+        """
+        try:
+            options = backend_arguments(values["backend"], values)
+        except BackendOptionError as error:
+            raise NodeParameterError(str(error)) from error
+        return cls(backend=values["backend"], frame_id=values["frame_id"],
+                   default_trial_timeout_s=values["default_trial_timeout_s"],
+                   diagnostics_period_s=values["diagnostics_period_s"],
+                   result_history=values["result_history"], backend_options=options)
 
 
 def _stamp_after(start_ns: int, seconds: float) -> Time:
@@ -134,10 +139,10 @@ class RobotBridge(Node):
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("robot_bridge", **node_kwargs)
-        self.config = BridgeConfig(**declare_parameters(self, BRIDGE_PARAMETERS))
+        self.config = BridgeConfig.from_parameters(declare_parameters(self, bridge_parameters()))
         try:
             self._backend: RobotBackend = open_backend(self.config.backend,
-                                                       **self.config.backend_options())
+                                                       **self.config.backend_options)
         except (RobotError, OSError, ValueError, ImportError) as error:
             raise NodeParameterError(f"cannot open the {self.config.backend} backend: {error}") \
                 from error
@@ -148,8 +153,8 @@ class RobotBridge(Node):
         self._last_outcome = ""
         self._last_error = ""
         self._failing = False
-        self._fri_logged: FriStatus | None = None
-        self._work: queue.Queue[TrialCommand] = queue.Queue(maxsize=1)
+        self._fri_logged: FriSessionState | None = None
+        self._work: queue.Queue[tuple[TrialCommand, TrialRequest]] = queue.Queue(maxsize=1)
         self._stopping = threading.Event()
 
         self._result_pub = self.create_publisher(TrialResult, TRIAL_RESULT_TOPIC,
@@ -166,7 +171,7 @@ class RobotBridge(Node):
         self._worker.start()
         self.get_logger().info(
             f"robot bridge ready: backend={self.config.backend} "
-            + " ".join(f"{k}={v}" for k, v in self.config.backend_options().items())
+            + " ".join(f"{k}={v}" for k, v in self.config.backend_options.items())
             + f" frame_id={self.config.frame_id} commands on "
               f"{self.resolve_topic_name(TRIAL_COMMAND_TOPIC)}")
 
@@ -180,9 +185,10 @@ class RobotBridge(Node):
                                   f"{type(error).__name__}: {error}")
 
     def _accept_or_reject(self, command: TrialCommand) -> None:
-        reason = self._command_problem(command)
-        if reason:
-            self._reject(command, f"invalid trial command: {reason}")
+        try:
+            request = request_from_command(command, self.config.default_trial_timeout_s)
+        except (ImpedanceError, InvalidRequestError) as error:
+            self._reject(command, f"invalid trial command: {error}", invalid=True)
             return
         with self._state_lock:
             busy = self._in_flight
@@ -199,20 +205,7 @@ class RobotBridge(Node):
         else:
             self.get_logger().info(f"trial {command.campaign_id}/{command.trial_id} attempt "
                                    f"{command.attempt} accepted")
-            self._work.put_nowait(command)
-
-    @staticmethod
-    def _command_problem(command: TrialCommand) -> str:
-        """Why ``command`` can never run, or ''."""
-        try:
-            parameters_from_msg(command.parameters)
-            validate_peg(command.peg)
-        except ImpedanceError as error:
-            return str(error)
-        timeout = command.timeout_s
-        if math.isnan(timeout) or math.isinf(timeout) or timeout < 0.0:
-            return f"timeout_s must be finite and >= 0 (0 = default), got {timeout}"
-        return ""
+            self._work.put_nowait((command, request))
 
     def _note_internal_error(self, error: BaseException) -> None:
         with self._state_lock:
@@ -221,34 +214,31 @@ class RobotBridge(Node):
         self.get_logger().error("internal error: " + "".join(
             traceback.format_exception(type(error), error, error.__traceback__)).rstrip())
 
-    def _reject(self, command: TrialCommand, reason: str) -> None:
+    def _reject(self, command: TrialCommand, reason: str, invalid: bool = False) -> None:
         with self._state_lock:
             self._trials_rejected += 1
         self.get_logger().warning(f"trial {command.campaign_id}/{command.trial_id} "
                                   f"rejected: {reason}")
-        result = result_for_command(command, Outcome.REJECTED, reason, self.config.backend)
-        result.command_invalid = reason.startswith("invalid trial command")
-        self._publish_result(result)
+        self._result_pub.publish(self._not_run(command, NotRun(Outcome.REJECTED, reason,
+                                                               invalid)))
 
-    def _publish_result(self, result: TrialResult) -> None:
-        if not result.header.stamp.sec and not result.header.stamp.nanosec:
-            result.header.stamp = self.get_clock().now().to_msg()
-        self._result_pub.publish(result)
+    def _not_run(self, command: TrialCommand, end: NotRun) -> TrialResult:
+        """The result of a command that did not run on the backend, stamped now."""
+        return trial_result(command, end, self.config.backend, self.get_clock().now().to_msg())
 
     # --- trial worker ---------------------------------------------------------------------------
     def _work_loop(self) -> None:
         while not self._stopping.is_set():
             try:
-                command = self._work.get(timeout=0.2)
+                command, request = self._work.get(timeout=0.2)
             except queue.Empty:
                 continue
             try:
-                result = self._run(command)
+                result = self._run(command, request)
             except Exception as error:  # noqa: BLE001 - the worker must never die
                 self._note_internal_error(error)
-                result = result_for_command(command, Outcome.ABORTED,
-                                            f"bridge error: {type(error).__name__}: {error}",
-                                            self.config.backend)
+                result = self._not_run(command, NotRun(
+                    Outcome.ABORTED, f"bridge error: {type(error).__name__}: {error}"))
             finally:
                 with self._state_lock:
                     self._in_flight = None
@@ -256,26 +246,20 @@ class RobotBridge(Node):
         # A command accepted just before shutdown still gets its one result.
         while True:
             try:
-                command = self._work.get_nowait()
+                command, _ = self._work.get_nowait()
             except queue.Empty:
                 break
-            self._publish_safely(result_for_command(command, Outcome.ABORTED,
-                                                    "bridge shut down before the trial started",
-                                                    self.config.backend))
+            self._publish_safely(self._not_run(command, NotRun(
+                Outcome.ABORTED, "bridge shut down before the trial started")))
 
     def _publish_safely(self, result: TrialResult) -> None:
         try:
-            self._publish_result(result)
+            self._result_pub.publish(result)
         except Exception as error:  # noqa: BLE001 - the context may already be shut down
             self.get_logger().error(f"could not publish the result of trial "
                                     f"{result.campaign_id}/{result.trial_id}: {error}")
 
-    def _run(self, command: TrialCommand) -> TrialResult:
-        timeout = command.timeout_s if command.timeout_s > 0 else \
-            self.config.default_trial_timeout_s
-        request = TrialRequest(trial_id=command.trial_id, peg=command.peg,
-                               parameters=parameters_from_msg(command.parameters),
-                               timeout_s=timeout)
+    def _run(self, command: TrialCommand, request: TrialRequest) -> TrialResult:
         start_ns = self.get_clock().now().nanoseconds
         frame_id = self.config.frame_id
         publish = self._wrench_pub.publish
@@ -285,20 +269,17 @@ class RobotBridge(Node):
 
         try:
             report = self._backend.run_trial(request, on_wrench=on_wrench)
-        except (ImpedanceError, InvalidRequestError) as error:
-            result = result_for_command(command, Outcome.REJECTED,
-                                        f"invalid trial command: {error}", self.config.backend)
-            result.command_invalid = True
-            return result
+        except ImpedanceError as error:
+            # The Sunrise encoder, the last guard before the robot's socket, refused the set.
+            return self._not_run(command, NotRun(Outcome.REJECTED,
+                                                 f"invalid trial command: {error}", invalid=True))
         except RobotBusyError as error:
-            return result_for_command(command, Outcome.REJECTED, f"busy: {error}",
-                                      self.config.backend)
+            return self._not_run(command, NotRun(Outcome.REJECTED, f"busy: {error}"))
         except RobotError as error:
             with self._state_lock:
                 self._last_error = str(error)
                 self._failing = self._backend.closed
-            return result_for_command(command, Outcome.ABORTED, f"robot error: {error}",
-                                      self.config.backend)
+            return self._not_run(command, NotRun(Outcome.ABORTED, f"robot error: {error}"))
         with self._state_lock:
             # A set the backend refused without running it (e.g. not in the replay data) is
             # no trial: it counts as rejected, not as run.
@@ -312,15 +293,11 @@ class RobotBridge(Node):
         if report.outcome is Outcome.ABORTED:
             self.get_logger().warning(f"trial {command.campaign_id}/{command.trial_id} "
                                       f"aborted: {report.detail}")
-        result = result_from_report(command, report, stamp)
-        result.wrench_samples_expected = int(report.expected_samples)
-        result.trial_started = bool(report.started)
-        result.command_invalid = bool(report.invalid)
         if not report.samples_complete:
             self.get_logger().warning(
                 f"trial {command.campaign_id}/{command.trial_id}: wrench samples incomplete, "
                 f"{report.wrench_samples} of {report.expected_samples} received")
-        return result
+        return trial_result(command, report, self.config.backend, stamp)
 
     # --- diagnostics ----------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -351,7 +328,7 @@ class RobotBridge(Node):
             values.update(fri.diagnostic_values())
             if fri.state == "error" and level == DiagnosticStatus.OK:
                 level, message = DiagnosticStatus.WARN, f"{message}; robot FRI session error"
-        elif hasattr(self._backend, "fri_status"):
+        elif isinstance(self._backend, ReportsFriStatus):
             values["fri_state"] = "unknown (robot not connected)"
         status = DiagnosticStatus(
             level=level, name=f"{self.get_fully_qualified_name()}: robot connection",
@@ -361,10 +338,12 @@ class RobotBridge(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
 
-    def _robot_fri(self) -> FriStatus | None:
-        """The robot application's FRI session (sunrise backend), logged when it changes."""
-        fri = getattr(self._backend, "fri_status", None)
-        if not isinstance(fri, FriStatus):
+    def _robot_fri(self) -> FriSessionState | None:
+        """The robot application's FRI session (a backend that reports it), logged when it
+        changes."""
+        backend = self._backend
+        fri = backend.fri_status if isinstance(backend, ReportsFriStatus) else None
+        if fri is None:
             self._fri_logged = None
             return None
         if fri != self._fri_logged:
@@ -411,10 +390,9 @@ class RobotBridge(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run pegimp_ros robot_bridge``."""
-    return run_node(RobotBridge, args, parameters=BRIDGE_PARAMETERS,
-                    summary="Runs each TrialCommand on a robot backend (sim, sunrise, replay or "
-                            "physics) and "
-                            "publishes its TrialResult and wrench stream.")
+    return run_node(RobotBridge, args, parameters=bridge_parameters(),
+                    summary=f"Runs each TrialCommand on a robot backend ({', '.join(BACKENDS)}) "
+                            f"and publishes its TrialResult and wrench stream.")
 
 
 if __name__ == "__main__":

@@ -1,9 +1,12 @@
 """The robot backend interface: run one trial, stream wrench samples, abort, close.
 
-Backends (``sim``, ``sunrise``) subclass :class:`RobotBackend` and implement two hooks,
+Backends (``sim``, ``sunrise``, ``replay``, ``physics``) subclass :class:`RobotBackend`, describe
+themselves (``name``, ``summary``, their options, :class:`BackendOption`) and implement two hooks,
 :meth:`RobotBackend._run_trial` and :meth:`RobotBackend._close`. Everything shared lives once in
-the public methods here: re-validation of the parameter set, one-trial-at-a-time, abort, peak
-wrench bookkeeping, and the rule that a lost connection ends a trial as ABORTED, never success.
+the public methods here: one trial at a time, abort, peak wrench bookkeeping, and the rule that
+a lost connection ends a trial as ABORTED, never success. A :class:`TrialRequest` is valid by
+construction, so no backend checks it again (the Sunrise encoder does, as the last guard before
+the robot's socket).
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ClassVar, Self
+from typing import ClassVar, Final, Protocol, Self, runtime_checkable
 
 from pegimp_ros.core.impedance import ImpedanceParameters, validate_peg
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.errors import (
     BackendClosedError,
     InvalidRequestError,
@@ -32,16 +36,6 @@ from pegimp_ros.robot.errors import (
 )
 
 _LOG = logging.getLogger(__name__)
-
-
-class Outcome(enum.IntEnum):
-    """Trial outcome; values equal the ``pegimp_msgs/TrialResult`` constants."""
-
-    SUCCESS = 1
-    PARTIAL = 2
-    FAILURE = 3
-    ABORTED = 4
-    REJECTED = 5
 
 
 class ConnectionState(enum.Enum):
@@ -55,12 +49,30 @@ class ConnectionState(enum.Enum):
 
 @dataclass(frozen=True)
 class TrialRequest:
-    """One trial to run: peg, validated parameters and a wall-clock limit."""
+    """One trial to run: a known peg, a validated parameter set and a positive, finite limit.
+
+    Valid by construction (``parameters`` validated itself when it was made), so a request
+    that exists can be run.
+
+    :raises pegimp_ros.core.impedance.ImpedanceError: an unknown peg.
+    :raises InvalidRequestError: ``parameters`` not an :class:`ImpedanceParameters`, or a time
+        limit that is not positive and finite.
+    """
 
     trial_id: int
     peg: str
     parameters: ImpedanceParameters
     timeout_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.parameters, ImpedanceParameters):
+            raise InvalidRequestError(f"parameters must be an ImpedanceParameters, got "
+                                      f"{type(self.parameters).__name__}")
+        validate_peg(self.peg)
+        timeout_s = self.timeout_s
+        if not (isinstance(timeout_s, (int, float)) and timeout_s > 0.0
+                and math.isfinite(timeout_s)):
+            raise InvalidRequestError(f"timeout_s must be positive and finite, got {timeout_s}")
 
 
 @dataclass(frozen=True)
@@ -71,6 +83,44 @@ class WrenchSample:
     force: tuple[float, float, float]
     torque: tuple[float, float, float]
     tcp_z_m: float = math.nan
+
+
+#: Value types a backend option can have (those of a ROS parameter).
+OptionValue = bool | int | float | str
+
+
+@dataclass(frozen=True)
+class BackendOption:
+    """One setting a backend takes when it is opened by name (the bridge's parameters).
+
+    ``default`` is the value when opened by name (its Python type is the option's type);
+    ``min_value``/``max_value`` an inclusive range of a number; a ``required`` string option
+    has no usable empty value.
+    """
+
+    name: str
+    default: OptionValue
+    help: str
+    min_value: float | None = None
+    max_value: float | None = None
+    required: bool = False
+
+    @property
+    def value_type(self) -> type[OptionValue]:
+        """The option's type: that of its default."""
+        return type(self.default)
+
+
+#: The options every simulated stand-in (sim, replay, physics) takes.
+STAND_IN_OPTIONS: Final[tuple[BackendOption, ...]] = (
+    BackendOption("seed", 0, "seed of the simulated robot", 0, 2**31 - 1),
+    BackendOption("time_scale", 1.0, "simulated time per wall time: 1 = real time, 0 = as fast "
+                  "as possible", 0.0, 1000.0),
+    BackendOption("wrench_rate_hz", 100.0, "wrench samples per second of trial time; 0 streams "
+                  "none", 0.0, 1000.0),
+    BackendOption("force_limit_n", 55.0, "insertion stops at this force along tool z, N",
+                  1.0, 150.0),
+)
 
 
 def check_stand_in_options(time_scale: float, wrench_rate_hz: float,
@@ -186,25 +236,46 @@ class _PeakTracker:
                 self.torque[axis] = sample.torque[axis]
 
 
-def _validated(request: TrialRequest) -> TrialRequest:
-    """``request`` with its parameter set, peg and time limit checked again.
+class FriSessionState(Protocol):
+    """A robot application's FRI session as a backend reports it (sunrise: ``FriStatus``)."""
 
-    :raises pegimp_ros.core.impedance.ImpedanceError: invalid parameters or peg.
-    :raises InvalidRequestError: a time limit that is not positive and finite.
-    """
-    parameters = ImpedanceParameters.from_sequence(request.parameters.as_tuple())
-    peg = validate_peg(request.peg)
-    timeout_s = request.timeout_s
-    if not (isinstance(timeout_s, (int, float)) and timeout_s > 0.0 and math.isfinite(timeout_s)):
-        raise InvalidRequestError(f"timeout_s must be positive and finite, got {timeout_s}")
-    return TrialRequest(request.trial_id, peg, parameters, timeout_s)
+    @property
+    def state(self) -> str:
+        """Session state name; ``"error"`` when the session failed."""
+        ...
+
+    def describe(self) -> str:
+        """One line for a log."""
+        ...
+
+    def diagnostic_values(self) -> dict[str, str]:
+        """Key/value pairs for ``/diagnostics``."""
+        ...
+
+
+@runtime_checkable
+class ReportsFriStatus(Protocol):
+    """Capability of a backend that knows the robot application's FRI session (sunrise)."""
+
+    @property
+    def fri_status(self) -> FriSessionState | None:
+        """The session as last reported; None while not known (not connected)."""
+        ...
 
 
 class RobotBackend(ABC):
-    """Runs impedance trials on a robot or a stand-in. Thread-safe ``abort`` and ``close``."""
+    """Runs impedance trials on a robot or a stand-in. Thread-safe ``abort`` and ``close``.
 
-    #: Registry name of the backend (``sim``, ``sunrise``).
+    A subclass describes itself for the registry (``robot/registry.py``): ``name``, a one-line
+    ``summary`` and the ``options`` its constructor takes when opened by name.
+    """
+
+    #: Registry name of the backend (``sim``, ``sunrise``, ``replay``, ``physics``).
     name: ClassVar[str] = "abstract"
+    #: One line saying what the backend is (``--backend`` help).
+    summary: ClassVar[str] = ""
+    #: Constructor keyword options when opened by name (the bridge declares them).
+    options: ClassVar[tuple[BackendOption, ...]] = ()
     # Class-level default so that a half-built instance never runs _close().
     _closed: bool = True
 
@@ -219,15 +290,12 @@ class RobotBackend(ABC):
                   on_wrench: WrenchCallback | None = None) -> BackendResult:
         """Run one trial, calling ``on_wrench`` for each streamed sample, and report it.
 
-        The parameter set and peg are validated again here, so an invalid set never reaches a
-        backend hook. A lost connection or a timeout ends the trial as ABORTED.
+        ``request`` is valid by construction (:class:`TrialRequest`). A lost connection or a
+        timeout ends the trial as ABORTED.
 
-        :raises pegimp_ros.core.impedance.ImpedanceError: invalid parameters or peg.
-        :raises InvalidRequestError: a time limit that is not positive and finite.
         :raises RobotBusyError: a trial is already running.
         :raises BackendClosedError: the backend was closed.
         """
-        checked = _validated(request)
         self._claim()
         peaks = _PeakTracker()
 
@@ -237,7 +305,7 @@ class RobotBackend(ABC):
                 on_wrench(sample)
 
         try:
-            end = self._run_hook(checked, emit)
+            end = self._run_hook(request, emit)
         finally:
             with self._lock:
                 self._busy = False
@@ -245,7 +313,7 @@ class RobotBackend(ABC):
             end = dataclasses.replace(end, outcome=Outcome.ABORTED, detail="aborted")
         expected = peaks.count if end.expected_samples is None else end.expected_samples
         return BackendResult(
-            trial_id=checked.trial_id, peg=checked.peg, parameters=checked.parameters,
+            trial_id=request.trial_id, peg=request.peg, parameters=request.parameters,
             outcome=end.outcome, detail=end.detail, duration_s=end.duration_s,
             insertion_depth_m=end.insertion_depth_m, final_z_m=end.final_z_m,
             peak_force=(peaks.force[0], peaks.force[1], peaks.force[2]),
@@ -328,7 +396,7 @@ class RobotBackend(ABC):
     @abstractmethod
     def _run_trial(self, request: TrialRequest, emit: WrenchCallback,
                    abort_event: threading.Event, deadline: float) -> RobotSideResult:
-        """Run the validated trial until it ends, ``abort_event`` is set or ``deadline``.
+        """Run the trial until it ends, ``abort_event`` is set or ``deadline``.
 
         ``deadline`` is a ``time.monotonic()`` value. Raise :class:`RobotConnectionError` when
         the link is lost and :class:`RobotTimeoutError` when the deadline passes.

@@ -41,3 +41,7 @@ class RobotUnreachableError(RobotConnectionError):
 
 class RobotUnreachableTimeoutError(RobotUnreachableError, RobotTimeoutError):
     """No connection to the robot side in time: the trial never reached the robot."""
+
+
+class BackendOptionError(RobotError, ValueError):
+    """A backend option without a usable value, or declared differently by two backends."""

@@ -2,17 +2,19 @@
 
 Same interface and streaming rules as ``sim`` (docs/sim.md): deterministic for (seed, peg,
 trial id, parameters); ``time_scale`` paces the series against wall time; ``abort()`` and the
-trial deadline are checked every 50 ms of simulated time. MuJoCo is imported by this module,
-which the registry imports only when ``physics`` is chosen.
+trial deadline are checked every 50 ms of simulated time. MuJoCo is imported when a backend
+is made, not with this module, so that the registry can read the class's options cheaply.
 """
 
 from __future__ import annotations
 
 import math
 import threading
+from typing import TYPE_CHECKING
 
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.base import (
-    Outcome,
+    STAND_IN_OPTIONS,
     Pacer,
     RobotBackend,
     RobotSideResult,
@@ -21,10 +23,12 @@ from pegimp_ros.robot.base import (
     WrenchSample,
     check_stand_in_options,
 )
-from pegimp_ros.robot.physics.engine import PegCell, PhysicsTrace, TrialAborted
 from pegimp_ros.robot.physics.model import PhysicsParameters, SolverSettings
 from pegimp_ros.robot.sim.backend import trial_rng
 from pegimp_ros.robot.sim.trajectory import PHASES, Z_ENTRY
+
+if TYPE_CHECKING:
+    from pegimp_ros.robot.physics.engine import PegCell, PhysicsTrace
 
 
 class PhysicsBackend(RobotBackend):
@@ -39,11 +43,16 @@ class PhysicsBackend(RobotBackend):
     """
 
     name = "physics"
+    summary = "MuJoCo contact simulation"
+    options = STAND_IN_OPTIONS
 
     def __init__(self, seed: int = 0, time_scale: float = 0.0, wrench_rate_hz: float = 100.0,
                  force_limit_n: float = 55.0, physics: PhysicsParameters | None = None,
                  solver: SolverSettings | None = None) -> None:
         check_stand_in_options(time_scale, wrench_rate_hz, force_limit_n)
+        from pegimp_ros.robot.physics import engine  # MuJoCo, only once a backend is made
+
+        self._engine = engine
         self.seed = int(seed)
         self.time_scale = float(time_scale)
         self.wrench_rate_hz = float(wrench_rate_hz)
@@ -55,7 +64,7 @@ class PhysicsBackend(RobotBackend):
 
     def _cell(self, peg: str) -> PegCell:
         if peg not in self._cells:
-            self._cells[peg] = PegCell(peg, self.physics, self.solver)
+            self._cells[peg] = self._engine.PegCell(peg, self.physics, self.solver)
         return self._cells[peg]
 
     def simulate(self, request: TrialRequest) -> PhysicsTrace:
@@ -84,13 +93,13 @@ class PhysicsBackend(RobotBackend):
         def on_chunk(sim_t: float) -> None:
             flush(sim_t)
             if pacer.wait_until(sim_t):
-                raise TrialAborted(sim_t)
+                raise self._engine.TrialAborted(sim_t)
             pacer.check_deadline(sim_t)
 
         try:
             trace = cell.run(request.parameters, rng, self.wrench_rate_hz, self.force_limit_n,
                              on_chunk, abort_event)
-        except TrialAborted as aborted:
+        except self._engine.TrialAborted as aborted:
             sim_t = float(aborted.args[0])
             z = cell.tip_z()
             return RobotSideResult(Outcome.ABORTED, f"aborted at simulated t={sim_t:.2f} s",

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.robot.base import Outcome
+from pegimp_ros.core.outcome import outcome_from_final_z
 from pegimp_ros.robot.physics.model import (
     PEG_LENGTH_M,
     PhysicsParameters,
@@ -49,8 +49,6 @@ from pegimp_ros.robot.sim.trajectory import (
     SLIDE_XY_M,
     SLIDE_Z_M,
     Z_ENTRY,
-    Z_PARTIAL,
-    Z_SUCCESS,
     Z_SURFACE,
     SimTrace,
 )
@@ -80,15 +78,6 @@ class PhysicsTrace(SimTrace):
     max_penetration_m: float = 0.0
     #: Deepest penetration including the lift (wedged pegs pulled out).
     lift_penetration_m: float = 0.0
-
-
-def classify(final_z_m: float) -> Outcome:
-    """The authors' depth rule: success below -200 mm, partial below -180 mm."""
-    if final_z_m < Z_SUCCESS:
-        return Outcome.SUCCESS
-    if final_z_m < Z_PARTIAL:
-        return Outcome.PARTIAL
-    return Outcome.FAILURE
 
 
 def _min_jerk(s: float) -> float:
@@ -277,7 +266,7 @@ class PegCell:
         # compliance centre's A (z), B (y), C (x) joint axes, reordered to x, y, z.
         torque = wrench_arr[:, [5, 4, 3]]
         self._trace = PhysicsTrace(
-            outcome=classify(final_z), final_z_m=final_z,
+            outcome=outcome_from_final_z(final_z), final_z_m=final_z,
             insertion_depth_m=max(0.0, Z_ENTRY - final_z), duration_s=duration,
             end_reason=end_reason, t_s=np.asarray(samples.t, dtype=float),
             force=wrench_arr[:, :3].copy(), torque=torque.copy(),

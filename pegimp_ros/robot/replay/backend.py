@@ -14,7 +14,14 @@ import math
 import os
 import threading
 
-from pegimp_ros.robot.base import Outcome, RobotSideResult, TrialRequest, WrenchCallback
+from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.robot.base import (
+    STAND_IN_OPTIONS,
+    BackendOption,
+    RobotSideResult,
+    TrialRequest,
+    WrenchCallback,
+)
 from pegimp_ros.robot.replay.data import RecordedTrial, ReplayData
 from pegimp_ros.robot.sim.backend import SimBackend, trial_rng
 from pegimp_ros.robot.sim.trajectory import SimTrace, simulate
@@ -35,6 +42,13 @@ class ReplayBackend(SimBackend):
     """
 
     name = "replay"
+    summary = "answers from recorded data"
+    options = (
+        BackendOption("replay_data", "", "recorded data the replay backend answers from: a "
+                      "directory of the authors' parameters_<peg>.txt, one such file, a bag or a "
+                      "campaign directory", required=True),
+        *STAND_IN_OPTIONS,
+    )
 
     def __init__(self, replay_data: str | os.PathLike[str] | ReplayData, seed: int = 0,
                  time_scale: float = 0.0, wrench_rate_hz: float = 100.0,

@@ -16,7 +16,7 @@ from typing import Final
 import numpy as np
 
 from pegimp_ros.core.impedance import PARAMETER_NAMES, PEGS, ImpedanceParameters, validate_peg
-from pegimp_ros.robot.base import Outcome
+from pegimp_ros.core.outcome import Outcome
 
 #: Most decimals a resolution is looked for with (finer data is compared at 1e-6).
 MAX_DECIMALS: Final = 6

@@ -15,8 +15,9 @@ from typing import Final
 import numpy as np
 
 from pegimp_ros.core.impedance import PEGS, ImpedanceParameters, validate_peg
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.base import (
-    Outcome,
+    STAND_IN_OPTIONS,
     Pacer,
     RobotBackend,
     RobotSideResult,
@@ -69,6 +70,8 @@ class SimBackend(RobotBackend):
     """
 
     name = "sim"
+    summary = "the simulated robot (fitted outcome model)"
+    options = STAND_IN_OPTIONS
 
     def __init__(self, seed: int = 0, time_scale: float = 0.0, wrench_rate_hz: float = 100.0,
                  force_limit_n: float = 55.0,

@@ -15,7 +15,8 @@ from typing import Final
 import numpy as np
 
 from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, RobotSideResult
+from pegimp_ros.core.outcome import Z_PARTIAL_M, Z_SUCCESS_M, Outcome
+from pegimp_ros.robot.base import RobotSideResult
 
 # --- frame (metres, authors' world frame as reconstructed for the sim) ----------------------------
 Z_START: Final = -0.130          #: TCP z at the start configuration q0.
@@ -23,8 +24,7 @@ Z_ABOVE: Final = Z_START - 0.020  #: after step 2 (20 mm down).
 Z_SURFACE: Final = -0.1515       #: top of the part: the slide touches it here.
 Z_ENTRY: Final = -0.154          #: bottom of the entry chamfer = hole entry; depth 0 here.
 Z_BOTTOM: Final = -0.215         #: bottom of the hole.
-Z_SUCCESS: Final = -0.200        #: success if the final z is below this (authors' rule).
-Z_PARTIAL: Final = -0.180        #: partial success if below this (authors' rule).
+# Success and partial thresholds: the authors' depth rule, core.outcome (Z_SUCCESS_M, Z_PARTIAL_M).
 #: Distance kept from the thresholds when placing the final z, so the outcome is unambiguous.
 THRESHOLD_MARGIN: Final = 0.0005
 
@@ -92,11 +92,12 @@ def draw_final_z(outcome: Outcome, rng: np.random.Generator) -> float:
         # Most successes reach the bottom; some stop (wedged) between bottom and threshold.
         if rng.random() < 0.6:
             return Z_BOTTOM
-        return float(rng.uniform(Z_BOTTOM, Z_SUCCESS - THRESHOLD_MARGIN))
+        return float(rng.uniform(Z_BOTTOM, Z_SUCCESS_M - THRESHOLD_MARGIN))
     if outcome is Outcome.PARTIAL:
-        return float(rng.uniform(Z_SUCCESS + THRESHOLD_MARGIN, Z_PARTIAL - THRESHOLD_MARGIN))
+        return float(rng.uniform(Z_SUCCESS_M + THRESHOLD_MARGIN,
+                                 Z_PARTIAL_M - THRESHOLD_MARGIN))
     if outcome is Outcome.FAILURE:
-        return float(rng.uniform(Z_PARTIAL + THRESHOLD_MARGIN, Z_ENTRY - 0.001))
+        return float(rng.uniform(Z_PARTIAL_M + THRESHOLD_MARGIN, Z_ENTRY - 0.001))
     raise ValueError(f"no final position for outcome {outcome.name}")
 
 

@@ -22,9 +22,10 @@ import time
 from dataclasses import dataclass
 from typing import Final
 
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.base import (
+    BackendOption,
     ConnectionState,
-    Outcome,
     RobotBackend,
     RobotSideResult,
     TrialRequest,
@@ -79,6 +80,16 @@ class SunriseBackend(RobotBackend):
     """
 
     name = "sunrise"
+    summary = "a KUKA Sunrise controller over TCP"
+    options = (
+        BackendOption("host", "127.0.0.1", "address of the Sunrise application"),
+        BackendOption("port", 30001, "TCP port of the Sunrise application", 1, 65535),
+        BackendOption("connect_timeout_s", 5.0, "TCP connect timeout", 0.1, 120.0),
+        BackendOption("read_timeout_s", 2.0, "silence after which the link counts as lost",
+                      0.1, 120.0),
+        BackendOption("secret_file", "", "file holding the Sunrise shared secret; empty: "
+                      "$PEGIMP_SUNRISE_SECRET_FILE or $PEGIMP_SUNRISE_SECRET"),
+    )
 
     def __init__(self, host: str = "127.0.0.1", port: int = 30001,
                  connect_timeout_s: float = 5.0, read_timeout_s: float = 2.0,
@@ -164,7 +175,7 @@ class SunriseBackend(RobotBackend):
         rid = self._new_id()
         robot_timeout = min(request.timeout_s, p.MAX_TRIAL_TIMEOUT_S)
         run = p.RunTrial(rid, request.trial_id, request.peg, robot_timeout, request.parameters)
-        line = p.encode(run)  # validates again before anything touches the socket
+        line = p.encode(run)  # the last guard: the encoder checks the set before the socket
         self._drain_inbox()
         self._ensure_connected(deadline)
         self._active_rid = rid

@@ -3,10 +3,14 @@
 #   pegimp run robot_bridge --ros-args --params-file config/robot_bridge.yaml
 # For several cells start one bridge per namespace: --ros-args -r __ns:=/cell1 ...
 # (the "/**" key applies these values in any namespace).
+# The parameters are the registry's (pegimp_ros/robot/registry.py): `backend`, then the options
+# each backend class declares (its `options`), then the bridge's own. `pegimp run robot_bridge
+# --help` lists them all with the backends that take each; the bridge ignores the options of
+# the backends not chosen.
 /**:
   ros__parameters:
-    backend: sim            # sim | sunrise | replay | physics
-    # sunrise: the Sunrise application's command channel (docs/sunrise_protocol.md)
+    backend: sim            # a name in robot/registry.py BACKENDS: sim | sunrise | replay | physics
+    # sunrise options: the Sunrise application's command channel (docs/sunrise_protocol.md)
     host: 127.0.0.1
     port: 30001
     connect_timeout_s: 5.0
@@ -14,14 +18,14 @@
     # shared secret of the Sunrise channel: a file whose first line is the secret; empty reads
     # $PEGIMP_SUNRISE_SECRET_FILE, else $PEGIMP_SUNRISE_SECRET (never put the secret itself here)
     secret_file: ""
-    # replay: recorded data to answer from (docs/adaptive.md)
+    # replay option: recorded data to answer from (docs/adaptive.md)
     replay_data: ""
-    # sim, replay, physics: the simulated stand-ins (docs/sim.md, docs/physics.md)
+    # sim, replay, physics options: the simulated stand-ins (docs/sim.md, docs/physics.md)
     seed: 0
     time_scale: 1.0         # 1 = real time (~22 s per trial), 0 = as fast as possible
     wrench_rate_hz: 100.0
     force_limit_n: 55.0
-    # both
+    # the bridge itself, whatever the backend
     frame_id: lbr_tcp
     default_trial_timeout_s: 60.0
     diagnostics_period_s: 1.0

@@ -76,7 +76,7 @@ class ClashingEchoBackend(EchoBackend):
 @pytest.fixture
 def echo_registered(monkeypatch: pytest.MonkeyPatch) -> None:
     """``echo`` in the registry, as a new backend's entry would put it there."""
-    monkeypatch.setitem(BACKENDS, "echo", (__name__, "EchoBackend"))  # type: ignore[index]
+    monkeypatch.setitem(BACKENDS, "echo", (__name__, "EchoBackend"))
 
 
 def _flat(text: str) -> str:
@@ -114,7 +114,7 @@ def test_a_registered_backend_is_a_backend_choice_with_its_summary(
 
 def test_two_backends_declaring_one_option_differently_is_an_error(
         echo_registered: None, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(BACKENDS, "clash", (__name__, "ClashingEchoBackend"))  # type: ignore[index]
+    monkeypatch.setitem(BACKENDS, "clash", (__name__, "ClashingEchoBackend"))
     with pytest.raises(BackendOptionError, match="echo_level"):
         all_backend_options()
 

@@ -22,7 +22,7 @@ float64 duration_s
 float64 insertion_depth_m
 # Peak external wrench during the trial (N, Nm), per axis by magnitude.
 geometry_msgs/Wrench peak_wrench
-# Backend that ran the trial: sim | sunrise
+# Registry name of the backend that ran the trial (e.g. sim, sunrise)
 string backend
 # Final TCP z in the cell's task frame, m (success below -0.200, partial below -0.180).
 float64 final_z_m

@@ -22,7 +22,8 @@ import threading
 import time
 from typing import Final
 
-from pegimp_ros.robot.base import BackendResult, Outcome, TrialRequest, WrenchSample
+from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.robot.base import BackendResult, TrialRequest, WrenchSample
 from pegimp_ros.robot.errors import RobotError
 from pegimp_ros.robot.sim.backend import SimBackend
 from pegimp_ros.robot.sunrise import protocol as p

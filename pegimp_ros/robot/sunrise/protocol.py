@@ -4,7 +4,7 @@ ROS-free. :func:`encode` turns a message object into one ``\\n``-terminated US-A
 :func:`decode` turns one line (without its ``\\n``) back into a message object, and
 :class:`LineReader` reassembles lines from TCP segments and rejects oversized ones. Encoding a
 :class:`RunTrial` re-validates its parameter set through :mod:`pegimp_ros.core.impedance`, so an
-invalid set can never be serialised.
+invalid set can never be serialised: the last guard before the robot's socket.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,
     ImpedanceError,
     ImpedanceParameters,
+    check_value,
     validate_peg,
 )
 from pegimp_ros.robot.base import WrenchSample
@@ -415,13 +416,14 @@ def _encode_fields(message: Message) -> str:
 def _encode_run(message: RunTrial) -> str:
     if not isinstance(message.parameters, ImpedanceParameters):
         raise ImpedanceError("RUN needs an ImpedanceParameters value")
-    # Validate again: a value object is immutable, but this is the last gate before a socket.
-    parameters = ImpedanceParameters.from_sequence(message.parameters.as_tuple())
+    # Check every value again: the last guard before the robot's socket (an ImpedanceParameters
+    # is valid by construction, but one can be forged around its constructor).
+    checked = [check_value(n, v) for n, v in zip(PARAMETER_NAMES, message.parameters.as_tuple())]
     peg = validate_peg(message.peg)
     timeout = float(message.timeout_s)
     if not (0.0 < timeout <= MAX_TRIAL_TIMEOUT_S):
         raise ValueError(f"timeout_s must be in (0, {MAX_TRIAL_TIMEOUT_S:g}], got {timeout}")
-    values = " ".join(_fmt_num(v, n) for n, v in zip(PARAMETER_NAMES, parameters.as_tuple()))
+    values = " ".join(_fmt_num(v, n) for n, v in zip(PARAMETER_NAMES, checked))
     return (f"RUN {_fmt_id(message.request_id, 'request_id')} "
             f"{_fmt_id(message.trial_id, 'trial_id', 0, MAX_TRIAL_ID)} {peg} "
             f"{_fmt_num(timeout, 'timeout_s')} {values}")

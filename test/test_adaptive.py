@@ -7,8 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters, validate_array
-from pegimp_ros.learning.adaptive import (
+from pegimp_ros.adaptive.learner import (
     AdaptiveLearner,
     Finished,
     bootstrap_index,
@@ -16,6 +15,7 @@ from pegimp_ros.learning.adaptive import (
     prior_probability,
     random_order_trials,
 )
+from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters, validate_array
 
 
 def region_outcome(x: np.ndarray) -> str:
@@ -26,7 +26,7 @@ def region_outcome(x: np.ndarray) -> str:
 
 
 def synthetic_pool(seed: int = 0, n: int = 3000) -> np.ndarray:
-    from pegimp_ros.learning.adaptive import draw_free_candidates
+    from pegimp_ros.adaptive.learner import draw_free_candidates
 
     return draw_free_candidates(np.random.default_rng(seed), n)
 
@@ -158,8 +158,8 @@ def test_map_goal_learns_a_ranking_of_the_untried_sets() -> None:
 
 
 def test_campaign_options_build_the_learner(tmp_path) -> None:
+    from pegimp_ros.adaptive.pools import AdaptiveSetupError, learner_for_campaign
     from pegimp_ros.core.paper_data import write_paper_file
-    from pegimp_ros.learning.adaptive_setup import AdaptiveSetupError, learner_for_campaign
 
     pool = synthetic_pool(n=30)
     ok = np.array([region_outcome(x) == "SUCCESS" for x in pool])

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pegimp_ros.campaign.adaptive import AdaptivePlanner
+from pegimp_ros.adaptive.planner import AdaptivePlanner
 from pegimp_ros.campaign.config import CampaignConfig
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
 from pegimp_ros.campaign.store import CampaignStore

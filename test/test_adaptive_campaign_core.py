@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pegimp_ros.campaign.adaptive import AdaptivePlanner
+from pegimp_ros.adaptive.planner import AdaptivePlanner
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.campaign.plan import build_plan
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, Dispatch

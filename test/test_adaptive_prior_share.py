@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pegimp_ros.learning.adaptive import (
+from pegimp_ros.adaptive.learner import (
     AdaptiveLearner,
     Finished,
     draw_free_candidates,
@@ -40,7 +40,7 @@ def outcome(x: np.ndarray, successes: bool) -> str:
 
 
 def trials(n: int, successes: bool) -> tuple[np.ndarray, np.ndarray]:
-    from pegimp_ros.learning.adaptive import OUTCOME_VALUE
+    from pegimp_ros.adaptive.learner import OUTCOME_VALUE
 
     x = draw_free_candidates(np.random.default_rng(1), n)
     y = np.array([OUTCOME_VALUE[outcome(row, successes)] for row in x])

@@ -95,7 +95,7 @@ def test_raised_budget_on_resume_is_reported_beside_the_created_one(paper_data_d
 
 
 def test_a_torn_run_record_is_skipped_and_the_next_run_is_kept(tmp_path):
-    from pegimp_ros.campaign.adaptive import RUNS_FILE, read_runs, record_run
+    from pegimp_ros.adaptive.planner import RUNS_FILE, read_runs, record_run
     from pegimp_ros.campaign.config import CampaignConfig
 
     def config(budget: int) -> CampaignConfig:

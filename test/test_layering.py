@@ -1,18 +1,27 @@
 """The package's layering (docs/architecture.md), checked on every module's imports.
 
-core  <-  robot, campaign, bag, learning, analysis  <-  nodes  <-  cli
+core 0 <- bag 1 <- records 2 <- robot, learning 3 <- campaign, analysis 4 <- adaptive 5
+    <- nodes 6 <- cli 7
 
-A layer imports its own layer and the ones below it; the five middle layers may import one
-another. ROS (rclpy, pegimp_msgs, the ROS message packages) is imported by nodes and cli only;
-a middle layer may import ``rclpy.serialization`` and message classes inside a function, to turn
+A package (a top-level subpackage of pegimp_ros) imports its own modules and packages of a
+lower rank only; packages of one rank do not import each other. Every import counts: at module
+level, inside a function (lazy) and under ``if TYPE_CHECKING:``. Because the order is strict,
+the package-level import graph has no cycle;
+:func:`test_packages_import_one_another_without_a_cycle` checks that on its own and names the
+cycle's path. In the graph, imports under
+``TYPE_CHECKING`` are left out (they never run, so they cannot make an import cycle), and so
+are the imports listed in ``KNOWN_EXCEPTIONS`` while they last.
+
+ROS (rclpy, pegimp_msgs, the ROS message packages) is imported by nodes and cli only; a middle
+layer may import ``rclpy.serialization`` and message classes inside a function, to turn
 messages into bag records and back (no node, no DDS). core never imports ROS. torch is for
-learning only, MuJoCo for robot.physics only. Imports inside functions count like any other.
+learning only, MuJoCo for robot.physics only.
 """
 
 from __future__ import annotations
 
 import ast
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping, Set
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -22,10 +31,10 @@ import pytest
 REPO: Final = Path(__file__).resolve().parent.parent
 PACKAGE: Final = "pegimp_ros"
 
-#: Rank of each layer: a module may import a layer of lower rank, its own layer, and (rank 1
-#: only) the other rank-1 layers. ``pegimp_ros/__init__.py`` itself counts as core.
-LAYER_RANK: Final = {"core": 0, "robot": 1, "campaign": 1, "bag": 1, "learning": 1,
-                     "analysis": 1, "nodes": 2, "cli": 3}
+#: Rank of each layer (top-level subpackage): a module may import its own layer and layers of
+#: a lower rank, never one of its own rank or above. ``pegimp_ros/__init__.py`` counts as core.
+LAYER_RANK: Final = {"core": 0, "bag": 1, "records": 2, "robot": 3, "learning": 3,
+                     "campaign": 4, "analysis": 4, "adaptive": 5, "nodes": 6, "cli": 7}
 ROS_LAYERS: Final = frozenset({"nodes", "cli"})
 #: ROS at run time (plus every ``*_msgs``/``*_srvs``/``*_interfaces`` package). Not here:
 #: ament_index_python, a lookup of installed files (message definitions, share directories).
@@ -38,10 +47,13 @@ CONFINED: Final = {"torch": ("learning",), "mujoco": ("robot.physics",)}
 
 #: Imports that run against the layering today, each with why: (file, imported module) -> reason.
 #: The suite fails when one of them is gone, so that the entry goes too.
+_RECORDS = "removed by the records layer"
 KNOWN_EXCEPTIONS: Final = {
     ("pegimp_ros/bag/topics.py", "rclpy.qos"):
         "QoS conversion between rclpy profiles and the bag's metadata, for the recorder node "
         "and `pegimp bag play` (cli/bag.py imports it from here)",
+    ("pegimp_ros/robot/replay/data.py", "pegimp_ros.campaign.store"): _RECORDS,
+    ("pegimp_ros/robot/replay/data.py", "pegimp_ros.learning.datasets"): _RECORDS,
 }
 
 
@@ -125,8 +137,10 @@ def _layer_rule(own: str, target_layer: str) -> str:
     if target_layer == own:
         return ""
     own_rank, target_rank = LAYER_RANK[own], LAYER_RANK[target_layer]
-    if target_rank < own_rank or own_rank == target_rank == 1:
+    if target_rank < own_rank:
         return ""
+    if target_rank == own_rank:
+        return f"{own} may not import {target_layer} (a layer of the same rank {own_rank})"
     return f"{own} may not import {target_layer} (a layer above it)"
 
 
@@ -186,6 +200,60 @@ def all_violations() -> dict[tuple[str, str], list[str]]:
     return found
 
 
+def import_edges(source: str, module: str, is_package: bool = False) -> list[tuple[str, Import]]:
+    """``(imported layer, import)`` for each import of ``module`` that runs (at module level or
+    inside a function, not only under ``TYPE_CHECKING``) and reaches another layer."""
+    own = layer_of(module)
+    edges = []
+    for imported in imports_of(source, module, is_package):
+        target = layer_of(imported.module)
+        if target is not None and target != own and not imported.type_only:
+            edges.append((target, imported))
+    return edges
+
+
+def package_graph() -> dict[str, dict[str, str]]:
+    """The package-level import graph: layer -> {layer it imports: ``file:line`` of the first
+    such import}, without the imports in ``KNOWN_EXCEPTIONS``."""
+    graph: dict[str, dict[str, str]] = {}
+    for path in package_modules():
+        label = path.relative_to(REPO).as_posix()
+        module = module_name(path, REPO)
+        own = graph.setdefault(str(layer_of(module)), {})
+        for target, imported in import_edges(path.read_text(encoding="utf-8"), module,
+                                             path.name == "__init__.py"):
+            if (label, imported.module) not in KNOWN_EXCEPTIONS:
+                own.setdefault(target, f"{label}:{imported.line}")
+    return graph
+
+
+def find_cycle(graph: Mapping[str, Set[str] | Mapping[str, str]]) -> list[str] | None:
+    """A cycle of ``graph`` (node -> the nodes it imports) as its path ``[a, b, ..., a]``;
+    ``None`` when there is none. Depth first, nodes in sorted order (the same answer each run)."""
+    done: set[str] = set()
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        path.append(node)
+        for successor in sorted(graph.get(node, ())):
+            if successor in path:
+                return path[path.index(successor):] + [successor]
+            if successor not in done:
+                found = visit(successor)
+                if found is not None:
+                    return found
+        path.pop()
+        done.add(node)
+        return None
+
+    for start in sorted(graph):
+        if start not in done:
+            cycle = visit(start)
+            if cycle is not None:
+                return cycle
+    return None
+
+
 # -- the package ---------------------------------------------------------------------------------
 
 def test_every_subpackage_has_a_layer():
@@ -202,6 +270,13 @@ def test_imports_follow_the_layering():
     new = [line for key, lines in sorted(found.items()) if key not in KNOWN_EXCEPTIONS
            for line in lines]
     assert not new, "imports against the layering (docs/architecture.md):\n" + "\n".join(new)
+
+
+def test_packages_import_one_another_without_a_cycle():
+    graph = package_graph()
+    cycle = find_cycle(graph)
+    assert cycle is None, "the packages import one another in a cycle: " + " -> ".join(
+        [cycle[0]] + [f"{b} ({graph[a][b]})" for a, b in zip(cycle, cycle[1:])])
 
 
 def test_known_exceptions_still_exist():
@@ -236,6 +311,19 @@ def test_known_exceptions_still_exist():
      "subpackage without a layer"),
     ("pegimp_ros.bag.reader", "class R:\n    def f(self):\n        lambda: __import__('os')\n"
      "        import std_srvs.srv\n", "bag imports ROS inside a function"),
+    ("pegimp_ros.robot.replay.data", "def f():\n    from pegimp_ros.campaign.store import x\n",
+     "robot may not import campaign (a layer above it)"),
+    ("pegimp_ros.robot.replay.data", "def f():\n    from pegimp_ros.learning import datasets\n",
+     "robot may not import learning (a layer of the same rank 3)"),
+    ("pegimp_ros.campaign.scheduler", "from typing import TYPE_CHECKING\n"
+     "if TYPE_CHECKING:\n    from pegimp_ros.adaptive.planner import AdaptivePlanner\n",
+     "campaign may not import adaptive (a layer above it)"),
+    ("pegimp_ros.analysis.table", "from pegimp_ros.campaign.store import read_results\n",
+     "analysis may not import campaign (a layer of the same rank 4)"),
+    ("pegimp_ros.records.reader", "def f():\n    from pegimp_ros.robot.base import Outcome\n",
+     "records may not import robot (a layer above it)"),
+    ("pegimp_ros.learning.datasets", "from ..adaptive.learner import AdaptiveLearner\n",
+     "learning may not import adaptive (a layer above it)"),
 ])
 def test_checker_flags_an_import_against_the_layering(module, source, expected):
     found = violations(source, module)
@@ -247,7 +335,11 @@ def test_checker_flags_an_import_against_the_layering(module, source, expected):
     ("pegimp_ros.nodes.recorder", "import rclpy\nfrom pegimp_msgs.msg import TrialResult\n"),
     ("pegimp_ros.cli.campaign", "from pegimp_ros.nodes import common\nimport rclpy\n"),
     ("pegimp_ros.robot.base", "from pegimp_ros.core.impedance import ImpedanceParameters\n"),
-    ("pegimp_ros.robot.replay.data", "def f():\n    from pegimp_ros.campaign.store import x\n"),
+    ("pegimp_ros.robot.replay.data", "def f():\n    from pegimp_ros.records import reader\n"),
+    ("pegimp_ros.adaptive.planner", "from pegimp_ros.campaign.store import CampaignStore\n"
+     "from pegimp_ros.learning.service import FeasibilityModel\n"),
+    ("pegimp_ros.nodes.adaptive_parameters", "from pegimp_ros.adaptive import planner\n"),
+    ("pegimp_ros.records.reader", "from pegimp_ros.bag.reader import read_messages\n"),
     ("pegimp_ros.campaign.bag_check",
      "def f():\n    from rclpy.serialization import deserialize_message\n"
      "    from pegimp_msgs.msg import TrialResult\n"),
@@ -271,3 +363,40 @@ def test_checker_resolves_relative_imports():
     assert [module for _, module, _ in package] == ["pegimp_ros.cli"]
     absolute = violations("from pegimp_ros import nodes\n", "pegimp_ros.core.impedance")
     assert [module for _, module, _ in absolute] == ["pegimp_ros.nodes"]
+
+
+# -- the cycle check, on graphs and sources made up for it ---------------------------------------
+
+@pytest.mark.parametrize("graph, cycle", [
+    ({"a": {"b"}, "b": {"a"}}, ["a", "b", "a"]),
+    ({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}, ["a", "b", "c", "a"]),
+    ({"a": {"b"}, "b": {"c"}, "c": {"b"}}, ["b", "c", "b"]),
+    ({"a": {"b", "c"}, "b": {"d"}, "c": {"d"}, "d": {"b"}}, ["b", "d", "b"]),
+])
+def test_cycle_detector_finds_the_cycle_and_its_path(graph, cycle):
+    assert find_cycle(graph) == cycle
+
+
+@pytest.mark.parametrize("graph", [
+    {},
+    {"a": set()},
+    {"cli": {"nodes", "core"}, "nodes": {"robot", "core"}, "robot": {"core"}, "core": set()},
+    {"a": {"b", "c"}, "b": {"d"}, "c": {"d"}, "d": set()},  # a diamond is no cycle
+])
+def test_cycle_detector_passes_a_graph_without_a_cycle(graph):
+    assert find_cycle(graph) is None
+
+
+def test_a_lazy_import_is_an_edge_of_the_graph_a_type_checking_one_is_not():
+    lazy = import_edges("def f():\n    from pegimp_ros.campaign.store import x\n",
+                        "pegimp_ros.robot.replay.data")
+    assert [(layer, imported.lazy) for layer, imported in lazy] == [("campaign", True)]
+    type_only = import_edges("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                             "    from pegimp_ros.adaptive.planner import AdaptivePlanner\n",
+                             "pegimp_ros.campaign.scheduler")
+    assert type_only == []
+    own = import_edges("from pegimp_ros.campaign.config import CampaignConfig\n",
+                       "pegimp_ros.campaign.scheduler")
+    assert own == []
+    lazy_cycle = {"robot": {layer for layer, _ in lazy}, "campaign": {"robot"}}
+    assert find_cycle(lazy_cycle) == ["campaign", "robot", "campaign"]

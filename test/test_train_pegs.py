@@ -9,9 +9,9 @@ import pytest
 
 pytest.importorskip("torch")
 
+from pegimp_ros.adaptive.learner import draw_free_candidates, prior_probability
 from pegimp_ros.cli.main import main
 from pegimp_ros.core.paper_data import write_paper_file
-from pegimp_ros.learning.adaptive import draw_free_candidates, prior_probability
 from pegimp_ros.learning.service import FeasibilityModel
 
 

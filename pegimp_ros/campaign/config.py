@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from pegimp_ros.campaign.designs import DESIGNS
+from pegimp_ros.campaign.goals import ADAPTIVE_GOALS
 from pegimp_ros.core.impedance import ImpedanceError, validate_peg
 
 _NAMESPACE: Final = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)*$")
@@ -18,8 +19,6 @@ _NAMESPACE: Final = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)*$")
 #: An adaptive campaign's stop rules may change too: a resumed run with a larger budget or
 #: target continues where the last one stopped.
 RUNTIME_FIELDS: Final = frozenset({"limit", "output_dir", "target_successes", "budget"})
-#: Goals of the adaptive design (as in :data:`pegimp_ros.learning.adaptive.GOALS`).
-ADAPTIVE_GOALS: Final = ("successes", "map")
 
 
 class CampaignConfigError(ValueError):

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
+from typing import Protocol
 
 import numpy as np
 
@@ -20,6 +21,36 @@ from pegimp_ros.core.impedance import PEGS, ImpedanceError, ImpedanceParameters
 SuggestFunction = Callable[[str, int, float, int], np.ndarray]
 
 
+class GrowingPlan(Protocol):
+    """A plan that grows while the campaign runs, as :class:`~pegimp_ros.campaign.scheduler.
+    CampaignRun` asks it: :class:`pegimp_ros.adaptive.planner.AdaptivePlanner` (a layer above,
+    so the run knows it by this interface only)."""
+
+    @property
+    def config(self) -> CampaignConfig: ...
+
+    def top_up(self, idle_cells: int, queued: int,
+               busy: Collection[int]) -> list[PlannedTrial]:
+        """New trials to queue, already written to ``trials.csv``; possibly none."""
+        ...
+
+    def cancelled(self, queued: Collection[PlannedTrial]) -> list[int]:
+        """Ids of queued (not yet sent) trials that are not to run."""
+        ...
+
+    def blocked(self) -> bool:
+        """Nothing more can be proposed in this run."""
+        ...
+
+    def all_done(self) -> bool:
+        """The campaign reached its stop rules."""
+        ...
+
+    def stop_reason(self, peg: str) -> str:
+        """Why the peg is done ('' while it is not)."""
+        ...
+
+
 def build_plan(config: CampaignConfig,
                suggest: SuggestFunction | None = None) -> list[PlannedTrial]:
     """The campaign's trials: pegs in the configured order, then repeats, then design rows.
@@ -34,7 +65,7 @@ def build_plan(config: CampaignConfig,
         no predictor for the suggested design).
     """
     if config.design == "adaptive":
-        return []  # proposed while the campaign runs (pegimp_ros.campaign.adaptive)
+        return []  # proposed while the campaign runs (pegimp_ros.adaptive.planner)
     try:
         if config.design == "file":
             per_peg = _file_design(config)

@@ -32,7 +32,7 @@ from pegimp_ros.campaign.store import AttemptRow, CampaignStore, PlannedTrial, R
 from pegimp_ros.robot.base import Outcome
 
 if TYPE_CHECKING:
-    from pegimp_ros.campaign.adaptive import AdaptivePlanner
+    from pegimp_ros.campaign.plan import GrowingPlan as AdaptivePlanner
 
 #: Outcomes that end a trial at the first attempt.
 FINAL_OUTCOMES: Final = frozenset({Outcome.SUCCESS, Outcome.PARTIAL, Outcome.FAILURE})

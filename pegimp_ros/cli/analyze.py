@@ -104,7 +104,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
 def _adaptive_section(directory: Path, out: Path, results: dict, figures: bool) -> None:
     """An adaptive campaign's report section (successes against trials, feasibility map)."""
-    from pegimp_ros.analysis.adaptive import add_adaptive_report
+    from pegimp_ros.adaptive.report import add_adaptive_report
 
     try:
         add_adaptive_report(_campaign_directory(directory), out, results, draw_figures=figures)

@@ -1,7 +1,8 @@
 """``pegimp campaign --design adaptive``: the options, their checks and the scheduler's share.
 
-The campaign learns from every finished trial and proposes the next sets (see
-docs/adaptive.md); ``--target-successes`` and/or ``--budget`` say when a peg is done.
+The campaign learns from every finished trial and proposes the next sets
+(:mod:`pegimp_ros.adaptive`, docs/adaptive.md); ``--target-successes`` and/or ``--budget`` say
+when a peg is done.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pegimp_ros.campaign.goals import ADAPTIVE_GOALS
 from pegimp_ros.cli.main import CommandError
 
 if TYPE_CHECKING:
@@ -39,7 +41,7 @@ def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--prior", default=None, metavar="MODEL",
                        help="feasibility model directory (pegimp train) as the prior; a peg "
                             "it does not know gets its peg-agnostic prediction (default: none)")
-    group.add_argument("--goal", default=None, choices=("successes", "map"),
+    group.add_argument("--goal", default=None, choices=ADAPTIVE_GOALS,
                        help="successes: verified working sets fast (default); map: spend the "
                             "budget on the feasibility map")
 
@@ -85,7 +87,7 @@ def check_adaptive(config: CampaignConfig) -> None:
 
     :raises pegimp_ros.campaign.config.CampaignConfigError: unreadable pool or prior.
     """
-    from pegimp_ros.campaign.adaptive import build_learners
+    from pegimp_ros.adaptive.pools import build_learners
 
     build_learners(config)
 

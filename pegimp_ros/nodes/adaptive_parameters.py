@@ -1,7 +1,7 @@
 """The trial scheduler's parameters and planner for the adaptive design.
 
-The learner runs inside the scheduler process (ROS-free core, called between two trials); the
-node only builds the planner and logs how long each proposal took.
+The learner runs inside the scheduler process (ROS-free, :mod:`pegimp_ros.adaptive`, called
+between two trials); the node only builds the planner and logs how long each proposal took.
 """
 
 from __future__ import annotations
@@ -10,8 +10,9 @@ from typing import Final
 
 from rclpy.node import Node
 
-from pegimp_ros.campaign.adaptive import AdaptivePlanner
+from pegimp_ros.adaptive.planner import AdaptivePlanner
 from pegimp_ros.campaign.config import CampaignConfig
+from pegimp_ros.campaign.goals import ADAPTIVE_GOALS
 from pegimp_ros.campaign.store import CampaignStore
 from pegimp_ros.nodes.common import ParameterSpec
 
@@ -27,7 +28,7 @@ ADAPTIVE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
                               "or '' (free proposals inside the renderable limits)"),
     ParameterSpec("prior", "", "adaptive: feasibility model directory used as the prior"),
     ParameterSpec("goal", "successes", "adaptive: successes or map",
-                  choices=("successes", "map")),
+                  choices=ADAPTIVE_GOALS),
     ParameterSpec("replay_data", "", "adaptive with pool 'replay': the replay data"),
 )
 

@@ -24,7 +24,7 @@ from rclpy.node import Node
 
 from pegimp_msgs.msg import CampaignStatus, TrialCommand, TrialResult
 from pegimp_msgs.srv import SuggestImpedance
-from pegimp_ros.campaign.adaptive import AdaptivePlanner
+from pegimp_ros.adaptive.planner import AdaptivePlanner
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
 from pegimp_ros.campaign.plan import build_plan

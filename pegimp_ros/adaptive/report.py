@@ -23,7 +23,10 @@ from typing import Any, Final
 
 import numpy as np
 
+from pegimp_ros.adaptive.learner import OUTCOME_VALUE, AdaptiveLearner
+from pegimp_ros.adaptive.planner import read_runs
 from pegimp_ros.core.impedance import PARAMETER_NAMES, UNITS, renderable_bounds
+from pegimp_ros.core.outcome import STATISTICS_OUTCOMES, Outcome
 
 #: Grid points per axis of the feasibility map.
 MAP_GRID: Final = 40
@@ -60,8 +63,6 @@ def load_adaptive(directory: str | Path) -> dict[str, Any] | None:
         pegs[peg] = _peg_summary(peg, mine, config,
                                  unsent=sum(1 for t in plan if t.peg == peg)
                                  - len(mine))
-    from pegimp_ros.campaign.adaptive import read_runs
-
     return {"config": {k: config.get(k) for k in ("target_successes", "budget", "batch", "pool",
                                                    "prior", "goal", "seed")},
             "runs": read_runs(directory), "pegs": pegs}
@@ -69,8 +70,9 @@ def load_adaptive(directory: str | Path) -> dict[str, Any] | None:
 
 def _peg_summary(peg: str, rows: Sequence[Any], config: dict[str, Any],
                  unsent: int) -> dict[str, Any]:
-    labelled = [r for r in rows if r.outcome in ("SUCCESS", "PARTIAL", "FAILURE")]
-    success = np.array([r.outcome == "SUCCESS" for r in labelled], dtype=bool)
+    labels = {outcome.name for outcome in STATISTICS_OUTCOMES}
+    labelled = [r for r in rows if r.outcome in labels]
+    success = np.array([r.outcome == Outcome.SUCCESS.name for r in labelled], dtype=bool)
     summary: dict[str, Any] = {
         "trials": len(labelled), "successes": int(success.sum()),
         "rejected": len(rows) - len(labelled), "proposed_without_outcome": max(0, unsent),
@@ -115,7 +117,6 @@ def _pool_counts(peg: str, config: dict[str, Any]) -> tuple[int, int] | None:
     if config.get("pool") != "replay" or not config.get("replay_data"):
         return None
     from pegimp_ros.core.impedance import ImpedanceParameters
-    from pegimp_ros.robot.base import Outcome
     from pegimp_ros.robot.replay.data import ReplayData, ReplayDataError
 
     try:
@@ -131,7 +132,7 @@ def _pool_counts(peg: str, config: dict[str, Any]) -> tuple[int, int] | None:
             continue
         seen.add(key)
         recorded = data.lookup(peg, ImpedanceParameters.from_sequence(row))
-        successes += sum(1 for t in recorded if t.outcome is Outcome.SUCCESS)
+        successes += sum(1 for t in recorded if Outcome(t.outcome) is Outcome.SUCCESS)
     return successes, len(sets)
 
 
@@ -155,8 +156,6 @@ def _published_rate(peg: str) -> float | None:
 
 def _feasibility_map(peg: str, labelled: Sequence[Any], config: dict[str, Any]) -> dict[str, Any]:
     """The final model's predicted success over its two most informative parameters."""
-    from pegimp_ros.learning.adaptive import OUTCOME_VALUE, AdaptiveLearner
-
     x = np.array([r.parameters.as_tuple() for r in labelled], dtype=np.float64)
     y = np.array([OUTCOME_VALUE[r.outcome] for r in labelled], dtype=np.float64)
     if len(np.unique(y)) < 2:

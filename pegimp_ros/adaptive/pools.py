@@ -1,10 +1,11 @@
-"""Building an :class:`~pegimp_ros.learning.adaptive.AdaptiveLearner` from campaign options.
+"""Candidate pools and the learners of an adaptive campaign, built from its options.
 
-The seam the campaign machinery calls: ``--pool replay|FILE``, ``--replay-data PATH``,
-``--prior MODEL``, ``--goal``, ``--seed`` become one learner per peg::
+``--pool replay|FILE``, ``--replay-data PATH``, ``--prior MODEL``, ``--goal``, ``--seed``
+become one :class:`~pegimp_ros.adaptive.learner.AdaptiveLearner` per peg::
 
     learner = learner_for_campaign("triangle", goal="successes", seed=0, pool="replay",
                                    replay_data="data/", prior="models/prior")
+    learners = build_learners(config)          # every peg of a CampaignConfig
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import os
 
 import numpy as np
 
-from pegimp_ros.core.impedance import validate_peg
-from pegimp_ros.learning.adaptive import AdaptiveLearner
+from pegimp_ros.adaptive.learner import AdaptiveLearner
+from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
+from pegimp_ros.core.impedance import ImpedanceError, validate_peg
 
 #: ``--pool`` value that means "the replay data's sets of the campaign's peg".
 POOL_REPLAY = "replay"
@@ -72,3 +74,19 @@ def learner_for_campaign(peg: str, goal: str = "successes", seed: int = 0,
             raise AdaptiveSetupError(f"--prior {prior}: {error}") from error
     return AdaptiveLearner(peg, goal=goal, seed=seed,
                            pool=load_pool(pool, peg, replay_data), prior=model)
+
+
+def build_learners(config: CampaignConfig) -> dict[str, AdaptiveLearner]:
+    """One learner per peg from the campaign's options (pool, prior, goal, seed).
+
+    :raises CampaignConfigError: the pool or the prior cannot be read, or holds no set.
+    """
+    learners = {}
+    for peg in config.pegs:
+        try:
+            learners[peg] = learner_for_campaign(
+                peg, goal=config.goal, seed=config.seed, pool=config.pool or None,
+                replay_data=config.replay_data or None, prior=config.prior or None)
+        except (AdaptiveSetupError, ImpedanceError, OSError, ValueError) as error:
+            raise CampaignConfigError(str(error)) from error
+    return learners

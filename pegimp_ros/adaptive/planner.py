@@ -1,9 +1,10 @@
 """The adaptive design's planner: the plan grows from the learner's proposals while it runs.
 
 ROS-free. :class:`~pegimp_ros.campaign.scheduler.CampaignRun` asks :meth:`AdaptivePlanner.top_up`
-for new trials whenever it could dispatch; the planner derives each peg's state from the
-campaign store alone (finished rows in trial-id order, proposed trials without an outcome),
-asks the peg's :class:`~pegimp_ros.learning.adaptive.AdaptiveLearner` for the next sets and
+for new trials whenever it could dispatch (the planner offers what
+:class:`~pegimp_ros.campaign.plan.GrowingPlan` asks); the planner derives each peg's state from
+the campaign store alone (finished rows in trial-id order, proposed trials without an outcome),
+asks the peg's :class:`~pegimp_ros.adaptive.learner.AdaptiveLearner` for the next sets and
 appends them to ``trials.csv`` (with their trial ids) before they are dispatched. A resumed
 run therefore rebuilds the same state and proposes the same next sets for a given seed.
 
@@ -29,16 +30,16 @@ import collections
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Final
+from typing import Final
 
 import numpy as np
 
+from pegimp_ros.adaptive.learner import AdaptiveLearner, Finished, finished_from_rows
+from pegimp_ros.adaptive.pools import build_learners
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.campaign.store import CampaignStore, PlannedTrial, ResultRow
 from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters
-
-if TYPE_CHECKING:
-    from pegimp_ros.learning.adaptive import AdaptiveLearner, Finished
+from pegimp_ros.core.outcome import Outcome
 
 #: A peg stops when this many proposals in a row were refused by the robot side.
 MAX_REJECTED_IN_A_ROW: Final = 50
@@ -62,26 +63,7 @@ class PegState:
 
     @property
     def successes(self) -> int:
-        return sum(1 for f in self.finished if f.outcome == "SUCCESS")
-
-
-def build_learners(config: CampaignConfig) -> dict[str, AdaptiveLearner]:
-    """One learner per peg from the campaign's options (pool, prior, goal, seed).
-
-    :raises CampaignConfigError: the pool or the prior cannot be read, or holds no set.
-    """
-    from pegimp_ros.core.impedance import ImpedanceError as PoolError
-    from pegimp_ros.learning.adaptive_setup import AdaptiveSetupError, learner_for_campaign
-
-    learners = {}
-    for peg in config.pegs:
-        try:
-            learners[peg] = learner_for_campaign(
-                peg, goal=config.goal, seed=config.seed, pool=config.pool or None,
-                replay_data=config.replay_data or None, prior=config.prior or None)
-        except (AdaptiveSetupError, PoolError, OSError, ValueError) as error:
-            raise CampaignConfigError(str(error)) from None
-    return learners
+        return sum(1 for f in self.finished if f.outcome == Outcome.SUCCESS.name)
 
 
 class AdaptivePlanner:
@@ -114,14 +96,12 @@ class AdaptivePlanner:
         return self._states[peg]
 
     def _derive(self, peg: str) -> PegState:
-        from pegimp_ros.learning.adaptive import finished_from_rows
-
         rows: list[ResultRow] = sorted((r for r in self.store.finished.values() if r.peg == peg),
                                        key=lambda r: r.trial_id)
-        rejected = [r.parameters.as_tuple() for r in rows if r.outcome == "REJECTED"]
+        rejected = [r.parameters.as_tuple() for r in rows if r.outcome == Outcome.REJECTED.name]
         in_a_row = 0
         for row in reversed(rows):
-            if row.outcome != "REJECTED":
+            if row.outcome != Outcome.REJECTED.name:
                 break
             in_a_row += 1
         unresolved = [t for t in self.store.plan
@@ -222,10 +202,9 @@ class AdaptivePlanner:
                       for i, row in enumerate(np.asarray(x, dtype=np.float64))]
         except ImpedanceError as error:  # the learner validates; this is a second line
             raise CampaignConfigError(f"the learner proposed a set outside the limits: "
-                                      f"{error}") from None
+                                      f"{error}") from error
         self.store.add_trials(trials)
         return trials
-
 
 
 def record_run(directory: Path, config: CampaignConfig) -> None:

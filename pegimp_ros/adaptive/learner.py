@@ -25,6 +25,7 @@ from typing import Any, Final, Protocol
 
 import numpy as np
 
+from pegimp_ros.campaign.goals import ADAPTIVE_GOALS
 from pegimp_ros.core.impedance import (
     PARAMETER_NAMES,
     PEGS,
@@ -34,10 +35,11 @@ from pegimp_ros.core.impedance import (
     validate_array,
     validate_peg,
 )
+from pegimp_ros.core.outcome import Outcome
 
-GOALS: Final = ("successes", "map")
-#: Ordinal value of each outcome that carries a label; ABORTED and REJECTED carry none.
-OUTCOME_VALUE: Final = {"SUCCESS": 2.0, "PARTIAL": 1.0, "FAILURE": 0.0}
+#: Ordinal value of each outcome (by name) that carries a label; ABORTED and REJECTED carry none.
+OUTCOME_VALUE: Final = {Outcome.SUCCESS.name: 2.0, Outcome.PARTIAL.name: 1.0,
+                        Outcome.FAILURE.name: 0.0}
 #: Parameters in which success is non-decreasing on every peg of the published data.
 INCREASING: Final = ("k_z", "k_b", "k_c")
 #: Threads of a model fit: one; small fits only lose time to thread start-up and to the other
@@ -138,8 +140,8 @@ class AdaptiveLearner:
                  pool: np.ndarray | None = None, prior: Prior | None = None,
                  max_iter: int = 60) -> None:
         self.peg = validate_peg(peg)
-        if goal not in GOALS:
-            raise ValueError(f"unknown goal {goal!r}; use one of {', '.join(GOALS)}")
+        if goal not in ADAPTIVE_GOALS:
+            raise ValueError(f"unknown goal {goal!r}; use one of {', '.join(ADAPTIVE_GOALS)}")
         self.goal = goal
         self.seed = int(seed)
         self.max_iter = int(max_iter)
@@ -260,7 +262,7 @@ class AdaptiveLearner:
         """Whether the campaign is done: ``target_successes`` reached or ``budget`` used up."""
         if target_successes is None and budget is None:
             raise ValueError("give a target number of successes, a budget or both")
-        successes = sum(1 for f in finished if f.outcome == "SUCCESS")
+        successes = sum(1 for f in finished if f.outcome == Outcome.SUCCESS.name)
         if target_successes is not None and successes >= target_successes:
             return True, f"{successes} verified successes reached the target {target_successes}"
         if budget is not None and len(finished) >= budget:
@@ -339,5 +341,6 @@ def random_order_trials(successes: np.ndarray, target: int, seed: int) -> int:
     return int(reached[0]) + 1 if len(reached) else -1
 
 
-__all__ = ["AdaptiveLearner", "Finished", "GOALS", "bootstrap_index", "draw_free_candidates",
-           "finished_from_rows", "prior_probability", "prior_share", "random_order_trials"]
+__all__ = ["OUTCOME_VALUE", "AdaptiveLearner", "Finished", "bootstrap_index",
+           "draw_free_candidates", "finished_from_rows", "prior_probability", "prior_share",
+           "random_order_trials"]

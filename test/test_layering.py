@@ -8,9 +8,8 @@ lower rank only; packages of one rank do not import each other. Every import cou
 level, inside a function (lazy) and under ``if TYPE_CHECKING:``. Because the order is strict,
 the package-level import graph has no cycle;
 :func:`test_packages_import_one_another_without_a_cycle` checks that on its own and names the
-cycle's path. In the graph, imports under
-``TYPE_CHECKING`` are left out (they never run, so they cannot make an import cycle), and so
-are the imports listed in ``KNOWN_EXCEPTIONS`` while they last.
+cycle's path. That graph leaves out the imports under ``TYPE_CHECKING`` (they never run, so
+they make no import cycle) and those listed in ``KNOWN_EXCEPTIONS`` while they last.
 
 ROS (rclpy, pegimp_msgs, the ROS message packages) is imported by nodes and cli only; a middle
 layer may import ``rclpy.serialization`` and message classes inside a function, to turn
@@ -47,13 +46,14 @@ CONFINED: Final = {"torch": ("learning",), "mujoco": ("robot.physics",)}
 
 #: Imports that run against the layering today, each with why: (file, imported module) -> reason.
 #: The suite fails when one of them is gone, so that the entry goes too.
-_RECORDS = "removed by the records layer"
 KNOWN_EXCEPTIONS: Final = {
     ("pegimp_ros/bag/topics.py", "rclpy.qos"):
         "QoS conversion between rclpy profiles and the bag's metadata, for the recorder node "
         "and `pegimp bag play` (cli/bag.py imports it from here)",
-    ("pegimp_ros/robot/replay/data.py", "pegimp_ros.campaign.store"): _RECORDS,
-    ("pegimp_ros/robot/replay/data.py", "pegimp_ros.learning.datasets"): _RECORDS,
+    ("pegimp_ros/robot/replay/data.py", "pegimp_ros.campaign.store"):
+        "removed by the records layer",
+    ("pegimp_ros/robot/replay/data.py", "pegimp_ros.learning.datasets"):
+        "removed by the records layer",
 }
 
 

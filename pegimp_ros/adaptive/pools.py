@@ -16,13 +16,14 @@ import numpy as np
 
 from pegimp_ros.adaptive.learner import AdaptiveLearner
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import ImpedanceError, validate_peg
 
 #: ``--pool`` value that means "the replay data's sets of the campaign's peg".
 POOL_REPLAY = "replay"
 
 
-class AdaptiveSetupError(ValueError):
+class AdaptiveSetupError(PegimpError, ValueError):
     """Options that do not make a learner (missing replay data, empty pool, bad model)."""
 
 

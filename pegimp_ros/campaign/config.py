@@ -12,6 +12,7 @@ from typing import Any, Final
 
 from pegimp_ros.campaign.designs import DESIGNS
 from pegimp_ros.campaign.goals import ADAPTIVE_GOALS
+from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import ImpedanceError, validate_peg
 
 _NAMESPACE: Final = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)*$")
@@ -21,7 +22,7 @@ _NAMESPACE: Final = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)*$")
 RUNTIME_FIELDS: Final = frozenset({"limit", "output_dir", "target_successes", "budget"})
 
 
-class CampaignConfigError(ValueError):
+class CampaignConfigError(PegimpError, ValueError):
     """A campaign configuration that cannot run."""
 
 

@@ -87,6 +87,8 @@ class AttemptResult:
     invalid: bool = False
     wrench_samples: int = -1
     wrench_samples_expected: int = -1
+    #: False when no result came from the cell (the scheduler's timeout ended the attempt).
+    received: bool = True
 
 
 @dataclass
@@ -394,7 +396,7 @@ class CampaignRun:
                 report = AttemptResult(
                     flight.trial.trial_id, flight.attempt, Outcome.ABORTED,
                     detail=f"no result within {flight_timeout(self.trial_timeout_s):.1f} s "
-                           f"from cell {cell or '/'}")
+                           f"from cell {cell or '/'}", received=False)
                 self.on_result(cell, report)
         self._release_unconfirmed(now)
         self._check_outage(now)
@@ -455,7 +457,7 @@ class CampaignRun:
     def _log_attempt(self, trial: PlannedTrial, report: AttemptResult, cell: str) -> None:
         self.store.log_attempt(AttemptRow(trial.trial_id, report.attempt, cell or "/",
                                           report.outcome.name, report.started, report.detail,
-                                          self._wall_clock()))
+                                          self._wall_clock(), report.received))
 
     def _record(self, trial: PlannedTrial, outcome: str, report: AttemptResult,
                 cell: str) -> ResultRow:

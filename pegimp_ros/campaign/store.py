@@ -38,7 +38,11 @@ RESULT_COLUMNS: Final = (
     "insertion_depth_m", "final_z_m", "backend", "cell", "detail", "finished_at",
     "wrench_samples", "wrench_samples_expected",
 )
-ATTEMPT_COLUMNS: Final = ("trial_id", "attempt", "cell", "outcome", "started", "detail", "at")
+ATTEMPT_COLUMNS: Final = ("trial_id", "attempt", "cell", "outcome", "started", "detail", "at",
+                          "result_received")
+#: How the scheduler's detail of an attempt that got no result began, in attempts.csv files
+#: written before they had the result_received column.
+_NO_RESULT_DETAIL: Final = "no result within"
 #: Outcomes that belong in results.csv (REJECTED only when the command was invalid).
 RECORDED_OUTCOMES: Final = frozenset({"SUCCESS", "PARTIAL", "FAILURE", "REJECTED"})
 FORMAT_VERSION: Final = 1
@@ -98,10 +102,13 @@ class AttemptRow:
     started: bool
     detail: str
     at: float
+    #: False when no result came from the cell (the attempt timed out in the scheduler).
+    result_received: bool = True
 
     def as_csv_row(self) -> list[str]:
         return [str(self.trial_id), str(self.attempt), self.cell, self.outcome,
-                "1" if self.started else "0", self.detail, f"{self.at:.3f}"]
+                "1" if self.started else "0", self.detail, f"{self.at:.3f}",
+                "1" if self.result_received else "0"]
 
 
 def plan_digest(plan: Iterable[PlannedTrial]) -> str:
@@ -138,6 +145,8 @@ class CampaignStore:
                             newline="")
         if self._handle.tell() == 0:
             _fsync_append(self._handle, ",".join(RESULT_COLUMNS) + "\n")
+        #: Columns of attempts.csv as its header has them (older files lack result_received).
+        self._attempt_columns = _header(directory / ATTEMPTS_FILE) or ATTEMPT_COLUMNS
         self._attempts_handle = open(directory / ATTEMPTS_FILE, "a",  # noqa: SIM115
                                      encoding="utf-8", newline="")
         if self._attempts_handle.tell() == 0:
@@ -223,7 +232,8 @@ class CampaignStore:
         if self._attempts_handle is None:
             raise ValueError("campaign store is closed")
         buffer = io.StringIO()
-        csv.writer(buffer, lineterminator="\n").writerow(row.as_csv_row())
+        csv.writer(buffer, lineterminator="\n").writerow(
+            row.as_csv_row()[:len(self._attempt_columns)])
         _fsync_append(self._attempts_handle, buffer.getvalue())
         self.last_attempt[row.trial_id] = max(row.attempt, self.last_attempt.get(row.trial_id, 0))
 
@@ -345,17 +355,32 @@ def read_results(path: Path, repair: bool = False) -> dict[int, ResultRow]:
     return rows
 
 
+def _header(path: Path) -> tuple[str, ...]:
+    """The column names in the first line of a CSV file (empty when it has none)."""
+    if not path.exists():
+        return ()
+    with open(path, encoding="utf-8", newline="") as handle:
+        first = handle.readline()
+    return tuple(next(csv.reader([first]), [])) if first.endswith("\n") else ()
+
+
 def read_attempt_rows(path: Path, repair: bool = False) -> list[AttemptRow]:
-    """Read every row of ``attempts.csv`` (empty when there is none)."""
+    """Read every row of ``attempts.csv`` (empty when there is none).
+
+    Files written before the ``result_received`` column have it inferred from the detail.
+    """
     if not path.exists():
         return []
     rows = []
     reader = csv.DictReader(io.StringIO(_read_complete_lines(path, repair)))
     for line in reader:
         try:
+            received = line.get("result_received")
             rows.append(AttemptRow(int(line["trial_id"]), int(line["attempt"]), line["cell"],
                                    line["outcome"], line["started"] == "1", line["detail"],
-                                   float(line["at"])))
+                                   float(line["at"]),
+                                   received == "1" if received is not None
+                                   else not line["detail"].startswith(_NO_RESULT_DETAIL)))
         except (KeyError, ValueError, TypeError) as error:
             raise CampaignConfigError(f"{path}: unreadable row {reader.line_num}: {error}") \
                 from None

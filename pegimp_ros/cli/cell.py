@@ -1,9 +1,10 @@
 """``pegimp cell``: the nodes of one robot cell on its own PC, supervised until Ctrl-C.
 
 Runs the cell's ``robot_bridge`` (and, with ``--fri``, its ``fri_monitor``) in the cell's
-namespace as child processes (:class:`pegimp_ros.campaign.cell.LocalCell`). A node that dies is
-started again (after a pause when it keeps dying at once); SIGINT or SIGTERM stops every node;
-no node outlives this command. The campaign runs on the lab PC with
+namespace as child processes (:class:`pegimp_ros.campaign.cell.LocalCell`) under the campaign's
+supervisor (:mod:`pegimp_ros.campaign.supervisor`, ``CELL_POLICY``): a node that dies is
+started again (5 s later when it crash-loops); SIGINT or SIGTERM stops every node; no node
+outlives this command. The campaign runs on the lab PC with
 ``pegimp campaign --remote-cells /cell1,...``. The bridge keeps its last results for late
 subscribers (transient-local), so that a result finished while the lab was cut off reaches the
 lab's scheduler and recorder once the network is back.
@@ -15,7 +16,6 @@ import argparse
 import os
 import re
 import signal
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,11 +26,8 @@ from pegimp_ros.core.processes import StopFlag
 if TYPE_CHECKING:
     from pegimp_ros.campaign.cell import LocalCell, NodeProcess
 
-#: A node that dies within this many seconds of its start counts as a quick death.
-QUICK_DEATH_S = 10.0
-#: Pause before starting a node again after this many quick deaths in a row.
-QUICK_DEATHS_BEFORE_PAUSE = 3
-RESTART_PAUSE_S = 5.0
+#: Seconds between two looks at the nodes.
+_POLL_S = 0.2
 _NAMESPACE = re.compile(r"^/[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
 
 
@@ -104,6 +101,7 @@ def _declare_nodes(cell: LocalCell, args: argparse.Namespace) -> list[NodeProces
 
 def run_cell(args: argparse.Namespace) -> int:
     from pegimp_ros.campaign.cell import CellProcessError, LocalCell
+    from pegimp_ros.campaign.supervisor import CELL_POLICY, ExitCode, Supervisor
 
     _check(args)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -111,44 +109,26 @@ def run_cell(args: argparse.Namespace) -> int:
     directory.mkdir(parents=True, exist_ok=True)
     cell = LocalCell(directory.resolve())
     nodes = _declare_nodes(cell, args)
+    supervisor = Supervisor(cell, CELL_POLICY, say=lambda text: print(text, flush=True))
+    for node in nodes:
+        supervisor.watch(node)
     stop = StopFlag()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        with cell:
+        with supervisor:
             for node in nodes:
                 cell.start(node)
             print(f"cell {args.namespace}: {', '.join(n.label for n in nodes)} started "
                   f"(backend {args.backend}"
                   + (f", robot {args.host}:{args.port}" if args.backend == "sunrise" else "")
                   + f"); logs in {directory / 'logs'}; stop with Ctrl-C", flush=True)
-            _supervise(cell, nodes, stop)
-            cell.stop()
+            while not stop.wait(_POLL_S):
+                supervisor.check()
+            supervisor.stop()
     except CellProcessError as error:
         raise CommandError(str(error)) from None
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     print(f"cell {args.namespace}: stopped", flush=True)
-    return 0
-
-
-def _supervise(cell: LocalCell, nodes: list[NodeProcess], stop: StopFlag) -> None:
-    """Start each node again when it dies, until ``stop``; pause after a crash loop."""
-    quick: dict[str, int] = {}
-    not_before: dict[str, float] = {}
-    while not stop.wait(0.2):
-        for node in nodes:
-            if node.returncode is None:
-                continue
-            now = time.monotonic()
-            if node.label not in not_before:
-                died_quickly = now - node.started_at < QUICK_DEATH_S
-                quick[node.label] = quick.get(node.label, 0) + 1 if died_quickly else 0
-                pause = RESTART_PAUSE_S if quick[node.label] >= QUICK_DEATHS_BEFORE_PAUSE else 0.0
-                not_before[node.label] = now + pause
-                print(f"warning: {node.label} exited with code {node.returncode}; starting it "
-                      f"again" + (f" in {pause:.0f} s (it keeps dying at start; see "
-                                  f"{node.log_file})" if pause else ""), flush=True)
-            if now >= not_before[node.label]:
-                del not_before[node.label]
-                cell.restart(node)
+    return ExitCode.OK

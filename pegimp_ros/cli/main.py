@@ -15,17 +15,12 @@ import sys
 from collections.abc import Sequence
 
 import pegimp_ros.cli as cli_package
+from pegimp_ros.campaign.supervisor import ExitCode
+from pegimp_ros.core.text import plural as plural  # re-exported for the subcommands
 
 
 class CommandError(Exception):
     """A user error: printed as one line without a traceback, exit code 2."""
-
-
-def plural(count: int, word: str) -> str:
-    """``1 success``, ``2 successes``, ``0 trials``: a count with its noun."""
-    if count == 1:
-        return f"1 {word}"
-    return f"{count} {word}{'es' if word.endswith(('s', 'sh', 'x')) else 's'}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,10 +49,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.handler(args) or 0)
     except CommandError as error:
         print(f"{name}: error: {error}", file=sys.stderr)
-        return 2
+        return ExitCode.USAGE
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
 
 
 if __name__ == "__main__":

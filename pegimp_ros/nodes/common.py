@@ -40,6 +40,9 @@ DIAGNOSTICS_TOPIC: Final = "/diagnostics"
 #: The recorder echoes each TrialResult here once it is on disk (ids only; header.frame_id is
 #: the result's topic), so that a recorded campaign counts a trial only once it is in the bag.
 RECORDED_RESULTS_TOPIC: Final = "/recorder/recorded_results"
+#: The recorder's RecorderStatus (what its bag has on disk), latched: after every flush and
+#: when the bag opens or closes; relative to the recorder's namespace.
+RECORDER_STATUS_TOPIC: Final = "recorder/status"
 
 #: Commands and results: every one must arrive.
 RELIABLE_QOS: Final = QoSProfile(

@@ -7,7 +7,9 @@ all offer reliable, transient-local only if all offer it); a publisher that appe
 an incompatible QoS (best-effort, volatile) makes the recorder subscribe again with a QoS that
 matches it too, with a warning in the log and on ``/diagnostics`` (adaptive QoS, as rosbag2).
 The publishers' offered QoS is stored in the bag. The bag is flushed every ``flush_period_s``
-(a SIGKILL loses at most that much); per-topic counts go to the log and to ``/diagnostics``.
+(a SIGKILL loses at most that much); what is on disk goes to ``recorder/status`` (a latched
+``RecorderStatus``, after every flush and when the bag opens or closes), the per-topic counts
+also to the log and to ``/diagnostics`` (for people).
 The library parts live in :mod:`pegimp_ros.bag.topics`.
 """
 
@@ -23,6 +25,7 @@ from typing import Any, Final
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
@@ -42,7 +45,9 @@ from pegimp_ros.bag.topics import (  # noqa: F401 - re-exported for existing use
 )
 from pegimp_ros.bag.writer import COMPRESSIONS, BagWriter
 from pegimp_ros.nodes.common import (
+    LATCHED_QOS,
     RECORDED_RESULTS_TOPIC,
+    RECORDER_STATUS_TOPIC,
     RELIABLE_QOS,
     NodeParameterError,
     ParameterSpec,
@@ -129,12 +134,16 @@ class RecorderNode(Node):
         self._unconfirmed: list[tuple[str, bytes]] = []
         self._counts: dict[str, int] = {}
         self._flushed: dict[str, int] = {}
+        self._status_pub: Publisher | None = None
         try:
-            from pegimp_msgs.msg import TrialResult
+            from pegimp_msgs.msg import RecorderStatus, TrialResult
 
             self._result_class = TrialResult
             self._recorded_pub = self.create_publisher(TrialResult, RECORDED_RESULTS_TOPIC,
                                                        RELIABLE_QOS)
+            self._status_pub = self.create_publisher(RecorderStatus, RECORDER_STATUS_TOPIC,
+                                                     LATCHED_QOS)
+            self._publish_status(closed=False)
             self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
             self._discovery_timer = self.create_timer(self.settings.discovery_period_s,
                                                       self.discover)
@@ -256,7 +265,25 @@ class RecorderNode(Node):
         self._writer.flush()
         self._flushed = dict(self._counts)
         self._confirm_results()
+        self._publish_status(closed=False)
         self._publish_diagnostics()
+
+    def _publish_status(self, closed: bool) -> None:
+        """Publish what the bag has on disk (the counts at the last flush) as RecorderStatus."""
+        from pegimp_msgs.msg import RecorderStatus
+
+        if self._status_pub is None:  # closed while the node was being set up
+            return
+        flushed = sorted(self._flushed.items())
+        status = RecorderStatus(
+            output_dir=str(self.settings.output_dir),
+            flushed_messages=sum(count for _, count in flushed),
+            trial_results=sum(count for topic, count in flushed
+                              if self._types[topic][0] == _RESULT_TYPE),
+            topics=[topic for topic, _ in flushed],
+            topic_counts=[count for _, count in flushed], closed=closed)
+        status.header.stamp = self.get_clock().now().to_msg()
+        self._status_pub.publish(status)
 
     def _confirm_results(self) -> None:
         """Echo the ids of every TrialResult that is on disk now."""
@@ -306,8 +333,10 @@ class RecorderNode(Node):
         started = time.monotonic()
         writer.close()
         finished = time.monotonic()
+        self._flushed = dict(self._counts)  # closing wrote every message received
         try:
             self._confirm_results()
+            self._publish_status(closed=True)
         except Exception as error:  # noqa: BLE001 - the context may be shut down already
             self.get_logger().warning(f"could not confirm the last results: {error}")
         self._log_counts(final=True)

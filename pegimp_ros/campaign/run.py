@@ -1,0 +1,376 @@
+"""One ``pegimp campaign`` run on the launch-free cell (ROS-free): the checks before anything
+starts, the run's nodes, following the scheduler to its end under the
+:class:`~pegimp_ros.campaign.supervisor.Supervisor`, the wait for the recorder, the stop and
+the summary (:mod:`pegimp_ros.campaign.summary`). The ROS side is a :class:`CampaignMonitor`
+(:class:`pegimp_ros.nodes.campaign_monitor.CampaignMonitorNode`).
+
+The recorder, predictor, bridges and FRI processes start first; once every bridge listens for
+commands (and the recorder for results) the scheduler starts. A bridge or FRI process that dies
+is started again (the scheduler retries the bridge's trial); a recorder that dies has its bag
+recovered and records into the next bag directory; the predictor is needed by the suggested
+design only (elsewhere its death is a warning). When the scheduler has ended, the bridges stay
+up (to resend) until the recorder has every result of this run on disk, for up to 20 s; then
+every node is stopped, the recorder last.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final, Protocol
+
+from pegimp_ros.campaign.bag_check import has_data, next_bag_dir
+from pegimp_ros.campaign.cell import CellProcessError, LocalCell, NodeProcess
+from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError, check_output_dir
+from pegimp_ros.campaign.lock import LOCK_FD_ENV, CampaignLock, holder_pid
+from pegimp_ros.campaign.store import (
+    ATTEMPTS_FILE,
+    CAMPAIGN_FILE,
+    RESULTS_FILE,
+    check_resumable,
+    read_attempt_rows,
+    read_results,
+)
+from pegimp_ros.campaign.summary import SCHEDULER_LABEL, print_stop_times, summarise
+from pegimp_ros.campaign.supervisor import CAMPAIGN_POLICY, ExitCode, OnExit, Supervisor
+from pegimp_ros.core.processes import StopFlag
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+#: How long the started nodes may take until they listen, and the recorder may take (after
+#: the scheduler ended) to have every result of the run on disk.
+READY_TIMEOUT_S: Final = 60.0
+RECORDER_WAIT_S: Final = 20.0
+_POLL_S: Final = 0.2
+
+
+@dataclass(frozen=True)
+class ProgressView:
+    """What the progress bar shows of the scheduler's latest campaign status."""
+
+    trials_total: int
+    trials_done: int
+    success_rate: float
+    #: Why cells wait for their robot (empty: no cell waits).
+    waiting: tuple[str, ...] = ()
+
+
+class CampaignMonitor(Protocol):
+    """The run's view of the ROS graph, from a node in this process."""
+
+    def spin(self, seconds: float) -> None:
+        """Take in messages for up to ``seconds``."""
+
+    def progress(self) -> ProgressView | None:
+        """The campaign's latest status (None: none yet)."""
+
+    def listening(self, cells: Sequence[str], results_too: bool) -> bool:
+        """True when each cell's bridge listens for commands (and, with ``results_too``,
+        something, the recorder, for each cell's results)."""
+
+    def recorded_results(self, bag_dir: Path) -> int:
+        """TrialResults on disk in ``bag_dir``, as its recorder last said."""
+
+    def close(self) -> None:
+        """Destroy the node; safe to call twice."""
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How the run's cell is made up (from the command line)."""
+
+    #: Namespace and parameters of each robot_bridge of this PC (empty: they run on others).
+    bridges: tuple[tuple[str, Mapping[str, Any]], ...]
+    #: Scheduler parameters beyond the campaign's own (outage, cell addresses, design extras).
+    scheduler: Mapping[str, Any]
+    record: bool = True
+    #: The predictor's parameters; None: no predictor.
+    predictor: Mapping[str, Any] | None = None
+    progress: bool = True
+    #: TrialCommand and TrialResult subscribers per cell besides the scheduler and recorder.
+    extra_subscribers: int = 0
+    #: Declares the FRI processes of the run (``--fri``), and reports what they recorded.
+    add_fri: Callable[[LocalCell], list[NodeProcess]] | None = None
+    report_fri: Callable[[list[Path]], None] | None = None
+
+
+@dataclass
+class RunNodes:
+    """The node processes of one campaign run (recorder and predictor may be off)."""
+
+    recorder: NodeProcess | None
+    predictor: NodeProcess | None
+    bridges: list[NodeProcess]
+    scheduler: NodeProcess
+    #: Bags of this run: the recorder's first, then one per recorder restart.
+    bag_dirs: list[Path]
+    #: FRI monitors and fake FRI controllers (--fri); restarted like the bridges.
+    fri: list[NodeProcess]
+
+    def started_first(self) -> list[NodeProcess]:
+        """The nodes that start before the scheduler: recorder, predictor, bridges, FRI."""
+        return ([p for p in (self.recorder, self.predictor) if p is not None] + self.bridges
+                + self.fri)
+
+
+def check_can_start(config: CampaignConfig, resume: bool, predictor: bool,
+                    check_adaptive: Callable[[CampaignConfig], None]) -> None:
+    """Refuse, before anything (directory, bag, logs) exists, a campaign that cannot run.
+
+    :raises CampaignConfigError: with the reason, in one line.
+    """
+    from pegimp_ros.campaign.plan import build_plan
+
+    directory = Path(config.output_dir)
+    if (directory / CAMPAIGN_FILE).exists():
+        if not resume:
+            raise CampaignConfigError(f"{directory} already holds a campaign: add --resume to "
+                                      "continue it, or choose another --out")
+        check_resumable(config)
+    elif resume:
+        raise CampaignConfigError(f"--resume: no campaign in {directory} to continue")
+    if config.design == "file" and not Path(config.design_file).is_file():
+        raise CampaignConfigError(f"design file {config.design_file} not found")
+    if config.design == "suggested" and not predictor:
+        raise CampaignConfigError("the suggested design needs the predictor; drop "
+                                  "--no-predictor")
+    if config.design == "adaptive":
+        check_adaptive(config)
+    elif config.design != "suggested":
+        # The whole plan, as the scheduler will build it. The suggested one needs the predictor.
+        build_plan(config)
+    check_output_dir(directory)
+
+
+def lock_directory(directory: Path) -> CampaignLock:
+    """Take the campaign directory's lock.
+
+    :raises CampaignLockedError: a live process holds it (the message names it).
+    """
+    pid = holder_pid(directory)
+    # A holder that is gone leaves only its nodes, which end within seconds: wait for them.
+    alive = pid is not None and _pid_alive(pid)
+    return CampaignLock.acquire(directory, wait_s=0.0 if alive else 15.0, use_inherited=False)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def scheduler_parameters(config: CampaignConfig, recording: bool,
+                         extra_subscribers: int = 0) -> dict[str, Any]:
+    """The trial scheduler's node parameters of the campaign and its recording."""
+    return {
+        "campaign_id": config.campaign_id, "pegs": list(config.pegs), "design": config.design,
+        "seed": config.seed, "count": config.count, "repeats": config.repeats,
+        "trial_timeout_s": config.trial_timeout_s, "max_retries": config.max_retries,
+        "output_dir": config.output_dir, "cells": list(config.cells),
+        "design_file": config.design_file, "min_probability": config.min_probability,
+        "limit": config.limit, "service_timeout_s": 60.0,
+        "command_subscribers": (2 if recording else 1) + extra_subscribers,
+        "result_subscribers": (2 if recording else 1) + extra_subscribers,
+        "confirm_recording": recording}
+
+
+def declare_nodes(cell: LocalCell, settings: RunSettings, config: CampaignConfig,
+                  lock: CampaignLock) -> RunNodes:
+    """Declare the run's nodes with their parameters (none is started yet)."""
+    bag_dir = next_bag_dir(cell.directory) if settings.record else None
+    recorder = None
+    if bag_dir is not None:
+        recorder = cell.add("recorder", "recorder", {"output_dir": str(bag_dir)})
+    predictor = None
+    if settings.predictor is not None:
+        predictor = cell.add("predictor", "predictor", settings.predictor)
+    bridges = [cell.add(f"robot_bridge{'' if not namespace else '_' + namespace.strip('/')}",
+                        "robot_bridge", parameters, namespace=namespace)
+               for namespace, parameters in settings.bridges]
+    # The scheduler writes the ledger under this command's lock (it inherits the descriptor).
+    parameters = {**scheduler_parameters(config, recorder is not None,
+                                         settings.extra_subscribers), **settings.scheduler}
+    scheduler = cell.add(SCHEDULER_LABEL, "trial_scheduler", parameters, pass_fds=(lock.fd,),
+                         extra_env={LOCK_FD_ENV: str(lock.fd)})
+    fri = settings.add_fri(cell) if settings.add_fri is not None else []
+    return RunNodes(recorder, predictor, bridges, scheduler,
+                    [] if bag_dir is None else [bag_dir], fri)
+
+
+def run_campaign(config: CampaignConfig, settings: RunSettings, lock: CampaignLock,
+                 open_monitor: Callable[[str], CampaignMonitor]) -> ExitCode:
+    """Run the checked campaign of ``config`` (its directory locked) to its end.
+
+    ``open_monitor(campaign_id)`` makes the ROS side once the first nodes run. SIGINT or
+    SIGTERM stop the run (:attr:`ExitCode.INTERRUPTED`); the nodes are stopped in every case.
+
+    :raises CellProcessError: a node did not start, did not get ready, or crash-loops.
+    """
+    directory = Path(config.output_dir)
+    before = set(read_results(directory / RESULTS_FILE))
+    cell = LocalCell(directory)
+    nodes = declare_nodes(cell, settings, config, lock)
+    supervisor = _supervisor(cell, nodes, config)
+    interrupted = StopFlag()
+    previous = {signum: signal.signal(signum, lambda *_: interrupted.set())
+                for signum in (signal.SIGINT, signal.SIGTERM)}
+    monitor: CampaignMonitor | None = None
+    run_started = time.time()
+    try:
+        with supervisor:
+            for process in nodes.started_first():
+                cell.start(process)
+            monitor = open_monitor(config.campaign_id)
+            _run_scheduler(supervisor, nodes, config, monitor, interrupted, settings.progress)
+            if not nodes.scheduler.running and not interrupted.is_set():
+                _wait_for_recorder(nodes, monitor, directory, run_started, interrupted)
+            codes = supervisor.stop()
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if monitor is not None:
+            monitor.close()
+    print_stop_times(cell.stop_times())
+    if nodes.fri and nodes.bag_dirs and settings.report_fri is not None:
+        settings.report_fri(nodes.bag_dirs)
+    return summarise(config, directory, nodes.bag_dirs, codes, interrupted.is_set(), before,
+                     cell.slow_stops())
+
+
+def _warn(text: str) -> None:
+    print(text, file=sys.stderr)
+
+
+def _supervisor(cell: LocalCell, nodes: RunNodes, config: CampaignConfig) -> Supervisor:
+    """The run's supervisor: what happens when each node (but the scheduler) ends."""
+    supervisor = Supervisor(cell, CAMPAIGN_POLICY, say=_warn)
+    if nodes.predictor is not None:
+        # Needed by the suggested design only; elsewhere a service for other nodes.
+        supervisor.watch(nodes.predictor, OnExit.FATAL if config.design == "suggested"
+                         else OnExit.TOLERATE)
+    for bridge in nodes.bridges:
+        supervisor.watch(bridge, note="; its trial is retried")
+    for process in nodes.fri:
+        supervisor.watch(process)
+    if nodes.recorder is not None:
+        supervisor.watch(nodes.recorder, stop_last=True, before_restart=lambda recorder:
+                         _record_into_next_bag(recorder, cell.directory, nodes.bag_dirs))
+    return supervisor
+
+
+def _record_into_next_bag(recorder: NodeProcess, directory: Path, bag_dirs: list[Path]) -> str:
+    """A dead recorder: recover its bag and point it at the next bag directory (appended to
+    ``bag_dirs``); returns the warning's text about it."""
+    from pegimp_ros.bag.errors import BagError
+    from pegimp_ros.bag.recover import recover_bag
+
+    old = Path(recorder.parameters["output_dir"])
+    note = ""
+    try:
+        if has_data(old):
+            report = recover_bag(old)
+            note = f"; its bag {old} recovered ({report.messages} messages)"
+    except BagError as error:
+        note = f"; its bag {old} could not be recovered: {error}"
+    new = next_bag_dir(directory)
+    recorder.parameters = {**recorder.parameters, "output_dir": str(new)}
+    bag_dirs.append(new)
+    return f"{note}; recording into {new}"
+
+
+def _run_scheduler(supervisor: Supervisor, nodes: RunNodes, config: CampaignConfig,
+                   monitor: CampaignMonitor, interrupted: StopFlag, progress: bool) -> None:
+    """Wait until the started nodes listen, then run the scheduler to its end."""
+    cell = supervisor.cell
+    required = ([nodes.predictor] if nodes.predictor is not None
+                and config.design == "suggested" else [])
+    recorder = [] if nodes.recorder is None else [nodes.recorder]
+    if nodes.bridges:  # remote cells: the scheduler waits for each bridge itself
+        _wait_ready(cell, monitor, config.cells, required + nodes.bridges + recorder,
+                    bool(recorder), interrupted)
+    if not interrupted.is_set():
+        cell.start(nodes.scheduler)
+        _follow(supervisor, monitor, nodes.scheduler, interrupted,
+                _progress_bar(config.campaign_id) if progress else None)
+
+
+def _wait_ready(cell: LocalCell, monitor: CampaignMonitor, cells: Sequence[str],
+                processes: list[NodeProcess], recording: bool, interrupted: StopFlag,
+                timeout_s: float = READY_TIMEOUT_S) -> None:
+    """Wait until each bridge listens for commands and the recorder listens for results."""
+    deadline = time.monotonic() + timeout_s
+    while not interrupted.is_set():
+        cell.check_alive(*processes)
+        if monitor.listening(cells, results_too=recording):
+            return
+        if time.monotonic() > deadline:
+            names = ", ".join(p.label for p in processes)
+            raise CellProcessError(f"the cell's nodes ({names}) were not ready after "
+                                   f"{timeout_s:.0f} s; logs in {cell.directory / 'logs'}")
+        monitor.spin(0.1)
+
+
+def _progress_bar(campaign_id: str) -> tqdm:
+    from pegimp_ros.core.progress import progress_bar
+
+    return progress_bar(total=None, unit="trial", desc=campaign_id, file=sys.stderr,
+                        dynamic_ncols=True)
+
+
+def _follow(supervisor: Supervisor, monitor: CampaignMonitor, scheduler: NodeProcess,
+            interrupted: StopFlag, bar: tqdm | None) -> None:
+    """Supervise the nodes and show progress until the scheduler exits (or a signal)."""
+    try:
+        while not interrupted.is_set() and scheduler.running:
+            monitor.spin(_POLL_S)
+            supervisor.check()
+            view = monitor.progress()
+            if bar is not None and view is not None:
+                bar.total = view.trials_total
+                bar.n = view.trials_done
+                waiting = f", waiting: {', '.join(view.waiting)}" if view.waiting else ""
+                bar.set_postfix_str(f"success {100 * view.success_rate:.1f}%{waiting}",
+                                    refresh=False)
+                bar.refresh()
+        if scheduler.returncode not in (None, ExitCode.OK, ExitCode.TRIALS_LEFT):
+            raise CellProcessError(f"trial_scheduler exited with code {scheduler.returncode}; "
+                                   f"its log ends with:\n{scheduler.log_tail()}")
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _wait_for_recorder(nodes: RunNodes, monitor: CampaignMonitor, directory: Path,
+                       run_started: float, interrupted: StopFlag) -> None:
+    """After the scheduler ended: keep the bridges up (to resend) until the recorder has every
+    result of this run on disk, for up to :data:`RECORDER_WAIT_S`."""
+    if nodes.recorder is None or not nodes.bag_dirs or not nodes.recorder.running:
+        return
+    expected = results_received_since(directory, run_started)
+    waited = time.monotonic()
+    deadline = waited + RECORDER_WAIT_S
+    bag_dir = nodes.bag_dirs[-1]
+    while time.monotonic() < deadline and not interrupted.is_set():
+        if monitor.recorded_results(bag_dir) >= expected:
+            print(f"recorder has all {expected} results of this run "
+                  f"({time.monotonic() - waited:.1f} s after the scheduler ended)")
+            return
+        monitor.spin(0.1)
+    print(f"warning: the recorder did not confirm all {expected} results of "
+          f"this run within {RECORDER_WAIT_S:.0f} s", file=sys.stderr)
+
+
+def results_received_since(directory: Path, since: float) -> int:
+    """TrialResults the scheduler received since ``since`` (wall clock; its attempts log)."""
+    return sum(1 for row in read_attempt_rows(directory / ATTEMPTS_FILE)
+               if row.at >= since and row.result_received)

@@ -1,0 +1,134 @@
+"""What a ``pegimp campaign`` run prints at its end, and its exit code (ROS-free).
+
+The summary counts the outcomes (per cell when several), names results.csv, this run's bags and
+logs, checks that this run's bags hold every result of this run, and reports nodes that did not
+stop within 2 s of SIGINT. The exit code: :attr:`ExitCode.INTERRUPTED` when stopped by a
+signal, :attr:`ExitCode.TRIALS_LEFT` when the scheduler left trials without an outcome,
+:attr:`ExitCode.FAILED` when a node failed, the bag check failed or a node stopped slowly, else
+:attr:`ExitCode.OK`.
+"""
+
+from __future__ import annotations
+
+import collections
+import signal
+import sys
+from collections.abc import Mapping
+from collections.abc import Set as AbstractSet
+from pathlib import Path
+from typing import TYPE_CHECKING, Final
+
+from pegimp_ros.campaign.bag_check import bag_vs_results, campaign_bags, has_data
+from pegimp_ros.campaign.store import RESULTS_FILE, TRIALS_FILE, ResultRow, read_plan, read_results
+from pegimp_ros.campaign.supervisor import ExitCode
+from pegimp_ros.core.text import plural
+
+if TYPE_CHECKING:
+    from pegimp_ros.campaign.config import CampaignConfig
+
+#: Exit codes of a node that ended normally or because it was told to stop (SIGINT).
+_STOPPED: Final = frozenset({ExitCode.OK, -signal.SIGINT, ExitCode.INTERRUPTED})
+SCHEDULER_LABEL: Final = "trial_scheduler"
+
+
+def print_stop_times(times: Mapping[str, float]) -> None:
+    """The slowest node's time from SIGINT to its end."""
+    if times:
+        slowest = max(times, key=lambda label: times[label])
+        print(f"nodes stopped: slowest {slowest} {times[slowest]:.2f} s after SIGINT")
+
+
+def summarise(config: CampaignConfig, directory: Path, bag_dirs: list[Path],
+              codes: Mapping[str, int | None], interrupted: bool,
+              before: AbstractSet[int] = frozenset(),
+              slow: Mapping[str, float] | None = None) -> ExitCode:
+    """Print what the run left (counts, files, checks) and return the command's exit code.
+
+    ``codes`` are the nodes' exit codes by label, ``before`` the trial ids that had results
+    before this run, ``slow`` the nodes that took longer than the stop goal (seconds).
+    """
+    rows = read_results(directory / RESULTS_FILE)
+    _print_counts(config, directory, rows, bag_dirs, this_run_only=bool(before))
+    status = ExitCode.OK
+    incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
+                     and not row.samples_complete)
+    if incomplete:
+        print(f"warning: {incomplete} trials have incomplete wrench data (see the "
+              "wrench_samples columns)", file=sys.stderr)
+    if not _bag_matches_results(config, directory, rows, bag_dirs, before):
+        status = ExitCode.FAILED
+    if slow:
+        print("error: nodes that did not end within 2 s of SIGINT: "
+              + ", ".join(f"{label} ({seconds:.1f} s)" for label, seconds in slow.items()),
+              file=sys.stderr)
+        status = ExitCode.FAILED
+    return exit_code(directory, rows, codes, interrupted, status)
+
+
+def _print_counts(config: CampaignConfig, directory: Path, rows: dict[int, ResultRow],
+                  bag_dirs: list[Path], this_run_only: bool) -> None:
+    """Outcome counts (per cell when several) and where results, bags and logs are."""
+    counts = collections.Counter(row.outcome for row in rows.values())
+    per_cell = collections.Counter(row.cell for row in rows.values())
+    done = len(rows)
+    success = counts.get("SUCCESS", 0)
+    print(f"campaign {config.campaign_id}: {done} trials recorded"
+          + (f", {success} succeeded ({100 * success / done:.2f}%)" if done else "")
+          + "".join(f", {plural(counts[o], o.lower())}" for o in ("PARTIAL", "FAILURE",
+                                                                   "ABORTED", "REJECTED")
+                    if counts.get(o)))
+    if len(per_cell) > 1:
+        print("per cell: " + ", ".join(f"{c}: {n}" for c, n in sorted(per_cell.items())))
+    print(f"results: {directory / RESULTS_FILE}")
+    if bag_dirs:
+        print(f"bag:     {', '.join(str(b) for b in bag_dirs)}"
+              + (" (this run)" if this_run_only else ""))
+    print(f"logs:    {directory / 'logs'}")
+    all_bags = campaign_bags(directory)
+    print(f"all data: {directory} (results.csv"
+          + (f" and {plural(len(all_bags), 'bag')}: {', '.join(b.name for b in all_bags)}"
+             if all_bags else "") + f"); analyse it with `pegimp analyze {directory} --out DIR`")
+
+
+def _bag_matches_results(config: CampaignConfig, directory: Path, rows: dict[int, ResultRow],
+                         bag_dirs: list[Path], before: AbstractSet[int]) -> bool:
+    """Check that this run's bags hold every result of this run; False (with the differences
+    on stderr) when they do not. True when no bag of this run has data."""
+    recorded = [b for b in bag_dirs if has_data(b)]
+    if not recorded:
+        return True
+    try:
+        problems = bag_vs_results(recorded, directory, set(before), config.campaign_id)
+    except Exception as error:  # noqa: BLE001 - a broken bag is reported, not raised
+        problems = [f"cannot read the bag: {type(error).__name__}: {error}"]
+    if problems:
+        print(f"error: the bag does not match results.csv: {'; '.join(problems)}",
+              file=sys.stderr)
+        return False
+    print(f"bag check: every trial of this run is in the bag "
+          f"({len(set(rows) - set(before))} results)")
+    return True
+
+
+def exit_code(directory: Path, rows: dict[int, ResultRow], codes: Mapping[str, int | None],
+              interrupted: bool, status: ExitCode) -> ExitCode:
+    """INTERRUPTED, TRIALS_LEFT, FAILED (a node failed) in that order; else ``status``."""
+    scheduler_code = codes.get(SCHEDULER_LABEL)
+    if interrupted:
+        print("interrupted: continue with --resume")
+        return ExitCode.INTERRUPTED
+    if scheduler_code == ExitCode.TRIALS_LEFT:
+        left = sum(1 for trial in read_plan(directory / TRIALS_FILE)
+                   if trial.trial_id not in rows)
+        print(f"error: {left} trials not run; continue with --resume", file=sys.stderr)
+        return ExitCode.TRIALS_LEFT
+    if scheduler_code not in (ExitCode.OK, None):
+        print(f"trial_scheduler exited with code {scheduler_code}; see "
+              f"{directory / 'logs' / 'trial_scheduler.log'}", file=sys.stderr)
+        return ExitCode.FAILED
+    failed = {label: code for label, code in codes.items()
+              if code is not None and code not in _STOPPED}
+    if failed:
+        print(f"error: processes ended with codes {failed}", file=sys.stderr)
+        return ExitCode.FAILED
+    return status

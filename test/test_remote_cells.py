@@ -189,8 +189,8 @@ def _publish_skewed_diagnostics(node, cell: str, ahead_s: float) -> None:
     from rclpy.time import Time
 
     publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-    # The scheduler, the recorder and the campaign command's monitor listen to /diagnostics.
-    wait_until(lambda: publisher.get_subscription_count() >= 3, 10.0)
+    # The scheduler and the recorder listen to /diagnostics.
+    wait_until(lambda: publisher.get_subscription_count() >= 2, 10.0)
     for _ in range(20):
         now = node.get_clock().now().nanoseconds
         array = DiagnosticArray(status=[DiagnosticStatus(name=f"{cell}/robot_bridge: robot "

@@ -187,6 +187,32 @@ def test_directory_of_another_config_is_refused_not_overwritten(tmp_path):
 
 
 # --- state machine ------------------------------------------------------------------------------
+def test_attempts_log_says_whether_a_result_came_also_in_older_files(tmp_path):
+    now = [0.0]
+    cfg = config(tmp_path, count=3)
+    path = Path(cfg.output_dir) / ATTEMPTS_FILE
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("",), 10.0, 2, clock=lambda: now[0])
+        run.next_dispatches_for(("",))
+        now[0] += 1000.0
+        run.on_tick()  # the cell never answered
+        now[0] += 1000.0
+        finish(run, "")
+    rows = read_attempt_rows(path)
+    assert [(r.outcome, r.result_received) for r in rows] == [("ABORTED", False),
+                                                              ("FAILURE", True)]
+    assert path.read_text().splitlines()[0].endswith(",result_received")
+    # A file written before the column: the scheduler's timeout detail tells, and appending
+    # to it keeps its columns.
+    old = [line.rsplit(",", 1)[0] for line in path.read_text().splitlines()]
+    path.write_text("\n".join(old) + "\n")
+    assert [r.result_received for r in read_attempt_rows(path)] == [False, True]
+    with CampaignStore.open(cfg, lambda: pytest.fail("plan is read back")) as store:
+        finish(CampaignRun(store, ("",), 10.0, 2), "")
+    assert all(line.count(",") == old[0].count(",") for line in path.read_text().splitlines())
+    assert [r.result_received for r in read_attempt_rows(path)] == [False, True, True]
+
+
 def test_aborted_attempts_are_not_outcomes_and_trial_is_set_aside(tmp_path):
     now = [0.0]
     cfg = config(tmp_path, count=2)

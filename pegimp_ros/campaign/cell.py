@@ -3,7 +3,8 @@
 Each node runs as ``python -m pegimp_ros.cli.main run <node> --ros-args --params-file F``, the
 same way ``ros2 run pegimp_ros <node>`` starts it, with its parameters in
 ``<campaign>/params/<node>.yaml`` (``ros__parameters`` format) and its log in
-``<campaign>/logs/<node>.log``.
+``<campaign>/logs/<node>.log``. What happens when a node ends (restarts, the crash-loop rule,
+the stop order) is :mod:`pegimp_ros.campaign.supervisor`.
 
 No node outlives the command that started it: each child gets SIGTERM from the kernel when its
 parent dies (Linux ``PR_SET_PDEATHSIG``) and, as a second line, watches the parent PID given in
@@ -60,16 +61,22 @@ class NodeProcess:
     started_at: float = 0.0
     _log: BinaryIO | None = field(default=None, repr=False)
 
-    def start(self, env: Mapping[str, str]) -> None:
+    def command(self) -> list[str]:
+        """The child's command line: the node with its parameter file (written here)."""
         fqn = f"{self.namespace.rstrip('/')}/{self.node}" if self.namespace else f"/{self.node}"
         document = {fqn: {"ros__parameters": dict(self.parameters)}}
         self.params_file.parent.mkdir(parents=True, exist_ok=True)
         self.params_file.write_text(yaml.safe_dump(document, sort_keys=False))
-        self.log_file.parent.mkdir(parents=True, exist_ok=True)
         command = [sys.executable, "-m", "pegimp_ros.cli.main", "run", self.node, "--ros-args",
                    "--params-file", str(self.params_file)]
         if self.namespace:
             command += ["-r", f"__ns:={self.namespace}"]
+        return command
+
+    def start(self, env: Mapping[str, str]) -> None:
+        """Start the child (:meth:`command`), its output appended to :attr:`log_file`."""
+        command = self.command()
+        self.log_file.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_file, "ab")  # noqa: SIM115 - closed in wait()/stop()
         parent = os.getpid()
         child_env = {**env, **self.extra_env, PARENT_PID_ENV: str(parent)}

@@ -7,16 +7,11 @@ serves several controllers) and its namespace (``/cellk`` when there are several
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
-import time
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
 
-from pegimp_ros.campaign.cell import PARENT_PID_ENV, LocalCell, NodeProcess
-from pegimp_ros.core.processes import die_with_parent
+from pegimp_ros.campaign.cell import LocalCell, NodeProcess
 
 #: Backends without a real controller: their FRI stream comes from ``pegimp fake-fri``.
 SIMULATED_BACKENDS: Final = frozenset({"sim", "replay", "physics"})
@@ -46,18 +41,8 @@ class CommandProcess(NodeProcess):
 
     argv: tuple[str, ...] = ()
 
-    def start(self, env: Mapping[str, str]) -> None:
-        self.log_file.parent.mkdir(parents=True, exist_ok=True)
-        command = [sys.executable, "-m", "pegimp_ros.cli.main", *self.argv]
-        self._log = open(self.log_file, "ab")  # noqa: SIM115 - closed in wait()/stop()
-        parent = os.getpid()
-        self.stop_seconds, self.killed = None, False
-        self.started_at = time.monotonic()
-        self.process = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL,
-                                        env={**env, PARENT_PID_ENV: str(parent)},
-                                        start_new_session=True,
-                                        preexec_fn=lambda: die_with_parent(parent))
+    def command(self) -> list[str]:
+        return [sys.executable, "-m", "pegimp_ros.cli.main", *self.argv]
 
 
 def cell_port(options: FriOptions, index: int) -> int:

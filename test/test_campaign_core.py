@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,8 @@ from pegimp_ros.campaign.designs import (
     uniform_design,
 )
 from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
-from pegimp_ros.campaign.plan import build_plan
+from pegimp_ros.campaign.notices import NoticeKind
+from pegimp_ros.campaign.plan import SuggestedSets, SuggestRequest, build_plan
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
 from pegimp_ros.campaign.store import (
     ATTEMPTS_FILE,
@@ -138,6 +140,11 @@ def finish(run: CampaignRun, cell: str, outcome: Outcome = Outcome.FAILURE) -> i
     return dispatch.trial.trial_id
 
 
+def texts(run: CampaignRun) -> list[str]:
+    """The run's notices as the log shows them."""
+    return [notice.text() for notice in run.notices]
+
+
 def test_resume_runs_every_trial_exactly_once(tmp_path):
     cfg = config(tmp_path)
     with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
@@ -199,10 +206,14 @@ def test_aborted_attempts_are_not_outcomes_and_trial_is_set_aside(tmp_path):
         assert retry.trial.trial_id == 0 and retry.attempt == 2
         run.on_result("", AttemptResult(0, 2, Outcome.ABORTED, detail="connection lost"))
         assert 0 not in store.finished  # aborted twice: set aside, never an outcome
+        assert [n.kind for n in run.notices] == [NoticeKind.CELL_FAILING,
+                                                 NoticeKind.TRIAL_SET_ASIDE]
+        assert texts(run)[-1] == ("trial 0 aborted 2 times (connection lost); set aside for "
+                                  "this run (--resume tries it again)")
         now[0] += 2.01
         assert finish(run, "", Outcome.SUCCESS) == 1
         assert run.finished and not run.complete and run.not_run() == [0]
-        assert run.progress.aborted_attempts == 2 and run.progress.not_run == 1
+        assert run.progress.aborted_attempts == 2 and run.progress.trials_not_run == 1
     attempts = read_attempt_rows(Path(cfg.output_dir) / ATTEMPTS_FILE)
     assert [(a.trial_id, a.attempt, a.outcome) for a in attempts] == [
         (0, 1, "ABORTED"), (0, 2, "ABORTED"), (1, 1, "SUCCESS")]
@@ -233,8 +244,15 @@ def test_unreachable_cell_backs_off_without_using_up_retries(tmp_path):
             assert waiting.cell == "/a" and "unreachable" in waiting.reason
             now[0] += waiting.retry_in_s + 0.01
         assert waits == [1, 2, 4, 8, 16, 30, 30]
-        assert any("next try at" in n and "in 30 s" in n for n in run.notices)
-        assert not store.finished and run.progress.not_run == 0  # not the trial's fault
+        assert any("next try at" in n and "in 30 s" in n for n in texts(run))
+        failing = run.notices[-1]
+        assert (failing.kind, failing.cell, failing.failures) == (NoticeKind.CELL_FAILING, "/a", 7)
+        retry_at = time.strftime("%H:%M:%S", time.localtime(failing.retry_at))
+        assert failing.text(lambda cell: f"{cell} (robot-a:30001)") == (
+            f"cell /a (robot-a:30001): 7 failed attempts in a row (last: aborted: robot "
+            f"unreachable); next try at {retry_at} (in 30 s)")
+        run.notices.clear()
+        assert not store.finished and run.progress.trials_not_run == 0  # not the trial's fault
         # /b works meanwhile; /a comes back and carries on.
         (dispatch,) = run.next_dispatches_for(("/b",))
         run.on_result("/b", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
@@ -242,7 +260,9 @@ def test_unreachable_cell_backs_off_without_using_up_retries(tmp_path):
         (dispatch,) = run.next_dispatches_for(("/a",))
         run.on_result("/a", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
                                                Outcome.FAILURE))
-        assert run.waiting() == [] and any("/a is back" in n for n in run.notices)
+        assert run.waiting() == [] and texts(run) == [
+            "cell /a is back after 7 failed attempts (91 s)"]
+        assert run.notices[0].kind is NoticeKind.CELL_BACK
         assert len(store.finished) == 2
 
 
@@ -260,6 +280,9 @@ def test_max_outage_ends_the_run_with_trials_left(tmp_path):
             now[0] += 0.5
             assert now[0] < 100.0, "the run did not stop"
         assert run.stopped_by_outage and 20.0 < now[0] < 40.0
+        assert run.notices[-1].kind is NoticeKind.OUTAGE_STOP
+        assert texts(run)[-1] == ("every cell has failed for more than 20 s (--max-outage); "
+                                  "stopping")
         assert not store.finished and len(run.not_run()) == 4
 
 
@@ -407,7 +430,7 @@ def test_recorded_campaign_counts_a_trial_once_the_bag_has_it(tmp_path):
         assert run.on_result("", AttemptResult(2, third.attempt, Outcome.PARTIAL))
         now[0] += 5.1
         run.on_tick()
-        assert any("not confirmed in the bag" in n for n in run.notices)
+        assert any("not confirmed in the bag" in n for n in texts(run))
         (again,) = run.next_dispatches_for(("",))
         assert (again.trial.trial_id, again.attempt) == (1, 2)
         run.on_result("", AttemptResult(1, 2, Outcome.FAILURE))
@@ -426,7 +449,7 @@ def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
         run.on_result("", AttemptResult(0, first.attempt, Outcome.SUCCESS))
         now[0] += 60.0  # the recorder is running but has not flushed yet
         run.on_tick()
-        assert any("waiting 60 s for the recorder" in n for n in run.notices)
+        assert any("waiting 60 s for the recorder" in n for n in texts(run))
         assert run.next_dispatches_for(("",))[0].trial.trial_id == 1  # trial 0 is not re-run
         assert run.on_recorded(0, first.attempt) is not None
         assert store.finished[0].attempts == 1
@@ -435,7 +458,7 @@ def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
         run.set_recorders(frozenset({b"recorder-2"}))
         now[0] += 5.1
         run.on_tick()
-        assert any("trial 1" in n and "is gone" in n for n in run.notices)
+        assert any("trial 1" in n and "is gone" in n for n in texts(run))
         (again,) = run.next_dispatches_for(("",))
         assert (again.trial.trial_id, again.attempt) == (1, 2)
         run.on_result("", AttemptResult(1, 2, Outcome.FAILURE))
@@ -449,7 +472,7 @@ def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
         assert run.on_recorded(3, fourth.attempt) is not None
         now[0] += 3.0
         run.on_tick()
-        assert any("trial 2" in n and "later results" in n for n in run.notices)
+        assert any("trial 2" in n and "later results" in n for n in texts(run))
         (rerun,) = run.next_dispatches_for(("",))
         assert (rerun.trial.trial_id, rerun.attempt) == (2, 2)
         # A live recorder that confirms nothing at all is given up on after two minutes.
@@ -459,5 +482,41 @@ def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
         assert run.next_dispatches_for(("",)) == []  # still waiting
         now[0] += 2.0
         run.on_tick()
-        assert any("trial 2" in n and "never confirmed" in n for n in run.notices)
+        assert any("trial 2" in n and "never confirmed" in n for n in texts(run))
         assert run.next_dispatches_for(("",))[0].attempt == 3
+
+
+# --- the suggested design -----------------------------------------------------------------------
+def test_suggested_sets_are_asked_in_seeded_batches_and_planned_in_order(tmp_path):
+    """Each peg is asked for its sets in batches of at most 1000, seeded (seed + peg index)
+    and then the next seeds; a short answer is topped up by the next request."""
+    cfg = config(tmp_path, design="suggested", count=2500, pegs=("square", "triangle"),
+                 seed=7, min_probability=0.6)
+    sets = SuggestedSets(cfg)
+    asked: list[SuggestRequest] = []
+    answers = []
+    while (request := sets.next_request()) is not None:
+        asked.append(request)
+        rows = uniform_design(min(request.count, 900), request.seed)  # at most 900 an answer
+        answers.append(rows)
+        peg_done = sets.take(request, rows.tolist(), "")
+        assert peg_done == (sets.received(request.peg) == 2500)
+    assert [(r.peg, r.count, r.seed) for r in asked] == [
+        ("square", 1000, 8), ("square", 1000, 9), ("square", 700, 10),
+        ("triangle", 1000, 7), ("triangle", 1000, 8), ("triangle", 700, 9)]
+    assert {r.min_probability for r in asked} == {0.6}
+    plan = build_plan(cfg, sets.suggest)
+    assert [t.peg for t in plan] == ["square"] * 2500 + ["triangle"] * 2500
+    expected = np.concatenate(answers)
+    assert np.allclose([t.parameters.as_array() for t in plan], expected)
+
+
+def test_suggested_sets_refuse_an_error_or_an_empty_answer(tmp_path):
+    sets = SuggestedSets(config(tmp_path, design="suggested", count=3))
+    request = sets.next_request()
+    assert request is not None
+    with pytest.raises(CampaignConfigError,
+                       match="could not suggest 3 sets for square: no feasible set"):
+        sets.take(request, uniform_design(1, 0).tolist(), "no feasible set")
+    with pytest.raises(CampaignConfigError, match="no sets returned"):
+        sets.take(request, [], "")

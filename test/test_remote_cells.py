@@ -18,6 +18,7 @@ import pytest
 from rosutil import Collector, Spinner, wait_until
 
 from pegimp_msgs.msg import CampaignStatus
+from pegimp_ros.campaign.notices import NoticeKind
 from pegimp_ros.campaign.remote import CellPresence, ClockSkew
 from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 from pegimp_ros.nodes.common import LATCHED_QOS
@@ -73,13 +74,18 @@ def test_clock_skew_warns_for_a_cell_ahead_or_behind_and_not_for_delays():
 def test_presence_reports_found_gone_and_back():
     presence = CellPresence(("/cell1", "/cell2"))
     assert presence.absent() == ["/cell1", "/cell2"]
-    assert presence.update({"/cell1"}, 0.0) == ["cell /cell1: robot bridge found; it gets "
-                                                "trials"]
-    gone = presence.update(set(), 1.0)
-    assert len(gone) == 1 and "gone" in gone[0]
+    (found,) = presence.update({"/cell1"}, 0.0)
+    assert (found.kind, found.cell) == (NoticeKind.BRIDGE_FOUND, "/cell1")
+    assert found.text() == "cell /cell1: robot bridge found; it gets trials"
+    (gone,) = presence.update(set(), 1.0)
+    assert gone.kind is NoticeKind.BRIDGE_GONE
+    assert gone.text() == ("cell /cell1: robot bridge gone (cell PC down or network cut); "
+                           "waiting for it")
     assert presence.reason("/cell1").startswith("robot bridge gone")
     assert presence.reason("/cell2") == "waiting for its robot bridge"
-    assert "back" in presence.update({"/cell1"}, 2.0)[0]
+    (back,) = presence.update({"/cell1"}, 2.0)
+    assert back.kind is NoticeKind.BRIDGE_BACK
+    assert back.text() == "cell /cell1: robot bridge back; it gets trials"
 
 
 def test_result_held_across_a_partition_counts_once_and_a_replaced_bridge_frees_its_cell(

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
@@ -14,10 +16,70 @@ from pegimp_ros.campaign.designs import (
     uniform_design,
 )
 from pegimp_ros.campaign.store import PlannedTrial
-from pegimp_ros.core.impedance import PEGS, ImpedanceError, ImpedanceParameters
+from pegimp_ros.core.impedance import PARAMETER_NAMES, PEGS, ImpedanceError, ImpedanceParameters
 
 #: ``suggest(peg, count, min_probability, seed) -> (count, 8) array`` for the suggested design.
 SuggestFunction = Callable[[str, int, float, int], np.ndarray]
+#: Sets asked of the predictor in one request of the suggested design.
+SUGGEST_BATCH: Final = 1000
+
+
+@dataclass(frozen=True)
+class SuggestRequest:
+    """One request to the predictor's suggest service."""
+
+    peg: str
+    count: int
+    min_probability: float
+    seed: int
+
+
+class SuggestedSets:
+    """The suggested design's sets, asked of the predictor one request after the other.
+
+    Send :meth:`next_request`, hand its answer to :meth:`take`, until :meth:`next_request`
+    is None; then :meth:`suggest` gives :func:`build_plan` the sets. Each peg is asked for
+    ``count`` sets in batches of at most :data:`SUGGEST_BATCH`, the first seeded by
+    (seed + the peg's index), each further one by the next seed.
+    """
+
+    def __init__(self, config: CampaignConfig) -> None:
+        self._config = config
+        self._rows: dict[str, list[Sequence[float]]] = {peg: [] for peg in config.pegs}
+        self._requests: dict[str, int] = {peg: 0 for peg in config.pegs}
+
+    def next_request(self) -> SuggestRequest | None:
+        """The next request to send (pegs in the campaign's order); None when all are done."""
+        for peg in self._config.pegs:
+            missing = self._config.count - len(self._rows[peg])
+            if missing > 0:
+                seed = self._config.seed + PEGS.index(peg) + self._requests[peg]
+                return SuggestRequest(peg, min(SUGGEST_BATCH, missing),
+                                      self._config.min_probability, seed % 2**32)
+        return None
+
+    def take(self, request: SuggestRequest, rows: Sequence[Sequence[float]],
+             error: str) -> bool:
+        """The predictor's answer to ``request``; True when its peg has all its sets.
+
+        :raises CampaignConfigError: the predictor reported an error or returned no set.
+        """
+        self._rows[request.peg].extend(rows)
+        self._requests[request.peg] += 1
+        if error or not rows:
+            raise CampaignConfigError(
+                f"the predictor could not suggest {self._config.count} sets for {request.peg}: "
+                f"{error or 'no sets returned'}")
+        return len(self._rows[request.peg]) >= self._config.count
+
+    def received(self, peg: str) -> int:
+        """Sets received for ``peg`` so far."""
+        return len(self._rows[peg])
+
+    def suggest(self, peg: str, count: int, min_probability: float, seed: int) -> np.ndarray:
+        """The received sets of ``peg`` (a :data:`SuggestFunction` for :func:`build_plan`)."""
+        rows = np.asarray(self._rows[peg][:count], dtype=np.float64)
+        return rows.reshape(-1, len(PARAMETER_NAMES))
 
 
 def build_plan(config: CampaignConfig,

@@ -2,7 +2,8 @@
 
 ROS-free: the ``trial_scheduler`` node tells :class:`CellPresence` which cells it can reach
 on every tick and feeds :class:`ClockSkew` the stamps of messages from each cell with the time
-it received them; both return lines for the operator's log.
+it received them; they return what the operator's log reports (:class:`CellPresence` as
+:class:`~pegimp_ros.campaign.notices.Notice` values, :class:`ClockSkew` as lines).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import collections
 import math
 from dataclasses import dataclass, field
 from typing import Final
+
+from pegimp_ros.campaign.notices import Notice, NoticeKind
 
 #: Default for the clock-skew warning: a cell's clock this far from the lab's is reported.
 DEFAULT_SKEW_WARN_S: Final = 0.5
@@ -28,23 +31,21 @@ class CellPresence:
         self._present: dict[str, bool] = {cell: False for cell in cells}
         self._seen_once: set[str] = set()
 
-    def update(self, ready: set[str] | frozenset[str], now: float) -> list[str]:
-        """The cells ready now; returns a line for every change since the last call."""
+    def update(self, ready: set[str] | frozenset[str], now: float) -> list[Notice]:
+        """The cells ready now; returns a notice for every change since the last call."""
         notices = []
         for cell in self.cells:
             here = cell in ready
             if here == self._present[cell]:
                 continue
             self._present[cell] = here
-            name = cell or "/"
             if here:
                 again = cell in self._seen_once
                 self._seen_once.add(cell)
-                notices.append(f"cell {name}: robot bridge {'back' if again else 'found'}; "
-                               "it gets trials")
+                notices.append(Notice(NoticeKind.BRIDGE_BACK if again else NoticeKind.BRIDGE_FOUND,
+                                      cell=cell))
             else:
-                notices.append(f"cell {name}: robot bridge gone (cell PC down or network cut); "
-                               "waiting for it")
+                notices.append(Notice(NoticeKind.BRIDGE_GONE, cell=cell))
         return notices
 
     def absent(self) -> list[str]:

@@ -28,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Final
 
+from pegimp_ros.campaign.notices import Notice, NoticeKind
 from pegimp_ros.campaign.store import AttemptRow, CampaignStore, PlannedTrial, ResultRow
 from pegimp_ros.robot.base import Outcome
 
@@ -117,34 +118,48 @@ class WaitingCell:
 
 @dataclass
 class CampaignProgress:
-    """Counts over every finished trial of the campaign (all runs), for status and the log."""
+    """How far the campaign is, for ``campaign_status`` and the log.
 
-    total: int
-    done: int = 0
+    Trial counts cover every run of the campaign unless their name says ``this_run``; the
+    aborted count is of attempts (an aborted trial runs again, so one trial can add several).
+    """
+
+    #: Trials the campaign will have: its plan (adaptive design: its budget over all pegs).
+    trials_total: int
+    #: Trials with a recorded outcome.
+    trials_done: int = 0
+    #: Trials with a recorded outcome, by outcome name (never ABORTED: an abort is no outcome).
     by_outcome: dict[str, int] = field(default_factory=lambda: {o.name: 0 for o in Outcome})
-    done_this_run: int = 0
+    #: Trials this run recorded an outcome for.
+    trials_done_this_run: int = 0
+    #: Seconds since this run started (see :meth:`CampaignRun.update_elapsed`).
     elapsed_s: float = 0.0
-    #: Aborted attempts in this run (not outcomes).
+    #: Attempts that ended ABORTED in this run.
     aborted_attempts: int = 0
-    #: Trials without an outcome that this run set aside.
-    not_run: int = 0
+    #: Trials without an outcome that this run set aside (they kept aborting).
+    trials_not_run: int = 0
 
     @property
     def success_rate(self) -> float:
-        return self.by_outcome["SUCCESS"] / self.done if self.done else 0.0
+        """Successes over trials done (0 when none is done)."""
+        return self.by_outcome["SUCCESS"] / self.trials_done if self.trials_done else 0.0
 
     @property
     def eta_s(self) -> float:
-        if self.done_this_run == 0 or self.elapsed_s <= 0:
+        """Seconds until the remaining trials are done at this run's pace (-1: unknown)."""
+        if self.trials_done_this_run == 0 or self.elapsed_s <= 0:
             return -1.0
-        return (self.total - self.done) * self.elapsed_s / self.done_this_run
+        return ((self.trials_total - self.trials_done) * self.elapsed_s
+                / self.trials_done_this_run)
 
     def line(self) -> str:
         eta = "?" if self.eta_s < 0 else f"{self.eta_s:.0f} s"
-        return (f"{self.done}/{self.total} trials, {self.by_outcome['SUCCESS']} succeeded "
+        return (f"{self.trials_done}/{self.trials_total} trials, "
+                f"{self.by_outcome['SUCCESS']} succeeded "
                 f"({100 * self.success_rate:.2f}%), {self.by_outcome['PARTIAL']} partial, "
                 f"{self.aborted_attempts} aborted attempts"
-                + (f", {self.not_run} set aside" if self.not_run else "") + f", ETA {eta}")
+                + (f", {self.trials_not_run} set aside" if self.trials_not_run else "")
+                + f", ETA {eta}")
 
 
 class CampaignRun:
@@ -181,11 +196,11 @@ class CampaignRun:
         self._confirmed_early: set[tuple[int, int]] = set()
         self._recorders: frozenset[bytes] = frozenset()
         self._last_confirmed_since = -math.inf
-        #: Lines for the operator (back-off, recovery); the node logs and clears them.
-        self.notices: list[str] = []
+        #: Events for the operator (back-off, recovery); the node logs and clears them.
+        self.notices: list[Notice] = []
         #: Adaptive design: proposes trials while the run goes (the plan grows).
         self.planner = planner
-        self.progress = CampaignProgress(total=self._total())
+        self.progress = CampaignProgress(trials_total=self._total())
         for row in store.finished.values():
             self._count(row.outcome)
 
@@ -246,7 +261,7 @@ class CampaignRun:
     def _limit_reached(self) -> bool:
         held = len({trial_id for trial_id, _ in self._held})
         return (self.limit > 0
-                and self.progress.done_this_run + len(self._in_flight) + held >= self.limit)
+                and self.progress.trials_done_this_run + len(self._in_flight) + held >= self.limit)
 
     # --- transitions ----------------------------------------------------------------------------
     def next_dispatches_for(self, ready_cells: tuple[str, ...] | None = None) -> list[Dispatch]:
@@ -289,7 +304,7 @@ class CampaignRun:
         for trial in self.planner.top_up(idle_cells, len(self._pending), busy):
             self._by_id[trial.trial_id] = trial
             self._pending.append(trial)
-        self.progress.total = self._total()
+        self.progress.trials_total = self._total()
 
     def on_result(self, cell: str, report: AttemptResult) -> ResultRow | None:
         """Take a bridge's report; returns the row written when the trial got its outcome."""
@@ -362,16 +377,16 @@ class CampaignRun:
             else:
                 if not held.slow_notice:
                     held.slow_notice = True
-                    self.notices.append(
-                        f"trial {trial_id}: waiting {waited:.0f} s for the recorder to confirm "
-                        f"its result ({held.report.outcome.name}); the recorder is still running")
+                    self.notices.append(Notice(
+                        NoticeKind.CONFIRM_SLOW, trial_id=trial_id,
+                        outcome=held.report.outcome.name, waited_s=waited))
                 continue
             del self._held[key]
             if trial_id in self.store.finished or any(k[0] == trial_id for k in self._held):
                 continue
-            self.notices.append(
-                f"trial {trial_id}: its result ({held.report.outcome.name}) was not confirmed "
-                f"in the bag within {waited:.0f} s ({reason}); it runs again")
+            self.notices.append(Notice(NoticeKind.CONFIRM_LOST, trial_id=trial_id,
+                                       outcome=held.report.outcome.name, waited_s=waited,
+                                       reason=reason))
             self._pending.appendleft(self._by_id[trial_id])
 
     def in_flight(self, cell: str) -> bool:
@@ -405,10 +420,10 @@ class CampaignRun:
             self._aborts[trial.trial_id] += 1
         if self._aborts[trial.trial_id] > self.max_retries:
             self._set_aside[trial.trial_id] = trial
-            self.progress.not_run = len(self._set_aside)
-            self.notices.append(
-                f"trial {trial.trial_id} aborted {self._aborts[trial.trial_id]} times "
-                f"({report.detail}); set aside for this run (--resume tries it again)")
+            self.progress.trials_not_run = len(self._set_aside)
+            self.notices.append(Notice(NoticeKind.TRIAL_SET_ASIDE, trial_id=trial.trial_id,
+                                       failures=self._aborts[trial.trial_id],
+                                       reason=report.detail))
             return
         self._pending.appendleft(trial)
 
@@ -425,16 +440,15 @@ class CampaignRun:
         health.not_before = now + wait
         health.reason = f"{report.outcome.name.lower()}: {report.detail}"
         if health.failures >= 2:
-            retry_at = time.strftime("%H:%M:%S", time.localtime(self._wall_clock() + wait))
-            self.notices.append(
-                f"cell {cell or '/'}: {health.failures} failed attempts in a row (last: "
-                f"{health.reason}); next try at {retry_at} (in {wait:.0f} s)")
+            self.notices.append(Notice(NoticeKind.CELL_FAILING, cell=cell,
+                                       failures=health.failures, reason=health.reason,
+                                       retry_in_s=wait, retry_at=self._wall_clock() + wait))
 
     def _cell_ok(self, cell: str) -> None:
         health = self._health[cell]
         if health.failures >= 2:
-            self.notices.append(f"cell {cell or '/'} is back after {health.failures} failed "
-                                f"attempts ({self._clock() - health.failing_since:.0f} s)")
+            self.notices.append(Notice(NoticeKind.CELL_BACK, cell=cell, failures=health.failures,
+                                       waited_s=self._clock() - health.failing_since))
         self._health[cell] = CellHealth()
 
     def _check_outage(self, now: float) -> None:
@@ -443,8 +457,8 @@ class CampaignRun:
         if all(h.failures and now - h.failing_since > self.max_outage_s
                for h in self._health.values()):
             self._outage_stop = True
-            self.notices.append(f"every cell has failed for more than {self.max_outage_s:g} s "
-                                "(--max-outage); stopping")
+            self.notices.append(Notice(NoticeKind.OUTAGE_STOP,
+                                       outage_limit_s=self.max_outage_s))
 
     def _forget_pending(self, trial_id: int) -> None:
         for index, trial in enumerate(self._pending):
@@ -469,11 +483,11 @@ class CampaignRun:
             wrench_samples_expected=report.wrench_samples_expected)
         self.store.append(row)
         self._count(outcome)
-        self.progress.done_this_run += 1
+        self.progress.trials_done_this_run += 1
         return row
 
     def _count(self, outcome: str) -> None:
-        self.progress.done += 1
+        self.progress.trials_done += 1
         self.progress.by_outcome[outcome] = self.progress.by_outcome.get(outcome, 0) + 1
 
     def update_elapsed(self) -> CampaignProgress:

@@ -20,6 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 
 from pegimp_msgs.msg import CampaignStatus, TrialResult
+from pegimp_ros.campaign.notices import Notice
 from pegimp_ros.campaign.remote import CellPresence, ClockSkew
 from pegimp_ros.campaign.scheduler import CampaignRun
 from pegimp_ros.nodes.common import DIAGNOSTICS_TOPIC, RELIABLE_QOS, TRIAL_COMMAND_TOPIC
@@ -80,10 +81,9 @@ class RemoteCells:
         if current is not None:  # the new one first: nothing is missed in between
             self._node.destroy_subscription(current[0])
 
-    def update(self, ready: tuple[str, ...]) -> None:
-        for notice in self.presence.update(frozenset(ready), time.monotonic()):
-            self._node.get_logger().warning(notice) if "gone" in notice else \
-                self._node.get_logger().info(notice)
+    def update(self, ready: tuple[str, ...]) -> list[Notice]:
+        """The cells ready now; returns a notice for every cell that came or went."""
+        return self.presence.update(frozenset(ready), time.monotonic())
 
     def take(self, run: CampaignRun, cell: str, msg: TrialResult) -> bool:
         """Whether the scheduler should handle this result."""

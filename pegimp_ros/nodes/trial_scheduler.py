@@ -15,30 +15,33 @@ from __future__ import annotations
 import functools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 from typing import Any, Final
 
-import numpy as np
-import rclpy
 from rclpy.node import Node
 
 from pegimp_msgs.msg import CampaignStatus, TrialCommand, TrialResult
-from pegimp_msgs.srv import SuggestImpedance
 from pegimp_ros.campaign.adaptive import AdaptivePlanner
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
+from pegimp_ros.campaign.designs import DESIGNS
 from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
-from pegimp_ros.campaign.plan import build_plan
+from pegimp_ros.campaign.notices import Notice, NoticeKind
+from pegimp_ros.campaign.plan import SuggestFunction, build_plan
 from pegimp_ros.campaign.remote import DEFAULT_SKEW_WARN_S
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, Dispatch
-from pegimp_ros.campaign.store import CampaignStore
-from pegimp_ros.core.impedance import PARAMETER_NAMES
+from pegimp_ros.campaign.store import (
+    CAMPAIGN_FILE,
+    CampaignStore,
+    ResultRow,
+    check_resumable,
+)
 from pegimp_ros.nodes.adaptive_parameters import ADAPTIVE_PARAMETERS, make_planner
 from pegimp_ros.nodes.common import (
     CAMPAIGN_STATUS_TOPIC,
     LATCHED_QOS,
     RECORDED_RESULTS_TOPIC,
     RELIABLE_QOS,
-    SUGGEST_SERVICE,
     TRIAL_COMMAND_TOPIC,
     TRIAL_RESULT_TOPIC,
     NodeParameterError,
@@ -48,13 +51,13 @@ from pegimp_ros.nodes.common import (
 )
 from pegimp_ros.nodes.convert import parameters_to_msg
 from pegimp_ros.nodes.remote_cells import RemoteCells
+from pegimp_ros.nodes.suggest_client import SuggestedPlanClient
 from pegimp_ros.robot.base import Outcome
 
 SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("campaign_id", "campaign", "name of the campaign (letters, digits, _ . -)"),
     ParameterSpec("pegs", ["square"], "pegs to run, in order: triangle square hexagon cylinder"),
-    ParameterSpec("design", "paper", "design",
-                  choices=("paper", "uniform", "file", "suggested", "adaptive")),
+    ParameterSpec("design", "paper", "design", choices=DESIGNS),
     ParameterSpec("seed", 0, "seed of the design", 0, 2**31 - 1),
     ParameterSpec("count", 0, "sets per peg for the uniform and suggested designs", 0, 10**7),
     ParameterSpec("repeats", 1, "how often each set runs", 1, 1000),
@@ -97,7 +100,96 @@ SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
 #: Exit code when trials were left without an outcome (resume to run them).
 EXIT_NOT_RUN: Final = 3
 _TICK_S: Final = 0.05
+_STARTUP_POLL_S: Final = 0.02
 _LOG_PERIOD_S: Final = 5.0
+_SPECS: Final = {spec.name: spec for spec in SCHEDULER_PARAMETERS}
+
+
+def _value_problem(spec: ParameterSpec, value: Any) -> str:
+    """Why ``value`` is no value of ``spec`` ('' when it is one)."""
+    if isinstance(spec.default, bool):
+        fits = isinstance(value, bool)
+    elif isinstance(spec.default, (int, float)):
+        fits = (isinstance(value, (int, float)) and not isinstance(value, bool)
+                and (isinstance(value, int) or not isinstance(spec.default, int))
+                and math.isfinite(value))
+    elif isinstance(spec.default, list):
+        fits = isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
+    else:
+        fits = isinstance(value, type(spec.default))
+    if not fits:
+        kind = "list of strings" if isinstance(spec.default, list) else (
+            f"finite {type(spec.default).__name__}" if isinstance(spec.default, float)
+            else type(spec.default).__name__)
+        return f"{value!r} is not a {kind}"
+    if spec.min_value is not None and spec.max_value is not None \
+            and not spec.min_value <= value <= spec.max_value:
+        return f"{value!r} is outside {spec.min_value:g} .. {spec.max_value:g}"
+    return ""
+
+
+@dataclass(frozen=True)
+class SchedulerSettings:
+    """Validated parameters of the trial scheduler: the campaign and how the node runs it."""
+
+    campaign: CampaignConfig
+    status_period_s: float = _SPECS["status_period_s"].default
+    command_subscribers: int = _SPECS["command_subscribers"].default
+    discovery_timeout_s: float = _SPECS["discovery_timeout_s"].default
+    service_timeout_s: float = _SPECS["service_timeout_s"].default
+    result_subscribers: int = _SPECS["result_subscribers"].default
+    max_outage_s: float = _SPECS["max_outage_s"].default
+    confirm_recording: bool = _SPECS["confirm_recording"].default
+    #: Robot address of each cell, in the order of ``campaign.cells`` ('' = unknown).
+    cell_addresses: tuple[str, ...] = tuple(_SPECS["cell_addresses"].default)
+    remote_cells: bool = _SPECS["remote_cells"].default
+    clock_skew_warn_s: float = _SPECS["clock_skew_warn_s"].default
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            spec = _SPECS.get(item.name)
+            problem = _value_problem(spec, getattr(self, item.name)) if spec else ""
+            if problem:
+                raise NodeParameterError(f"parameter {item.name} = {problem}")
+        if len(self.cell_addresses) > len(self.campaign.cells):
+            raise NodeParameterError(
+                f"parameter cell_addresses names {len(self.cell_addresses)} addresses for "
+                f"{len(self.campaign.cells)} cell(s)")
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any]) -> SchedulerSettings:
+        """The settings from the values of :data:`SCHEDULER_PARAMETERS`.
+
+        :raises NodeParameterError: a missing, unknown or invalid value (one line).
+        """
+        campaign_names = {item.name for item in fields(CampaignConfig)}
+        own_names = {item.name for item in fields(cls)} - {"campaign"}
+        unknown = set(values) - campaign_names - own_names
+        if unknown:
+            raise NodeParameterError(f"unknown scheduler parameters: {', '.join(sorted(unknown))}")
+        campaign = {name: value for name, value in values.items() if name in campaign_names}
+        campaign["pegs"] = tuple(campaign.get("pegs", ()))
+        campaign["cells"] = tuple(campaign.get("cells", ())) or ("",)
+        try:
+            config = CampaignConfig(**campaign)
+        except (CampaignConfigError, TypeError) as error:
+            raise NodeParameterError(str(error)) from error
+        own = {name: value for name, value in values.items() if name in own_names}
+        own["cell_addresses"] = tuple(own.get("cell_addresses", ("",)))
+        return cls(campaign=config, **own)
+
+    def cell_address(self, cell: str) -> str:
+        """The robot address of ``cell`` ('' = unknown)."""
+        index = self.campaign.cells.index(cell)
+        return self.cell_addresses[index] if index < len(self.cell_addresses) else ""
+
+
+def declare_settings(node: Node) -> SchedulerSettings:
+    """Declare :data:`SCHEDULER_PARAMETERS` on ``node`` and return them validated.
+
+    :raises NodeParameterError: a value the scheduler cannot run with.
+    """
+    return SchedulerSettings.from_parameters(declare_parameters(node, SCHEDULER_PARAMETERS))
 
 
 def _topic(cell: str, name: str) -> str:
@@ -105,36 +197,82 @@ def _topic(cell: str, name: str) -> str:
 
 
 class TrialScheduler(Node):
-    """Thin shell over :class:`CampaignRun`: dispatches commands, feeds results back."""
+    """Thin shell over :class:`CampaignRun`: dispatches commands, feeds results back.
+
+    Construction never waits: the suggested design of a new campaign first gets its sets from
+    the predictor while the node spins (:class:`SuggestedPlanClient`), and the campaign starts
+    (plan, results file, endpoints) once they are in. :attr:`started` tells when.
+    """
+
+    run: CampaignRun
+    store: CampaignStore
+    remote: RemoteCells | None
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("trial_scheduler", **node_kwargs)
-        values = declare_parameters(self, SCHEDULER_PARAMETERS)
-        self._status_period_s = values.pop("status_period_s")
-        self._service_timeout_s = values.pop("service_timeout_s")
-        self._discovery_deadline = time.monotonic() + values.pop("discovery_timeout_s")
-        self._command_subscribers = values.pop("command_subscribers")
-        self._result_subscribers = values.pop("result_subscribers")
-        max_outage_s = values.pop("max_outage_s")
-        confirm_recording = bool(values.pop("confirm_recording"))
-        addresses = [a for a in values.pop("cell_addresses")]
-        remote = (bool(values.pop("remote_cells")), float(values.pop("clock_skew_warn_s")))
-        self._started_dispatching = False
-        planner = self._open_campaign(values)
-        self._addresses = {cell: (addresses[i] if i < len(addresses) else "")
-                           for i, cell in enumerate(self.config.cells)}
-        self.run = CampaignRun(self.store, self.config.cells, self.config.trial_timeout_s,
-                               self.config.max_retries, self.config.limit,
-                               max_outage_s=max_outage_s,
-                               confirm_recording=confirm_recording, planner=planner)
+        self.settings = declare_settings(self)
+        self.config = self.settings.campaign
         self.done = False
         self.exit_code = 0
-        self._create_endpoints(remote, confirm_recording)
+        #: True once the plan is built and the campaign runs.
+        self.started = False
+        self._discovery_deadline = time.monotonic() + self.settings.discovery_timeout_s
+        self._started_dispatching = False
+        self._lock: CampaignLock | None = self._acquire_lock()
+        self._suggesting: SuggestedPlanClient | None = None
+        try:
+            if self.config.design == "suggested" and not (self.config.directory
+                                                          / CAMPAIGN_FILE).exists():
+                self._suggesting = SuggestedPlanClient(self, self.config,
+                                                       self.settings.service_timeout_s)
+                self._startup_timer = self.create_timer(_STARTUP_POLL_S, self._on_startup_tick)
+            else:
+                self._start()
+        except NodeParameterError:
+            self._close()
+            raise
+
+    def _acquire_lock(self) -> CampaignLock:
+        """The campaign directory's writer lock (the directory is created if needed).
+
+        A new campaign of the suggested design is checked here too (no foreign results file),
+        so that a refusal does not wait for the predictor first.
+        """
+        try:
+            if self.config.design == "suggested":
+                check_resumable(self.config)
+            self.config.directory.mkdir(parents=True, exist_ok=True)
+            return CampaignLock.acquire(self.config.directory)
+        except (CampaignConfigError, CampaignLockedError, OSError) as error:
+            raise NodeParameterError(str(error)) from error
+
+    def _on_startup_tick(self) -> None:
+        """Suggested design: ask the predictor; start the campaign once every set is in."""
+        assert self._suggesting is not None
+        sets = self._suggesting.poll()
+        if sets is None:
+            return
+        self._suggesting.close()
+        self._suggesting = None
+        self.destroy_timer(self._startup_timer)
+        self._start(sets.suggest)
+
+    def _start(self, suggest: SuggestFunction | None = None) -> None:
+        """Open the campaign (the plan, with ``suggest`` for the suggested design) and run it."""
+        planner = self._open_store(suggest)
+        self.run = CampaignRun(self.store, self.config.cells, self.config.trial_timeout_s,
+                               self.config.max_retries, self.config.limit,
+                               max_outage_s=self.settings.max_outage_s,
+                               confirm_recording=self.settings.confirm_recording,
+                               planner=planner)
+        self._create_endpoints()
         self._recorders_checked = -math.inf
         self._tick_timer = self.create_timer(_TICK_S, self._on_tick)
-        self._status_timer = self.create_timer(self._status_period_s, self._publish_status)
+        self._status_timer = self.create_timer(self.settings.status_period_s,
+                                               self._publish_status)
         self._last_log = 0.0
         self._waiting_logged = False
+        self.started = True
         resumed = len(self.store.finished)
         self.get_logger().info(
             f"campaign {self.config.campaign_id}: {len(self.store.plan)} trials "
@@ -143,36 +281,25 @@ class TrialScheduler(Node):
             + (f"; resuming with {resumed} already done" if resumed else ""))
         self._publish_status()
 
-    def _open_campaign(self, values: dict[str, Any]) -> AdaptivePlanner | None:
-        """Config, the directory's writer lock, the store and (adaptive design) the planner."""
-        values["pegs"] = tuple(values["pegs"])
-        values["cells"] = tuple(values["cells"]) or ("",)
-        self._lock: CampaignLock | None = None
+    def _open_store(self, suggest: SuggestFunction | None) -> AdaptivePlanner | None:
+        """The store (a new campaign's plan built now) and (adaptive design) the planner."""
         try:
-            self.config = CampaignConfig(**values)
-            self.config.directory.mkdir(parents=True, exist_ok=True)
-            self._lock = CampaignLock.acquire(self.config.directory)
-            self.store = CampaignStore.open(
-                self.config, lambda: build_plan(self.config, self._suggest))
-        except (CampaignConfigError, CampaignLockedError, OSError) as error:
-            if self._lock is not None:
-                self._lock.release()
+            self.store = CampaignStore.open(self.config, lambda: build_plan(self.config, suggest))
+        except (CampaignConfigError, OSError) as error:
             raise NodeParameterError(str(error)) from error
         try:
             return make_planner(self, self.config, self.store)
         except CampaignConfigError as error:
-            self.store.close()
-            self._lock.release()
             raise NodeParameterError(str(error)) from error
 
-    def _create_endpoints(self, remote: tuple[bool, float], confirm_recording: bool) -> None:
+    def _create_endpoints(self) -> None:
         """Command publishers, result subscriptions (local or remote cells), status."""
         self._command_pubs = {
             cell: self.create_publisher(TrialCommand, _topic(cell, TRIAL_COMMAND_TOPIC),
                                         RELIABLE_QOS) for cell in self.config.cells}
         # Remote cells: subscribed per cell once its bridge shows which QoS it offers.
-        self.remote = RemoteCells(self, self.config.cells, remote[1], self._on_result) \
-            if remote[0] else None
+        self.remote = RemoteCells(self, self.config.cells, self.settings.clock_skew_warn_s,
+                                  self._on_result) if self.settings.remote_cells else None
         self._result_subs = [
             self.create_subscription(TrialResult, _topic(cell, TRIAL_RESULT_TOPIC),
                                      functools.partial(self._on_result, cell), RELIABLE_QOS)
@@ -181,40 +308,7 @@ class TrialScheduler(Node):
                                                  LATCHED_QOS)
         self._recorded_sub = self.create_subscription(
             TrialResult, RECORDED_RESULTS_TOPIC, self._on_recorded, RELIABLE_QOS) \
-            if confirm_recording else None
-
-    # --- the suggested design -------------------------------------------------------------------
-    def _suggest(self, peg: str, count: int, min_probability: float, seed: int) -> np.ndarray:
-        client = self.create_client(SuggestImpedance, SUGGEST_SERVICE)
-        try:
-            if not client.wait_for_service(timeout_sec=self._service_timeout_s):
-                raise CampaignConfigError(
-                    f"the suggested design needs the predictor: service "
-                    f"{self.resolve_service_name(SUGGEST_SERVICE)} is not available after "
-                    f"{self._service_timeout_s:g} s (start it with `pegimp run predictor`)")
-            rows: list[list[float]] = []
-            batch_seed = seed
-            while len(rows) < count:
-                request = SuggestImpedance.Request(
-                    peg=peg, count=min(1000, count - len(rows)),
-                    min_probability=min_probability, seed=batch_seed % 2**32)
-                future = client.call_async(request)
-                rclpy.spin_until_future_complete(self, future,
-                                                 timeout_sec=self._service_timeout_s + 60.0)
-                response = future.result()
-                if response is None:
-                    raise CampaignConfigError("the predictor did not answer the suggest request")
-                rows.extend([getattr(p, n) for n in PARAMETER_NAMES] for p in response.parameters)
-                if response.error or not response.parameters:
-                    raise CampaignConfigError(
-                        f"the predictor could not suggest {count} sets for {peg}: "
-                        f"{response.error or 'no sets returned'}")
-                batch_seed += 1
-            self.get_logger().info(f"predictor ({response.model_id}) suggested {len(rows)} "
-                                   f"sets for {peg}")
-            return np.asarray(rows[:count], dtype=np.float64)
-        finally:
-            self.destroy_client(client)
+            if self.settings.confirm_recording else None
 
     # --- the campaign loop ----------------------------------------------------------------------
     def _cell_ready(self, cell: str) -> bool:
@@ -222,8 +316,9 @@ class TrialScheduler(Node):
         result_topic = self.resolve_topic_name(_topic(cell, TRIAL_RESULT_TOPIC))
         if self.remote is not None:
             self.remote.subscribe_results(cell, result_topic)
-        return (self._command_pubs[cell].get_subscription_count() >= self._command_subscribers
-                and self.count_subscribers(result_topic) >= self._result_subscribers
+        settings = self.settings
+        return (self._command_pubs[cell].get_subscription_count() >= settings.command_subscribers
+                and self.count_subscribers(result_topic) >= settings.result_subscribers
                 and self.count_publishers(result_topic) > 0)
 
     def _dispatch(self) -> None:
@@ -237,7 +332,8 @@ class TrialScheduler(Node):
     def _ready_cells(self) -> tuple[str, ...]:
         ready = tuple(cell for cell in self.config.cells if self._cell_ready(cell))
         if self.remote is not None:
-            self.remote.update(ready)
+            for notice in self.remote.update(ready):
+                self._log_notice(notice)
         if not self._started_dispatching:
             # Start when every cell is there, so that the work spreads over all of them.
             waiting = time.monotonic() < self._discovery_deadline
@@ -258,18 +354,28 @@ class TrialScheduler(Node):
         return ready
 
     def _cell_name(self, cell: str) -> str:
-        address = self._addresses.get(cell, "")
+        """A cell as the log names it: its namespace, with its robot's address if known."""
+        address = self.settings.cell_address(cell) if cell in self.config.cells else ""
         return (cell or "/") + (f" ({address})" if address else "")
+
+    def _log_notice(self, notice: Notice) -> None:
+        text = notice.text(self._cell_name)
+        match notice.kind:
+            case NoticeKind.BRIDGE_FOUND | NoticeKind.BRIDGE_BACK:
+                self.get_logger().info(text)
+            case _:
+                self.get_logger().warning(text)
 
     def _log_notices(self) -> None:
         for notice in self.run.notices:
-            for cell in self.config.cells:
-                prefix = f"cell {cell or '/'}"
-                if notice.startswith(prefix + ":") or notice.startswith(prefix + " "):
-                    notice = f"cell {self._cell_name(cell)}" + notice[len(prefix):]
-                    break
-            self.get_logger().warning(notice)
+            self._log_notice(notice)
         self.run.notices.clear()
+
+    def _warn_incomplete(self, row: ResultRow | None) -> None:
+        if row is not None and not row.samples_complete:
+            self.get_logger().warning(
+                f"trial {row.trial_id}: {row.outcome} with incomplete wrench data "
+                f"({row.wrench_samples} of {row.wrench_samples_expected} samples)")
 
     def _send(self, dispatch: Dispatch) -> None:
         command = TrialCommand()
@@ -302,21 +408,15 @@ class TrialScheduler(Node):
         if row is None and outcome in (Outcome.ABORTED, Outcome.REJECTED):
             self.get_logger().warning(f"trial {msg.trial_id} attempt {msg.attempt} on "
                                       f"{self._cell_name(cell)}: {outcome.name} ({msg.detail})")
-        elif row is not None and not row.samples_complete:
-            self.get_logger().warning(
-                f"trial {row.trial_id}: {row.outcome} with incomplete wrench data "
-                f"({row.wrench_samples} of {row.wrench_samples_expected} samples)")
+        else:
+            self._warn_incomplete(row)
         self._log_notices()
         self._dispatch()
 
     def _on_recorded(self, msg: TrialResult) -> None:
         if msg.campaign_id != self.config.campaign_id or self.done:
             return
-        row = self.run.on_recorded(msg.trial_id, msg.attempt)
-        if row is not None and not row.samples_complete:
-            self.get_logger().warning(
-                f"trial {row.trial_id}: {row.outcome} with incomplete wrench data "
-                f"({row.wrench_samples} of {row.wrench_samples_expected} samples)")
+        self._warn_incomplete(self.run.on_recorded(msg.trial_id, msg.attempt))
         self._log_notices()
         self._dispatch()
 
@@ -333,7 +433,7 @@ class TrialScheduler(Node):
         self._log_notices()
         self._dispatch()
         now = time.monotonic()
-        if now - self._last_log >= _LOG_PERIOD_S and self.run.progress.done_this_run:
+        if now - self._last_log >= _LOG_PERIOD_S and self.run.progress.trials_done_this_run:
             self._last_log = now
             self.get_logger().info(self.run.update_elapsed().line())
 
@@ -345,12 +445,13 @@ class TrialScheduler(Node):
         if self.run.complete:
             state = "complete"
         elif self.config.limit and not self.run.stopped_by_outage and \
-                progress.done_this_run >= self.config.limit:
+                progress.trials_done_this_run >= self.config.limit:
             state = f"stopped at the limit of {self.config.limit}"
         else:
             state = "stopped"
             self.exit_code = EXIT_NOT_RUN
-        progress.not_run = len(not_run) if self.exit_code else progress.not_run
+        if self.exit_code:
+            progress.trials_not_run = len(not_run)
         self._publish_status()
         if self.run.planner is not None:
             for peg in self.config.pegs:
@@ -371,8 +472,8 @@ class TrialScheduler(Node):
         status.header.stamp = self.get_clock().now().to_msg()
         status.campaign_id = self.config.campaign_id
         status.design = self.config.design
-        status.trials_total = progress.total
-        status.trials_done = progress.done
+        status.trials_total = progress.trials_total
+        status.trials_done = progress.trials_done
         status.succeeded = counts["SUCCESS"]
         status.partial = counts["PARTIAL"]
         status.failed = counts["FAILURE"]
@@ -382,7 +483,7 @@ class TrialScheduler(Node):
         status.eta_s = progress.eta_s
         status.finished = self.done
         status.aborted_attempts = progress.aborted_attempts
-        status.trials_not_run = progress.not_run
+        status.trials_not_run = progress.trials_not_run
         for waiting in self.run.waiting():
             status.waiting_cells.append(waiting.cell or "/")
             status.waiting_reasons.append(f"{self._cell_name(waiting.cell)}: {waiting.reason}")
@@ -391,14 +492,20 @@ class TrialScheduler(Node):
             self.remote.add_waiting(status, self._cell_name)
         self._status_pub.publish(status)
 
-    def destroy_node(self) -> None:
-        """Close the results file (every finished trial is already on disk)."""
+    def _close(self) -> None:
+        """Close the results file and release the directory's lock (each once)."""
+        if self._suggesting is not None:
+            self._suggesting.close()
         store = getattr(self, "store", None)
         if store is not None:
             store.close()
-        lock = getattr(self, "_lock", None)
-        if lock is not None:
-            lock.release()
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+    def destroy_node(self) -> None:
+        """Close the results file (every finished trial is already on disk)."""
+        self._close()
         super().destroy_node()
 
 

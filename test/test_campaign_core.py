@@ -21,7 +21,7 @@ from pegimp_ros.campaign.designs import (
 from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
 from pegimp_ros.campaign.notices import NoticeKind
 from pegimp_ros.campaign.plan import SuggestedSets, SuggestRequest, build_plan
-from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
+from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, RunEnd
 from pegimp_ros.campaign.store import (
     ATTEMPTS_FILE,
     RESULTS_FILE,
@@ -214,6 +214,7 @@ def test_aborted_attempts_are_not_outcomes_and_trial_is_set_aside(tmp_path):
         assert finish(run, "", Outcome.SUCCESS) == 1
         assert run.finished and not run.complete and run.not_run() == [0]
         assert run.progress.aborted_attempts == 2 and run.progress.trials_not_run == 1
+        assert run.end() is RunEnd.STOPPED and run.progress.trials_not_run == 1
     attempts = read_attempt_rows(Path(cfg.output_dir) / ATTEMPTS_FILE)
     assert [(a.trial_id, a.attempt, a.outcome) for a in attempts] == [
         (0, 1, "ABORTED"), (0, 2, "ABORTED"), (1, 1, "SUCCESS")]
@@ -225,6 +226,7 @@ def test_aborted_attempts_are_not_outcomes_and_trial_is_set_aside(tmp_path):
         assert (dispatch.trial.trial_id, dispatch.attempt) == (0, 3)
         run.on_result("", AttemptResult(0, 3, Outcome.PARTIAL))
         assert run.finished and run.complete and store.finished[0].attempts == 3
+        assert run.end() is RunEnd.COMPLETE
 
 
 def test_unreachable_cell_backs_off_without_using_up_retries(tmp_path):
@@ -284,6 +286,8 @@ def test_max_outage_ends_the_run_with_trials_left(tmp_path):
         assert texts(run)[-1] == ("every cell has failed for more than 20 s (--max-outage); "
                                   "stopping")
         assert not store.finished and len(run.not_run()) == 4
+        assert run.progress.trials_not_run == 0  # none kept aborting: the cells were out
+        assert run.end() is RunEnd.STOPPED and run.progress.trials_not_run == 4
 
 
 def test_busy_rejection_retries_and_invalid_rejection_is_an_outcome(tmp_path):
@@ -395,6 +399,7 @@ def test_limit_stops_after_that_many_trials(tmp_path):
         while not run.finished:
             finish(run, "")
         assert len(store.finished) == 4 and not run.complete
+        assert run.end() is RunEnd.AT_LIMIT and run.progress.trials_not_run == 0
 
 
 def test_plan_orders_pegs_then_repeats_and_validates():

@@ -22,6 +22,7 @@ merely slow is waited for.
 from __future__ import annotations
 
 import collections
+import enum
 import math
 import time
 from collections.abc import Callable
@@ -47,6 +48,17 @@ CONFIRM_ORDER_GRACE_S: Final = 2.0
 #: Even a live recorder that confirms nothing is given up on after this long (nothing else
 #: may arrive to show it missed the result, e.g. an adaptive campaign waiting for it).
 CONFIRM_GIVE_UP_S: Final = 120.0
+
+
+class RunEnd(enum.Enum):
+    """How a finished run ended."""
+
+    #: Every planned trial has its outcome (adaptive: every peg reached a stop rule).
+    COMPLETE = "complete"
+    #: This run recorded as many trials as its limit allows.
+    AT_LIMIT = "at_limit"
+    #: Trials were left without an outcome (they kept aborting, or every cell was out).
+    STOPPED = "stopped"
 
 
 @dataclass
@@ -136,7 +148,8 @@ class CampaignProgress:
     elapsed_s: float = 0.0
     #: Attempts that ended ABORTED in this run.
     aborted_attempts: int = 0
-    #: Trials without an outcome that this run set aside (they kept aborting).
+    #: Trials without an outcome that this run left: those set aside because they kept
+    #: aborting; once the run stopped short (:meth:`CampaignRun.end`), every one of the plan.
     trials_not_run: int = 0
 
     @property
@@ -238,6 +251,17 @@ class CampaignRun:
     def not_run(self) -> list[int]:
         """Trial ids of the plan without an outcome (after :attr:`finished`: left for later)."""
         return [t.trial_id for t in self.store.plan if t.trial_id not in self.store.finished]
+
+    def end(self) -> RunEnd:
+        """How the run ended (call once :attr:`finished`); a stopped run counts every trial of
+        the plan without an outcome in ``progress.trials_not_run``."""
+        if self.complete:
+            return RunEnd.COMPLETE
+        if self.limit and not self._outage_stop \
+                and self.progress.trials_done_this_run >= self.limit:
+            return RunEnd.AT_LIMIT
+        self.progress.trials_not_run = len(self.not_run())
+        return RunEnd.STOPPED
 
     def waiting(self) -> list[WaitingCell]:
         """Cells in back-off right now."""

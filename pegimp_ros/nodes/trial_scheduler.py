@@ -29,9 +29,10 @@ from pegimp_ros.campaign.lock import CampaignLock, CampaignLockedError
 from pegimp_ros.campaign.notices import Notice, NoticeKind
 from pegimp_ros.campaign.plan import SuggestFunction, build_plan
 from pegimp_ros.campaign.remote import DEFAULT_SKEW_WARN_S
-from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, Dispatch
+from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, Dispatch, RunEnd
 from pegimp_ros.campaign.store import (
     CAMPAIGN_FILE,
+    RESULTS_FILE,
     CampaignStore,
     ResultRow,
     check_resumable,
@@ -441,29 +442,26 @@ class TrialScheduler(Node):
         self.done = True
         self._log_notices()
         progress = self.run.progress
-        not_run = self.run.not_run()
-        if self.run.complete:
+        end = self.run.end()
+        if end is RunEnd.COMPLETE:
             state = "complete"
-        elif self.config.limit and not self.run.stopped_by_outage and \
-                progress.trials_done_this_run >= self.config.limit:
+        elif end is RunEnd.AT_LIMIT:
             state = f"stopped at the limit of {self.config.limit}"
         else:
             state = "stopped"
             self.exit_code = EXIT_NOT_RUN
-        if self.exit_code:
-            progress.trials_not_run = len(not_run)
         self._publish_status()
         if self.run.planner is not None:
             for peg in self.config.pegs:
                 reason = self.run.planner.stop_reason(peg)
                 self.get_logger().info(reason or f"{peg}: not finished")
         self.get_logger().info(f"campaign {self.config.campaign_id} {state}: {progress.line()}; "
-                               f"results in {self.store.directory / 'results.csv'}")
+                               f"results in {self.store.directory / RESULTS_FILE}")
         if self.exit_code:
             reason = ("every cell was out longer than --max-outage"
                       if self.run.stopped_by_outage else "they kept aborting")
-            self.get_logger().error(f"{len(not_run)} trials not run ({reason}); continue with "
-                                    "--resume")
+            self.get_logger().error(f"{progress.trials_not_run} trials not run ({reason}); "
+                                    "continue with --resume")
 
     def _publish_status(self) -> None:
         progress = self.run.update_elapsed()

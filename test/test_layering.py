@@ -25,7 +25,7 @@ PACKAGE: Final = "pegimp_ros"
 #: Rank of each layer: a module may import a layer of lower rank, its own layer, and (rank 1
 #: only) the other rank-1 layers. ``pegimp_ros/__init__.py`` itself counts as core.
 LAYER_RANK: Final = {"core": 0, "robot": 1, "campaign": 1, "bag": 1, "learning": 1,
-                     "analysis": 1, "nodes": 2, "cli": 3}
+                     "analysis": 1, "records": 1, "nodes": 2, "cli": 3}
 ROS_LAYERS: Final = frozenset({"nodes", "cli"})
 #: ROS at run time (plus every ``*_msgs``/``*_srvs``/``*_interfaces`` package). Not here:
 #: ament_index_python, a lookup of installed files (message definitions, share directories).

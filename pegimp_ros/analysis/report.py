@@ -20,8 +20,8 @@ from pegimp_ros.analysis.predicted import (
     load_predictor,
     predicted_successes,
 )
-from pegimp_ros.analysis.table import TrialTable
 from pegimp_ros.core.impedance import CATEGORIES, PARAMETER_NAMES, PEGS, ImpedanceError, category_of
+from pegimp_ros.records import TrialTable
 
 RESULTS_FORMAT = "pegimp-analysis/2"
 DEFAULT_PREDICTED_SAMPLES = 1000
@@ -161,6 +161,9 @@ def analyse(table: TrialTable, options: AnalysisOptions,
     with progress.step("success rates (Table I)"):
         results["success_rate"] = _success_rates(groups)
         results["excluded"] = _excluded_counts(table)
+        kept = table.incomplete_kept()
+        if kept:  # trials with lost wrench samples, kept (read with exclude_incomplete: none)
+            results["incomplete_kept"] = {**kept, "all": sum(kept.values())}
         results["category_successes"] = {peg: category_successes(part) for peg, part in groups}
     with progress.step("histogram fits (Fig. 4)"):
         results["histogram_fits"] = _histogram_fits(groups, options.bins, extra["hist"])
@@ -193,7 +196,7 @@ def _excluded_counts(table: TrialTable) -> dict[str, dict[str, int]]:
     """Aborted, rejected (and, when any, incomplete) trials of each peg and their sum."""
     excluded_all = {"aborted": 0, "rejected": 0}
     if any(c.get("incomplete") for c in table.excluded.values()):
-        excluded_all["incomplete"] = 0  # trials with lost wrench samples (results.csv)
+        excluded_all["incomplete"] = 0  # trials with lost wrench samples, left out
     excluded: dict[str, dict[str, int]] = {}
     for peg in table.pegs():
         counts = table.excluded.get(peg, {"aborted": 0, "rejected": 0})
@@ -378,6 +381,11 @@ def _success_rate_section(results: dict[str, Any], figure_names: list[str]) -> l
         noun = "trial" if incomplete == 1 else "trials"
         lines += [f"{incomplete} {noun} with incomplete wrench data (samples lost on the way) "
                   "excluded too."]
+    kept = results.get("incomplete_kept", {}).get("all", 0)
+    if kept:
+        noun = "trial has" if kept == 1 else "trials have"
+        lines += [f"{kept} {noun} incomplete wrench data (samples lost on the way); the "
+                  "statistics include them (`--exclude-incomplete` leaves them out)."]
     lines += [""]
     if "success_rates.png" in figure_names:
         lines += ["![success rates](success_rates.png)", ""]

@@ -19,6 +19,7 @@ from pegimp_ros.bag.errors import BagError
 from pegimp_ros.bag.qos import QosProfile
 from pegimp_ros.bag.writer import BagWriter
 from pegimp_ros.core.impedance import PEGS
+from pegimp_ros.core.outcome import TRIAL_COMMAND_TYPE, TRIAL_RESULT_TYPE
 from pegimp_ros.core.paper_data import PaperDataError, PaperTrials, paper_file, read_paper_file
 
 if TYPE_CHECKING:
@@ -26,8 +27,8 @@ if TYPE_CHECKING:
 
 COMMAND_TOPIC: Final = "/pegimp/trial_command"
 RESULT_TOPIC: Final = "/pegimp/trial_result"
-COMMAND_TYPE: Final = "pegimp_msgs/msg/TrialCommand"
-RESULT_TYPE: Final = "pegimp_msgs/msg/TrialResult"
+COMMAND_TYPE: Final = TRIAL_COMMAND_TYPE
+RESULT_TYPE: Final = TRIAL_RESULT_TYPE
 BACKEND: Final = "paper"
 #: Synthetic clock: the first command at START_NS, one trial every TRIAL_PERIOD_NS, the
 #: result half a period after its command.

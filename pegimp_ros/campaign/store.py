@@ -5,8 +5,10 @@
 when the robot side refused the set as invalid), appended, flushed and fsync'ed per trial, so a
 crash loses at most the trial in flight. ``attempts.csv`` logs every attempt (aborted ones
 included: they are not outcomes). Re-opening a directory resumes it: finished trial ids are read
-back, a torn last line is dropped, a duplicated row keeps the first (with a warning), and a
-directory written by another configuration is refused instead of overwritten.
+back, a torn last line is dropped, a duplicated row counts once with its last row (with a
+warning), and a directory written by another configuration is refused instead of overwritten.
+The file names, the results.csv schema (:class:`ResultRow`) and its reader are
+:mod:`pegimp_ros.records`'; this module writes the directory.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
-import logging
 import os
 import time
 from collections.abc import Callable, Iterable
@@ -27,22 +28,22 @@ import yaml
 
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError, check_output_dir
 from pegimp_ros.core.impedance import PARAMETER_NAMES, ImpedanceParameters
-
-CAMPAIGN_FILE: Final = "campaign.yaml"
-TRIALS_FILE: Final = "trials.csv"
-RESULTS_FILE: Final = "results.csv"
-ATTEMPTS_FILE: Final = "attempts.csv"
-PLAN_COLUMNS: Final = ("trial_id", "peg", *PARAMETER_NAMES)
-RESULT_COLUMNS: Final = (
-    "trial_id", "peg", *PARAMETER_NAMES, "outcome", "attempts", "duration_s",
-    "insertion_depth_m", "final_z_m", "backend", "cell", "detail", "finished_at",
-    "wrench_samples", "wrench_samples_expected",
+from pegimp_ros.records.campaign_dir import (
+    ATTEMPTS_FILE,
+    CAMPAIGN_FILE,
+    RECORDED_OUTCOMES,
+    RESULT_COLUMNS,
+    RESULTS_FILE,
+    TRIALS_FILE,
+    ResultRow,
+    read_complete_lines,
+    read_results,
 )
+from pegimp_ros.records.errors import RecordsError
+
+PLAN_COLUMNS: Final = ("trial_id", "peg", *PARAMETER_NAMES)
 ATTEMPT_COLUMNS: Final = ("trial_id", "attempt", "cell", "outcome", "started", "detail", "at")
-#: Outcomes that belong in results.csv (REJECTED only when the command was invalid).
-RECORDED_OUTCOMES: Final = frozenset({"SUCCESS", "PARTIAL", "FAILURE", "REJECTED"})
 FORMAT_VERSION: Final = 1
-_LOG = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -52,39 +53,6 @@ class PlannedTrial:
     trial_id: int
     peg: str
     parameters: ImpedanceParameters
-
-
-@dataclass(frozen=True)
-class ResultRow:
-    """One finished trial as written to results.csv."""
-
-    trial_id: int
-    peg: str
-    parameters: ImpedanceParameters
-    outcome: str
-    attempts: int
-    duration_s: float
-    insertion_depth_m: float
-    final_z_m: float
-    backend: str
-    cell: str
-    detail: str
-    finished_at: float
-    #: Wrench samples received, and how many the robot side reported (-1: not known).
-    wrench_samples: int = -1
-    wrench_samples_expected: int = -1
-
-    @property
-    def samples_complete(self) -> bool:
-        """False when the robot streamed samples that were not received."""
-        return self.wrench_samples == self.wrench_samples_expected
-
-    def as_csv_row(self) -> list[str]:
-        return [str(self.trial_id), self.peg, *(repr(v) for v in self.parameters.as_tuple()),
-                self.outcome, str(self.attempts), repr(self.duration_s),
-                repr(self.insertion_depth_m), repr(self.final_z_m), self.backend, self.cell,
-                self.detail, f"{self.finished_at:.3f}", str(self.wrench_samples),
-                str(self.wrench_samples_expected)]
 
 
 @dataclass(frozen=True)
@@ -167,7 +135,10 @@ class CampaignStore:
             if config.design != "adaptive" and plan_digest(plan) != stored.get("plan_sha256"):
                 raise CampaignConfigError(
                     f"{directory / TRIALS_FILE} does not match {CAMPAIGN_FILE} (edited by hand?)")
-            finished = read_results(directory / RESULTS_FILE, repair=True)
+            try:
+                finished = read_results(directory / RESULTS_FILE, repair=True)
+            except RecordsError as error:
+                raise CampaignConfigError(str(error)) from error
         else:
             if (directory / RESULTS_FILE).exists():
                 raise CampaignConfigError(
@@ -286,7 +257,7 @@ def read_plan(path: Path, repair: bool = False) -> list[PlannedTrial]:
     With ``repair`` (a plan that grows while the campaign runs) a torn last line is cut off.
     """
     try:
-        reader = csv.DictReader(io.StringIO(_read_complete_lines(path, repair)))
+        reader = csv.DictReader(io.StringIO(read_complete_lines(path, repair)))
         plan = [PlannedTrial(int(row["trial_id"]), row["peg"],
                              ImpedanceParameters.from_mapping(row)) for row in reader]
     except (OSError, KeyError, ValueError) as error:
@@ -298,59 +269,12 @@ def read_plan(path: Path, repair: bool = False) -> list[PlannedTrial]:
     return plan
 
 
-def _read_complete_lines(path: Path, repair: bool) -> str:
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        cut = data.rfind(b"\n") + 1
-        if repair:
-            with open(path, "r+b") as handle:
-                handle.truncate(cut)
-        data = data[:cut]
-    return data.decode("utf-8", errors="replace")
-
-
-def _int_or(line: dict, key: str, default: int) -> int:
-    text = line.get(key)
-    return default if text in (None, "") else int(text)
-
-
-def read_results(path: Path, repair: bool = False) -> dict[int, ResultRow]:
-    """Read ``results.csv``; with ``repair`` a torn last line (crash mid-write) is cut off.
-
-    A trial that appears twice keeps its first row; the later ones are logged as a warning.
-    """
-    if not path.exists():
-        return {}
-    rows: dict[int, ResultRow] = {}
-    reader = csv.DictReader(io.StringIO(_read_complete_lines(path, repair)))
-    for line in reader:
-        try:
-            row = ResultRow(
-                trial_id=int(line["trial_id"]), peg=line["peg"],
-                parameters=ImpedanceParameters.from_mapping(line), outcome=line["outcome"],
-                attempts=int(line["attempts"]), duration_s=float(line["duration_s"]),
-                insertion_depth_m=float(line["insertion_depth_m"]),
-                final_z_m=float(line["final_z_m"]), backend=line["backend"], cell=line["cell"],
-                detail=line["detail"], finished_at=float(line["finished_at"]),
-                wrench_samples=_int_or(line, "wrench_samples", -1),
-                wrench_samples_expected=_int_or(line, "wrench_samples_expected", -1))
-        except (KeyError, ValueError, TypeError) as error:
-            raise CampaignConfigError(f"{path}: unreadable row {reader.line_num}: {error}") \
-                from None
-        if row.trial_id in rows:
-            _LOG.warning("%s: trial %d appears again in row %d; keeping its first row",
-                         path, row.trial_id, reader.line_num)
-            continue
-        rows[row.trial_id] = row
-    return rows
-
-
 def read_attempt_rows(path: Path, repair: bool = False) -> list[AttemptRow]:
     """Read every row of ``attempts.csv`` (empty when there is none)."""
     if not path.exists():
         return []
     rows = []
-    reader = csv.DictReader(io.StringIO(_read_complete_lines(path, repair)))
+    reader = csv.DictReader(io.StringIO(read_complete_lines(path, repair)))
     for line in reader:
         try:
             rows.append(AttemptRow(int(line["trial_id"]), int(line["attempt"]), line["cell"],

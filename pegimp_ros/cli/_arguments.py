@@ -51,5 +51,5 @@ def probability(text: str) -> float:
 def add_data_option(parser: argparse.ArgumentParser) -> None:
     """``--data``: where the training trials are (the learning commands)."""
     parser.add_argument("--data", default=None,
-                        help="data directory, authors' file or bag (default: PEGIMP_DATA_DIR or "
-                             "the shared data folder)")
+                        help="data directory, authors' file, bag or campaign directory (default: "
+                             "PEGIMP_DATA_DIR or the shared data folder)")

@@ -9,14 +9,16 @@ from pathlib import Path
 
 from pegimp_ros.cli._arguments import int_at_least
 from pegimp_ros.cli.main import CommandError, plural
+from pegimp_ros.core.outcome import TRIAL_RESULT_TYPE
+from pegimp_ros.records.campaign_dir import RESULTS_FILE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "analyze", help="success rates, histogram fits, PCA, k-means, MANOVA and a report",
         description="Analyse trials from a folder of the authors' parameters_<peg>.txt files, "
-                    "a campaign directory (its results.csv, cross-checked with all its bags), or a "
-                    "rosbag2 bag (directory or .mcap) holding pegimp_msgs/msg/TrialResult "
+                    f"a campaign directory (its {RESULTS_FILE}, cross-checked with all its bags), "
+                    f"or a rosbag2 bag (directory or .mcap) holding {TRIAL_RESULT_TYPE} "
                     "messages. Writes report.md, "
                     "results.json and PNG figures into --out.")
     parser.add_argument("input", help="txt folder or file, campaign directory, bag or .mcap")
@@ -41,6 +43,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-figures", action="store_true",
                         help="numbers and report only, no PNG figures (faster; default: "
                              "draw them)")
+    parser.add_argument("--exclude-incomplete", action="store_true",
+                        help="leave out trials whose wrench data is incomplete (samples lost "
+                             "on the way; counted in the report); default: kept and counted")
     parser.add_argument("--no-progress", action="store_true",
                         help="no step lines on stderr (default: one line per step)")
     parser.add_argument("--trial", type=int_at_least(0), default=None, metavar="N",
@@ -55,7 +60,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     from pegimp_ros.analysis.report import AnalysisOptions, run_analysis
-    from pegimp_ros.analysis.table import AnalysisInputError, load_input
+    from pegimp_ros.records import RecordsError, SourceKind, read_table, source_kind
 
     start = time.perf_counter()
     out = Path(args.out)
@@ -71,21 +76,22 @@ def _analyze(args: argparse.Namespace) -> int:
                                   predicted_max_draws=args.predicted_max_draws,
                                   progress=not args.no_progress,
                                   draw_figures=not args.no_figures)
-        kind, table = load_input(args.input)
-    except (AnalysisInputError, ValueError) as error:
+        kind = source_kind(args.input)
+        table = read_table(args.input, exclude_incomplete=args.exclude_incomplete)
+    except (RecordsError, ValueError) as error:
         raise CommandError(str(error)) from None
     source = f"`{args.input}` ({kind})"
     used = ""
-    if kind == "campaign":
+    if kind is SourceKind.CAMPAIGN:
         used, checked = _check_campaign(Path(args.input))
         source += "; " + checked
-    elif kind == "bag":
+    elif kind is SourceKind.BAG:
         _note_other_bags(Path(args.input))
     try:
         results = run_analysis(table, args.out, options, source=source)
     except OSError as error:
         raise CommandError(f"cannot write into {args.out}: {error.strerror or error}") from None
-    if kind == "campaign":
+    if kind is SourceKind.CAMPAIGN:
         _adaptive_section(Path(args.input), Path(args.out), results, not args.no_figures)
     predicted = results["predicted"]
     if options.predicted_target and not predicted.get("enabled"):
@@ -122,19 +128,16 @@ def _check_campaign(path: Path) -> tuple[str, str]:
     Returns a line for stdout saying what was used and how the bags compare, and the same for
     the report. A difference is also a warning on stderr: the ledger is what is analysed.
     """
-    import csv
-
-    from pegimp_ros.campaign.bag_check import campaign_bags, check_campaign_bags
-    from pegimp_ros.campaign.config import CampaignConfigError
+    from pegimp_ros.campaign.bag_check import check_campaign_bags
+    from pegimp_ros.records import RecordsError, campaign_bags, count_rows
 
     directory = _campaign_directory(path)
-    csv_path = directory / "results.csv"
-    with open(csv_path, encoding="utf-8", newline="") as handle:
-        ledger = sum(1 for _ in csv.DictReader(handle))
+    csv_path = directory / RESULTS_FILE
+    ledger = count_rows(csv_path)
     used = f"data: {csv_path} ({plural(ledger, 'trial')}, the campaign's ledger)"
     try:
         bags, in_bags, problems = check_campaign_bags(directory)
-    except CampaignConfigError as error:
+    except RecordsError as error:
         # results.csv without the campaign's columns (written by hand): nothing to compare.
         bags, in_bags, problems = campaign_bags(directory), 0, [str(error)]
     if not bags:
@@ -142,8 +145,8 @@ def _check_campaign(path: Path) -> tuple[str, str]:
     names = ", ".join(b.name for b in bags)
     if problems:
         print(f"pegimp analyze: warning: the bags ({names}: {plural(in_bags, 'trial')}) do not "
-              f"match results.csv ({plural(ledger, 'trial')}): {'; '.join(problems)}; the "
-              "analysis uses results.csv", file=sys.stderr)
+              f"match {RESULTS_FILE} ({plural(ledger, 'trial')}): {'; '.join(problems)}; the "
+              f"analysis uses {RESULTS_FILE}", file=sys.stderr)
         return (f"{used}; the bags ({names}) do NOT match it",
                 f"{used}; the bags ({names}, {in_bags} trials) do NOT match it: "
                 f"{'; '.join(problems)}")
@@ -154,8 +157,7 @@ def _check_campaign(path: Path) -> tuple[str, str]:
 
 def _note_other_bags(path: Path) -> None:
     """Warn when a bag is only one of its campaign's bags (after --resume or a restart)."""
-    from pegimp_ros.campaign.bag_check import campaign_bags
-    from pegimp_ros.campaign.store import RESULTS_FILE
+    from pegimp_ros.records import campaign_bags
 
     bag_dir = path if path.is_dir() else path.parent
     directory = bag_dir.parent

@@ -10,11 +10,11 @@ from pegimp_ros.cli.main import CommandError, plural
 def plot_one_trial(source: Path, trial_id: int, out: Path) -> int:
     """Draw OUT/trial_N.png from a bag, a .mcap file or a campaign directory's bags."""
     from pegimp_ros.analysis.trial_plot import TrialPlotError, load_trial, plot_trial
-    from pegimp_ros.campaign.bag_check import campaign_bags
+    from pegimp_ros.records import RESULTS_FILE, campaign_bags
 
     if not source.exists():
         raise CommandError(f"{source}: no such file or directory")
-    bags = campaign_bags(source) if (source / "results.csv").is_file() else [source]
+    bags = campaign_bags(source) if (source / RESULTS_FILE).is_file() else [source]
     if not bags:
         raise CommandError(f"{source}: no bag to read trial {trial_id} from")
     try:

@@ -98,7 +98,8 @@ def _check_held_out(card: dict, data: str | None, allow: bool) -> bool | None:
         (the card does not list its training files).
     :raises CommandError: trained on ``data`` and not ``allow``.
     """
-    from pegimp_ros.learning.datasets import data_files, sha256_of
+    from pegimp_ros.learning.datasets import sha256_of
+    from pegimp_ros.records import data_files
 
     training = card.get("training_data")
     known = {f.get("sha256"): f.get("name") for f in training.get("files", [])

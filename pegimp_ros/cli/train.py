@@ -9,13 +9,15 @@ from pathlib import Path
 
 from pegimp_ros.cli._arguments import add_data_option
 from pegimp_ros.cli.main import CommandError, plural
+from pegimp_ros.core.outcome import TRIAL_RESULT_TYPE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "train", help="train a success-probability model",
         description="Train a model on a directory of the authors' parameters_<peg>.txt files, "
-                    "one such file, or a bag with pegimp_msgs/msg/TrialResult messages.")
+                    f"one such file, a bag with {TRIAL_RESULT_TYPE} messages or a campaign "
+                    "directory.")
     add_data_option(parser)
     parser.add_argument("--pegs", default=None,
                         help="comma-separated pegs to train on, e.g. square,hexagon,cylinder "
@@ -35,8 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="model directory to write: model.safetensors and card.yaml "
                              "(required)")
     parser.add_argument("--exclude-incomplete", action="store_true",
-                        help="leave out a bag's trials whose wrench data is incomplete (their "
-                             "outcome stands, but samples were lost; counted in the model card)")
+                        help="leave out trials whose wrench data is incomplete (their outcome "
+                             "stands, but samples were lost; counted in the model card); "
+                             "default: kept")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar on stderr (default: a bar on a terminal, a line "
                              "every few seconds otherwise)")

@@ -14,9 +14,10 @@ import torch
 from pegimp_ros.core.impedance import PEGS, validate_peg
 from pegimp_ros.core.paper_data import PaperTrials
 from pegimp_ros.learning.artifact import base_card
-from pegimp_ros.learning.datasets import data_files, load_trials, sha256_of
+from pegimp_ros.learning.datasets import load_trials, sha256_of
 from pegimp_ros.learning.paper_net import PAPER_EPOCHS, PaperNetwork, train_paper
 from pegimp_ros.learning.pegnet import PegNet, PegNetConfig, train_pegnet
+from pegimp_ros.records import data_files
 
 #: Threads used for training (the machines have two cores).
 TRAINING_THREADS: Final = 2
@@ -93,7 +94,7 @@ def train_from_source(source: str | os.PathLike[str] | None, architecture: str, 
     """Load data, train and build the model card (metrics are added by the caller).
 
     ``pegs`` restricts training to the rows of those pegs (e.g. all but a new peg, for a prior).
-    ``exclude_incomplete`` leaves out a bag's trials with incomplete wrench data (counted in the
+    ``exclude_incomplete`` leaves out trials with incomplete wrench data (counted in the
     card's ``training_data.excluded_incomplete``).
 
     :raises ValueError: for an unknown peg or a peg without rows in the data.

@@ -41,6 +41,7 @@ from pegimp_ros.bag.topics import (  # noqa: F401 - re-exported for existing use
     subscription_qos,
 )
 from pegimp_ros.bag.writer import COMPRESSIONS, BagWriter
+from pegimp_ros.core.outcome import TRIAL_RESULT_TYPE
 from pegimp_ros.nodes.common import (
     RECORDED_RESULTS_TOPIC,
     RELIABLE_QOS,
@@ -51,7 +52,7 @@ from pegimp_ros.nodes.common import (
 )
 
 NODE_NAME: Final = "recorder"
-_RESULT_TYPE: Final = "pegimp_msgs/msg/TrialResult"
+_RESULT_TYPE: Final = TRIAL_RESULT_TYPE
 DEFAULT_TOPICS: Final = ("**/pegimp/**", "/diagnostics")
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
 

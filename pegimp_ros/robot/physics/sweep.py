@@ -15,16 +15,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.core.processes import die_with_parent
 from pegimp_ros.robot.physics.model import PhysicsParameters
-
-#: Outcome codes in the result arrays (as pegimp_ros.analysis.table.OUTCOME_CODES).
-OUTCOME_CODE = {"SUCCESS": 1, "PARTIAL": 2, "FAILURE": 3}
 
 
 @dataclass(frozen=True)
 class SweepResult:
-    """One peg's sweep: outcome code, final tip z and wall seconds per row."""
+    """One peg's sweep: outcome code (:class:`~pegimp_ros.core.outcome.Outcome` values), final
+    tip z and wall seconds per row."""
 
     peg: str
     rows: np.ndarray
@@ -34,7 +33,7 @@ class SweepResult:
 
     @property
     def success(self) -> np.ndarray:
-        return self.outcome == OUTCOME_CODE["SUCCESS"]
+        return self.outcome == Outcome.SUCCESS
 
 
 def _work(job: tuple[PhysicsParameters, str, int, list[int], np.ndarray]
@@ -53,7 +52,7 @@ def _work(job: tuple[PhysicsParameters, str, int, list[int], np.ndarray]
         parameters = ImpedanceParameters.from_sequence(values)
         started = time.perf_counter()
         trace = cell.run(parameters, trial_rng(seed, peg, row, parameters), 0.0, 55.0)
-        out.append((row, OUTCOME_CODE[trace.outcome.name], trace.final_z_m,
+        out.append((row, int(Outcome[trace.outcome.name]), trace.final_z_m,
                     time.perf_counter() - started))
     return out
 

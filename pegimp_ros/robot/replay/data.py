@@ -1,4 +1,5 @@
-"""Recorded trials to replay: the authors' txt files, one of our bags, or a campaign directory.
+"""Recorded trials to replay: the authors' txt files, one of our bags, or a campaign directory
+(read by :mod:`pegimp_ros.records`, in the source's order).
 
 Parameter sets are compared at the data's resolution: per parameter, the fewest decimals that
 represent every recorded value exactly (the authors' files: integer stiffness, damping in 0.1
@@ -61,40 +62,23 @@ class ReplayData:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> ReplayData:
-        """Read a campaign directory (``results.csv``), a bag, or authors' files.
+        """Read a campaign directory (``results.csv``), a bag, or authors' files
+        (:func:`pegimp_ros.records.read_table`); the final z where the source has it.
 
         :raises ReplayDataError: naming the path and what is wrong.
         """
+        from pegimp_ros.records import RecordsError, read_table
+
         path = Path(path)
         if not path.exists():
             raise ReplayDataError(f"replay data {path} does not exist")
-        if path.is_dir() and (path / "results.csv").is_file():
-            return cls._from_campaign(path)
-        from pegimp_ros.learning.datasets import DatasetError, load_trials
-
         try:
-            trials = load_trials(path)
-        except (DatasetError, ValueError) as error:
+            table = read_table(path)
+        except RecordsError as error:
             raise ReplayDataError(f"replay data {path}: {error}") from error
-        outcomes = [RecordedTrial(Outcome.SUCCESS if ok else
-                                  Outcome.PARTIAL if part else Outcome.FAILURE)
-                    for ok, part in zip(trials.success, trials.partial)]
-        return cls(trials.x, trials.peg, outcomes, str(path))
-
-    @classmethod
-    def _from_campaign(cls, directory: Path) -> ReplayData:
-        from pegimp_ros.campaign.store import read_results
-
-        try:
-            rows = read_results(directory / "results.csv")
-        except (OSError, ValueError) as error:
-            raise ReplayDataError(f"replay data {directory}: {error}") from error
-        kept = [row for _, row in sorted(rows.items())
-                if row.outcome in ("SUCCESS", "PARTIAL", "FAILURE")]
-        return cls(np.array([row.parameters.as_tuple() for row in kept]).reshape(-1, 8),
-                   np.array([row.peg for row in kept]),
-                   [RecordedTrial(Outcome[row.outcome], row.final_z_m) for row in kept],
-                   str(directory))
+        trials = [RecordedTrial(Outcome(int(code)), float(z))
+                  for code, z in zip(table.outcome, table.final_z_m)]
+        return cls(table.x, table.peg, trials, str(path))
 
     def key(self, values: np.ndarray | tuple[float, ...]) -> tuple[int, ...]:
         """The set's key at the data's resolution."""

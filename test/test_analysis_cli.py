@@ -11,10 +11,10 @@ import pytest
 
 from pegimp_ros.analysis.predicted import PredictorUnavailable, predicted_successes
 from pegimp_ros.analysis.report import AnalysisOptions, run_analysis
-from pegimp_ros.analysis.table import read_txt_input
 from pegimp_ros.cli.main import main
 from pegimp_ros.core.impedance import PARAMETER_NAMES, renderable_bounds
 from pegimp_ros.core.paper_data import write_paper_file
+from pegimp_ros.records import read_bag, read_campaign, read_table
 
 
 def _synthetic(rows: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -62,7 +62,7 @@ def test_subset_of_pegs_and_bins_option(txt_dir: Path, tmp_path: Path) -> None:
 
 
 def test_seed_changes_random_parts_only(txt_dir: Path, tmp_path: Path) -> None:
-    table = read_txt_input(txt_dir)
+    table = read_table(txt_dir)
     options = dict(repetitions=30, progress=False, draw_figures=False)
     first = run_analysis(table, tmp_path / "a", AnalysisOptions(seed=1, **options))
     second = run_analysis(table, tmp_path / "b", AnalysisOptions(seed=2, **options))
@@ -111,7 +111,7 @@ def test_bad_inputs_are_user_errors(setup: str, message: str, tmp_path: Path,
 
 
 def test_predicted_distribution_of_a_known_model(txt_dir: Path, tmp_path: Path) -> None:
-    table = read_txt_input(txt_dir)
+    table = read_table(txt_dir)
     options = AnalysisOptions(repetitions=20, predicted_samples=2000, progress=False)
     results = run_analysis(table, tmp_path / "out", options,
                            predictor_factory=lambda path: ThresholdModel())
@@ -148,7 +148,7 @@ def test_predicted_section_reports_an_unavailable_model(txt_dir: Path, tmp_path:
     def unavailable(path: str | None) -> ThresholdModel:
         raise PredictorUnavailable("the learning package is not available (test)")
 
-    results = run_analysis(read_txt_input(txt_dir), tmp_path / "out",
+    results = run_analysis(read_table(txt_dir), tmp_path / "out",
                            AnalysisOptions(repetitions=20, model="missing.pt", progress=False,
                                            draw_figures=False),
                            predictor_factory=unavailable)
@@ -182,13 +182,11 @@ def test_predicted_section_off_by_default(txt_dir: Path, tmp_path: Path) -> None
 
 
 def test_campaign_csv_with_a_torn_last_row(tmp_path: Path) -> None:
-    from pegimp_ros.analysis.table import read_campaign_csv
-
     header = "trial_id,peg," + ",".join(PARAMETER_NAMES) + ",outcome\n"
     row = "{},square,100.0,200.0,800.0,50.0,90.0,150.0,0.5,0.2,{}\n"
     text = header + row.format(0, "SUCCESS") + row.format(1, "FAILURE") + "2,square,100.0,2"
     (tmp_path / "results.csv").write_text(text)
-    table = read_campaign_csv(tmp_path)
+    table = read_campaign(tmp_path)
     assert table.outcome.tolist() == [1, 3]
     assert table.x[0].tolist() == [100.0, 200.0, 800.0, 50.0, 90.0, 150.0, 0.5, 0.2]
 
@@ -293,7 +291,6 @@ def test_a_trial_that_ran_again_counts_once_in_a_bag(tmp_path: Path) -> None:
     from rclpy.serialization import serialize_message
 
     from pegimp_msgs.msg import TrialResult
-    from pegimp_ros.analysis.table import read_bag
     from pegimp_ros.bag import BagWriter
 
     def result(campaign: str, trial_id: int, outcome: int) -> bytes:

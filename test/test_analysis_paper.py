@@ -13,10 +13,10 @@ import pytest
 from pegimp_ros.analysis import stats
 from pegimp_ros.analysis.figures import is_png
 from pegimp_ros.analysis.report import AnalysisOptions, analyse, plain
-from pegimp_ros.analysis.table import read_bag, read_txt_input
 from pegimp_ros.cli.main import main
 from pegimp_ros.core.impedance import PARAMETER_NAMES, PEGS
 from pegimp_ros.core.paper_data import read_paper_directory, write_paper_file
+from pegimp_ros.records import read_bag, read_table
 
 #: Development-subset successes per peg (published_experiment.md, section 4).
 DEV_SUCCESSES = {"triangle": 81, "square": 517, "hexagon": 145, "cylinder": 118}
@@ -161,7 +161,7 @@ def test_kmeans_choice_and_manova(results: dict[str, Any], paper_data_dir: Path)
 
 
 def test_numbers_are_deterministic(results: dict[str, Any], paper_data_dir: Path) -> None:
-    again, _ = analyse(read_txt_input(paper_data_dir), AnalysisOptions(progress=False))
+    again, _ = analyse(read_table(paper_data_dir), AnalysisOptions(progress=False))
     assert json.loads(json.dumps(plain(again), allow_nan=False)) == results
 
 
@@ -266,7 +266,7 @@ def test_bag_on_any_namespace_and_single_mcap_file(paper_data_dir: Path,
         write_paper_file(txt / f"parameters_{stem}.txt", part.x[rows], part.success[rows],
                          part.partial[rows])
         parts.append(part.select(rows))
-    from_txt = read_txt_input(txt)
+    from_txt = read_table(txt)
     bag = tmp_path / "ns_bag"
     _write_namespaced_bag(type(full).concatenate(parts), bag)
     for source in (bag, next(bag.glob("*.mcap"))):

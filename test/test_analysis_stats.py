@@ -10,7 +10,7 @@ import pytest
 
 from pegimp_ros.analysis import stats
 from pegimp_ros.analysis.report import plain
-from pegimp_ros.analysis.table import AnalysisInputError, TrialTable
+from pegimp_ros.records import RecordsError, TrialTable
 
 # Anscombe (1973), "Graphs in Statistical Analysis", The American Statistician 27(1):17-21,
 # data set I. Published fit: y = 3.00 + 0.500 x, r = 0.816 (r² = 0.667); the t statistic of the
@@ -190,5 +190,5 @@ def test_trial_table_excludes_aborted_and_rejected_rows() -> None:
     assert table.partial.tolist() == [False, True, False]
     assert table.success_or_partial.tolist() == [True, True, False]
     assert table.excluded == {"square": {"aborted": 1, "rejected": 1}}
-    with pytest.raises(AnalysisInputError):
+    with pytest.raises(RecordsError):
         TrialTable.from_rows(["square"], x[:1], [7])

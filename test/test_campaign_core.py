@@ -295,7 +295,7 @@ def test_sample_counts_are_recorded_and_read_back(tmp_path):
     assert (rows[1].wrench_samples, rows[1].wrench_samples_expected) == (47, 50)
 
 
-def test_duplicate_ledger_row_keeps_the_first_and_warns(tmp_path, caplog):
+def test_duplicate_ledger_row_counts_once_with_its_last_row_and_warns(tmp_path, caplog):
     cfg = config(tmp_path, count=3)
     with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
         run = CampaignRun(store, ("",), 10.0, 2)
@@ -306,7 +306,7 @@ def test_duplicate_ledger_row_keeps_the_first_and_warns(tmp_path, caplog):
     second = lines[1].replace("SUCCESS", "FAILURE")
     path.write_text("".join(lines) + second)  # trial 0 again, with another outcome
     with caplog.at_level("WARNING"), CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
-        assert store.finished[0].outcome == "SUCCESS" and sorted(store.finished) == [0, 1]
+        assert store.finished[0].outcome == "FAILURE" and sorted(store.finished) == [0, 1]
         run = CampaignRun(store, ("",), 10.0, 2)
         assert finish(run, "") == 2 and run.complete
     assert "trial 0 appears again" in caplog.text

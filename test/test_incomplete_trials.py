@@ -1,18 +1,19 @@
-"""Trials with lost wrench samples: recorded as such, left out of the analysis and counted."""
+"""Trials with lost wrench samples: recorded as such, kept and counted, left out on request."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from pegimp_ros.analysis.table import read_campaign_csv
 from pegimp_ros.campaign.config import CampaignConfig
 from pegimp_ros.campaign.plan import build_plan
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
 from pegimp_ros.campaign.store import CampaignStore
+from pegimp_ros.cli.main import main
+from pegimp_ros.records import read_table
 from pegimp_ros.robot.base import Outcome
 
 
-def test_incomplete_trials_are_excluded_and_counted(tmp_path: Path) -> None:
+def test_incomplete_trials_are_kept_and_counted_or_left_out(tmp_path: Path) -> None:
     cfg = CampaignConfig(campaign_id="inc", pegs=("square",), design="uniform", count=6,
                          output_dir=str(tmp_path / "c"), seed=2)
     received = [40, 40, 31, 40, 0, 40]
@@ -23,7 +24,18 @@ def test_incomplete_trials_are_excluded_and_counted(tmp_path: Path) -> None:
             run.on_result("", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
                                                  Outcome.SUCCESS, wrench_samples=count,
                                                  wrench_samples_expected=40))
-    table = read_campaign_csv(tmp_path / "c")
-    assert len(table) == 4 and table.excluded["square"]["incomplete"] == 2
-    everything = read_campaign_csv(tmp_path / "c", include_incomplete=True)
-    assert len(everything) == 6 and "incomplete" not in everything.excluded.get("square", {})
+    table = read_table(tmp_path / "c")
+    assert len(table) == 6 and table.incomplete_kept() == {"square": 2}
+    assert table.wrench_incomplete.tolist() == [c != 40 for c in received]
+    assert "incomplete" not in table.excluded.get("square", {})
+    complete = read_table(tmp_path / "c", exclude_incomplete=True)
+    assert len(complete) == 4 and complete.excluded["square"]["incomplete"] == 2
+
+    for option, line in (([], "2 trials have incomplete wrench data (samples lost on the way); "
+                               "the statistics include them"),
+                         (["--exclude-incomplete"], "2 trials with incomplete wrench data "
+                                                    "(samples lost on the way) excluded too.")):
+        out = tmp_path / f"out{len(option)}"
+        assert main(["analyze", str(tmp_path / "c"), "--out", str(out), "--repetitions", "20",
+                     "--no-progress", "--no-figures", *option]) == 0
+        assert line in (out / "report.md").read_text()

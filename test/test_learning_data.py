@@ -9,7 +9,8 @@ import pytest
 
 from pegimp_ros.core.impedance import PARAMETER_NAMES
 from pegimp_ros.core.paper_data import write_paper_file
-from pegimp_ros.learning.datasets import DatasetError, load_trials, pegimp_typestore
+from pegimp_ros.learning.datasets import load_trials
+from pegimp_ros.records import RecordsError, pegimp_typestore
 
 
 def test_paper_directory_and_single_file(paper_data_dir: Path, tmp_path: Path) -> None:
@@ -19,7 +20,7 @@ def test_paper_directory_and_single_file(paper_data_dir: Path, tmp_path: Path) -
     assert not (trials.success & ~trials.partial).any()
     path = tmp_path / "my_trials.txt"
     write_paper_file(path, trials.x[:10], trials.success[:10], trials.partial[:10])
-    with pytest.raises(DatasetError, match="peg"):
+    with pytest.raises(RecordsError, match="peg"):
         load_trials(path)
     single = load_trials(path, peg="hexagon")
     assert len(single) == 10 and set(single.peg) == {"hexagon"}
@@ -78,7 +79,7 @@ def test_bag_trial_results(tmp_path: Path) -> None:
 
 
 def test_empty_directory_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(DatasetError, match="parameters_"):
+    with pytest.raises(RecordsError, match="parameters_"):
         load_trials(tmp_path)
 
 
@@ -95,8 +96,8 @@ def test_bag_files_without_metadata_and_broken_bags(tmp_path: Path) -> None:
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "broken_0.mcap").write_bytes(b"\x89MCAP0\r\n truncated")
-    with pytest.raises(DatasetError, match="cannot read bag"):
-        load_trials(broken)
+    with pytest.raises(RecordsError, match=f"`pegimp bag recover {broken}`"):
+        load_trials(broken)  # never finished: the command that repairs it
 
 
 def test_bag_trial_run_again_counts_once_and_incomplete_can_be_left_out(tmp_path: Path) -> None:
@@ -108,8 +109,9 @@ def test_bag_trial_run_again_counts_once_and_incomplete_can_be_left_out(tmp_path
                         samples=[(10, 10), (10, 10), (10, 10), (7, 10)])
     trials = load_trials(bag)
     assert len(trials) == 3 and trials.excluded_incomplete == 0
-    np.testing.assert_allclose(trials.x, values[[2, 1, 3]])  # trial 0's last result counts
-    assert trials.success.tolist() == [True, False, False]
+    # Trial 0 counts with its last result, where that result is (as in the ledger).
+    np.testing.assert_allclose(trials.x, values[[1, 2, 3]])
+    assert trials.success.tolist() == [False, True, False]
     complete = load_trials(bag, exclude_incomplete=True)
     assert len(complete) == 2 and complete.excluded_incomplete == 1
-    np.testing.assert_allclose(complete.x, values[[2, 1]])
+    np.testing.assert_allclose(complete.x, values[[1, 2]])

@@ -122,8 +122,9 @@ class TrialTable:
         if peg == "all":
             return self
         part = self.select(self.peg == peg)
-        return TrialTable(part.peg, part.x, part.outcome, {peg: self.excluded.get(peg, {})},
-                          part.final_z_m, part.wrench_incomplete)
+        counts = {peg: dict(self.excluded[peg])} if peg in self.excluded else {}
+        return TrialTable(part.peg, part.x, part.outcome, counts, part.final_z_m,
+                          part.wrench_incomplete)
 
     def incomplete_kept(self) -> dict[str, int]:
         """Kept trials with incomplete wrench data per peg (pegs with none left out)."""

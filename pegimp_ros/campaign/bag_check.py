@@ -30,7 +30,10 @@ _FINAL_NAMES = frozenset(o.name for o in FINAL_OUTCOMES)
 
 
 def _outcome_name(code: int) -> str:
-    return Outcome(code).name if code in Outcome._value2member_map_ else "?"
+    try:
+        return Outcome(code).name
+    except ValueError:
+        return "?"
 
 
 def bag_results(bag_dirs: list[Path], campaign_id: str) -> dict[int, set[str]]:

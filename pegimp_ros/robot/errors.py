@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from pegimp_ros.core.errors import PegimpError
 
-class RobotError(Exception):
+
+class RobotError(PegimpError):
     """Base class of every robot backend error."""
 
 
@@ -41,3 +43,7 @@ class RobotUnreachableError(RobotConnectionError):
 
 class RobotUnreachableTimeoutError(RobotUnreachableError, RobotTimeoutError):
     """No connection to the robot side in time: the trial never reached the robot."""
+
+
+class BackendOptionError(RobotError, ValueError):
+    """A backend option without a usable value, or declared differently by two backends."""

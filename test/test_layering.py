@@ -50,10 +50,6 @@ KNOWN_EXCEPTIONS: Final = {
     ("pegimp_ros/bag/topics.py", "rclpy.qos"):
         "QoS conversion between rclpy profiles and the bag's metadata, for the recorder node "
         "and `pegimp bag play` (cli/bag.py imports it from here)",
-    ("pegimp_ros/robot/replay/data.py", "pegimp_ros.campaign.store"):
-        "removed by the records layer",
-    ("pegimp_ros/robot/replay/data.py", "pegimp_ros.learning.datasets"):
-        "removed by the records layer",
 }
 
 

@@ -46,11 +46,7 @@ CONFINED: Final = {"torch": ("learning",), "mujoco": ("robot.physics",)}
 
 #: Imports that run against the layering today, each with why: (file, imported module) -> reason.
 #: The suite fails when one of them is gone, so that the entry goes too.
-KNOWN_EXCEPTIONS: Final = {
-    ("pegimp_ros/bag/topics.py", "rclpy.qos"):
-        "QoS conversion between rclpy profiles and the bag's metadata, for the recorder node "
-        "and `pegimp bag play` (cli/bag.py imports it from here)",
-}
+KNOWN_EXCEPTIONS: Final[dict[tuple[str, str], str]] = {}
 
 
 @dataclass(frozen=True)

@@ -174,7 +174,7 @@ def _play(args: argparse.Namespace) -> int:
     from rclpy.executors import ExternalShutdownException
 
     from pegimp_ros.bag.errors import BagError, DefinitionNotFoundError
-    from pegimp_ros.bag.topics import message_class, play_qos
+    from pegimp_ros.nodes.topics import message_class, play_qos
 
     reader = _open(args.bag)
     with reader:

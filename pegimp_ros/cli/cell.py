@@ -37,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "cell", help="run one robot cell's nodes (bridge, FRI monitor) on the cell PC",
         description="Run the robot bridge of one cell (namespace --namespace) on this PC, "
                     "restart it when it dies, stop it with Ctrl-C or SIGTERM. The lab PC runs "
-                    "`pegimp campaign --remote-cells NS,...`; see README 'Several PCs'.")
+                    "`pegimp campaign --remote-cells NS,...`; see docs/deployment.md "
+                    "'Several PCs'.")
     parser.add_argument("--namespace", required=True,
                         help="the cell's namespace, e.g. /cell1 (required)")
     parser.add_argument("--backend", default="sunrise", choices=tuple(BACKENDS),

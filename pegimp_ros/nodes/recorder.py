@@ -10,7 +10,7 @@ The publishers' offered QoS is stored in the bag. The bag is flushed every ``flu
 (a SIGKILL loses at most that much); what is on disk goes to ``recorder/status`` (a latched
 ``RecorderStatus``, after every flush and when the bag opens or closes), the per-topic counts
 also to the log and to ``/diagnostics`` (for people).
-The library parts live in :mod:`pegimp_ros.bag.topics`.
+The library parts live in :mod:`pegimp_ros.nodes.topics`.
 """
 
 from __future__ import annotations
@@ -31,18 +31,6 @@ from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from pegimp_ros.bag.errors import BagError, DefinitionNotFoundError
-from pegimp_ros.bag.topics import (  # noqa: F401 - re-exported for existing users
-    SUBSCRIPTION_DEPTH,
-    RecorderError,
-    TopicFilter,
-    compile_pattern,
-    describe_qos,
-    message_class,
-    play_qos,
-    profile_from_qos,
-    qos_compatible,
-    subscription_qos,
-)
 from pegimp_ros.bag.writer import COMPRESSIONS, BagWriter
 from pegimp_ros.core.outcome import TRIAL_RESULT_TYPE
 from pegimp_ros.nodes.common import (
@@ -54,6 +42,18 @@ from pegimp_ros.nodes.common import (
     ParameterSpec,
     declare_parameters,
     run_node,
+)
+from pegimp_ros.nodes.topics import (  # noqa: F401 - re-exported for existing users
+    SUBSCRIPTION_DEPTH,
+    RecorderError,
+    TopicFilter,
+    compile_pattern,
+    describe_qos,
+    message_class,
+    play_qos,
+    profile_from_qos,
+    qos_compatible,
+    subscription_qos,
 )
 
 NODE_NAME: Final = "recorder"

@@ -15,8 +15,8 @@ from pegimp_ros.campaign.config import CampaignConfig
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
 from pegimp_ros.campaign.store import CampaignStore
 from pegimp_ros.core.impedance import draw_candidates
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.core.paper_data import write_paper_file
-from pegimp_ros.robot.base import Outcome
 from pegimp_ros.robot.replay.data import ReplayData
 
 

@@ -17,7 +17,7 @@ from pegimp_ros.campaign.plan import build_plan
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, Dispatch
 from pegimp_ros.campaign.store import TRIALS_FILE, CampaignStore, read_plan
 from pegimp_ros.core.impedance import PARAMETER_NAMES, draw_candidates
-from pegimp_ros.robot.base import Outcome
+from pegimp_ros.core.outcome import Outcome
 
 
 def pool_rows(n: int = 80, seed: int = 0) -> np.ndarray:

@@ -36,8 +36,8 @@ from pegimp_ros.core.impedance import (
     category_of,
     validate_array,
 )
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.core.paper_data import write_paper_file
-from pegimp_ros.robot.base import Outcome
 
 
 def config(tmp_path: Path, **changes) -> CampaignConfig:

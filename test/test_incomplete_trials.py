@@ -9,8 +9,8 @@ from pegimp_ros.campaign.plan import build_plan
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
 from pegimp_ros.campaign.store import CampaignStore
 from pegimp_ros.cli.main import main
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.records import read_table
-from pegimp_ros.robot.base import Outcome
 
 
 def test_incomplete_trials_are_kept_and_counted_or_left_out(tmp_path: Path) -> None:

@@ -18,8 +18,8 @@ import pytest
 pytest.importorskip("mujoco")
 
 from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters
-from pegimp_ros.core.outcome import outcome_from_final_z
-from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
+from pegimp_ros.core.outcome import Outcome, outcome_from_final_z
+from pegimp_ros.robot.base import TrialRequest, WrenchSample
 from pegimp_ros.robot.errors import BackendClosedError, RobotBusyError
 from pegimp_ros.robot.physics.backend import PhysicsBackend
 from pegimp_ros.robot.physics.engine import PegCell

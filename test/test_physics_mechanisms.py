@@ -20,7 +20,7 @@ pytest.importorskip("mujoco")
 from pegimp_ros.campaign.designs import paper_design
 from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.robot.base import Outcome
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.physics.engine import PegCell
 from pegimp_ros.robot.physics.model import PhysicsParameters
 from pegimp_ros.robot.physics.sweep import run_sweep, subsample_rows

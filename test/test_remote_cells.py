@@ -96,7 +96,7 @@ def test_result_held_across_a_partition_counts_once_and_a_replaced_bridge_frees_
     from pegimp_ros.campaign.plan import build_plan
     from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun, flight_timeout
     from pegimp_ros.campaign.store import CampaignStore
-    from pegimp_ros.robot.base import Outcome
+    from pegimp_ros.core.outcome import Outcome
 
     cfg = CampaignConfig(campaign_id="cut", pegs=("square",), design="uniform", count=4,
                          output_dir=str(tmp_path / "cut"), seed=4)

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.core.outcome import Z_PARTIAL_M, Z_SUCCESS_M
+from pegimp_ros.core.outcome import Z_PARTIAL_M, Z_SUCCESS_M, Outcome
 from pegimp_ros.core.paper_data import write_paper_file
-from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
+from pegimp_ros.robot.base import TrialRequest, WrenchSample
 from pegimp_ros.robot.registry import backend_class, open_backend
 from pegimp_ros.robot.replay.backend import NOT_IN_DATA, ReplayBackend
 from pegimp_ros.robot.replay.data import ReplayData, ReplayDataError

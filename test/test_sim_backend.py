@@ -11,8 +11,8 @@ import pytest
 
 from pegimp_ros.campaign.designs import paper_design
 from pegimp_ros.core.impedance import PEGS, ImpedanceError, ImpedanceParameters
-from pegimp_ros.core.outcome import outcome_from_final_z
-from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
+from pegimp_ros.core.outcome import Outcome, outcome_from_final_z
+from pegimp_ros.robot.base import TrialRequest, WrenchSample
 from pegimp_ros.robot.errors import InvalidRequestError
 from pegimp_ros.robot.registry import open_backend
 from pegimp_ros.robot.sim.backend import SimBackend

@@ -9,7 +9,8 @@ import pytest
 
 from pegimp_ros.campaign.designs import paper_design
 from pegimp_ros.core.impedance import PARAMETER_NAMES, PEGS, ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, TrialRequest
+from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.robot.base import TrialRequest
 from pegimp_ros.robot.sim.backend import SimBackend, draw_outcome, trial_rng
 from pegimp_ros.robot.sim.model import categories, features, load_model
 

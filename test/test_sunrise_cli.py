@@ -8,7 +8,8 @@ import subprocess
 import sys
 
 from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, TrialRequest
+from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.robot.base import TrialRequest
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
 
 

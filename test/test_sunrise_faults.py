@@ -23,7 +23,8 @@ from pegimp_ros.core.impedance import (
     ImpedanceError,
     ImpedanceParameters,
 )
-from pegimp_ros.robot.base import ConnectionState, Outcome, TrialRequest, WrenchSample
+from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.robot.base import ConnectionState, TrialRequest, WrenchSample
 from pegimp_ros.robot.errors import RobotConnectionError, RobotTimeoutError
 from pegimp_ros.robot.sim.backend import SimBackend
 from pegimp_ros.robot.sunrise import protocol as p

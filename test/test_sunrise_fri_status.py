@@ -30,7 +30,8 @@ from sunrise_servers import (
 )
 
 from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, TrialRequest
+from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.robot.base import TrialRequest
 from pegimp_ros.robot.errors import RobotConnectionError
 from pegimp_ros.robot.fri.monitor import FriMonitor
 from pegimp_ros.robot.sunrise import protocol as p

@@ -29,7 +29,8 @@ from sunrise_servers import (
 )
 
 from pegimp_ros.core.impedance import PARAMETER_NAMES, RENDERABLE_LIMITS, ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
+from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.robot.base import TrialRequest, WrenchSample
 from pegimp_ros.robot.sunrise import protocol as p
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
 

@@ -17,7 +17,8 @@ from collections.abc import Callable
 import pytest
 
 from pegimp_ros.core.impedance import ImpedanceParameters
-from pegimp_ros.robot.base import Outcome, TrialRequest, WrenchSample
+from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.robot.base import TrialRequest, WrenchSample
 from pegimp_ros.robot.sunrise import protocol as p
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
 

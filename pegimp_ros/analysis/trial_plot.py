@@ -17,6 +17,7 @@ import numpy as np
 
 from pegimp_ros.analysis.figures import _figure, _save
 from pegimp_ros.core.errors import PegimpError
+from pegimp_ros.core.outcome import Outcome
 
 
 class TrialPlotError(PegimpError, ValueError):
@@ -100,8 +101,8 @@ def _series(rows: list[tuple[float, Sequence[float]]]) -> tuple[np.ndarray, np.n
 def plot_trial(streams: TrialStreams, path: Path) -> Path:
     """Three panels: external joint torques, measured joint torques, wrench (force)."""
     figure = _figure(8.0, 8.0, top=0.93, bottom=0.07, hspace=0.35)
-    outcome = {1: "SUCCESS", 2: "PARTIAL", 3: "FAILURE", 4: "ABORTED", 5: "REJECTED"}.get(
-        streams.outcome, str(streams.outcome))
+    outcome = (Outcome(streams.outcome).name if streams.outcome in Outcome._value2member_map_
+               else str(streams.outcome))
     figure.suptitle(f"trial {streams.trial_id} {streams.namespace or '/'}: {outcome}")
     axes = figure.subplots(3, 1, sharex=True)
     for ax, rows, title in ((axes[0], streams.external, "external joint torque (FRI)"),

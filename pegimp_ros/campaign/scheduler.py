@@ -156,7 +156,7 @@ class CampaignProgress:
     @property
     def success_rate(self) -> float:
         """Successes over trials done (0 when none is done)."""
-        return self.by_outcome["SUCCESS"] / self.trials_done if self.trials_done else 0.0
+        return self.by_outcome[Outcome.SUCCESS.name] / self.trials_done if self.trials_done else 0.0
 
     @property
     def eta_s(self) -> float:
@@ -221,7 +221,8 @@ class CampaignRun:
     def _total(self) -> int:
         """Trials the campaign will have: the plan, or an adaptive campaign's budget."""
         if self.planner is not None and self.planner.config.budget:
-            rejected = sum(1 for r in self.store.finished.values() if r.outcome == "REJECTED")
+            rejected = sum(1 for r in self.store.finished.values()
+                           if r.outcome == Outcome.REJECTED.name)
             return max(len(self.store.plan),
                        self.planner.config.budget * len(self.planner.config.pegs) + rejected)
         return len(self.store.plan)

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Final
 from pegimp_ros.campaign.bag_check import bag_vs_results, campaign_bags, has_data
 from pegimp_ros.campaign.store import RESULTS_FILE, TRIALS_FILE, ResultRow, read_plan, read_results
 from pegimp_ros.campaign.supervisor import ExitCode
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.core.text import plural
 
 if TYPE_CHECKING:
@@ -71,12 +72,12 @@ def _print_counts(config: CampaignConfig, directory: Path, rows: dict[int, Resul
     counts = collections.Counter(row.outcome for row in rows.values())
     per_cell = collections.Counter(row.cell for row in rows.values())
     done = len(rows)
-    success = counts.get("SUCCESS", 0)
+    success = counts.get(Outcome.SUCCESS.name, 0)
     print(f"campaign {config.campaign_id}: {done} trials recorded"
           + (f", {success} succeeded ({100 * success / done:.2f}%)" if done else "")
-          + "".join(f", {plural(counts[o], o.lower())}" for o in ("PARTIAL", "FAILURE",
-                                                                   "ABORTED", "REJECTED")
-                    if counts.get(o)))
+          + "".join(f", {plural(counts[o.name], o.name.lower())}"
+                    for o in (Outcome.PARTIAL, Outcome.FAILURE, Outcome.ABORTED, Outcome.REJECTED)
+                    if counts.get(o.name)))
     if len(per_cell) > 1:
         print("per cell: " + ", ".join(f"{c}: {n}" for c, n in sorted(per_cell.items())))
     print(f"results: {directory / RESULTS_FILE}")

@@ -472,10 +472,10 @@ class TrialScheduler(Node):
         status.design = self.config.design
         status.trials_total = progress.trials_total
         status.trials_done = progress.trials_done
-        status.succeeded = counts["SUCCESS"]
-        status.partial = counts["PARTIAL"]
-        status.failed = counts["FAILURE"]
-        status.rejected = counts["REJECTED"]
+        status.succeeded = counts[Outcome.SUCCESS.name]
+        status.partial = counts[Outcome.PARTIAL.name]
+        status.failed = counts[Outcome.FAILURE.name]
+        status.rejected = counts[Outcome.REJECTED.name]
         status.success_rate = progress.success_rate
         status.elapsed_s = progress.elapsed_s
         status.eta_s = progress.eta_s

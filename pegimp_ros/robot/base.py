@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar, Final, Protocol, Self, runtime_checkable
 
 from pegimp_ros.core.impedance import ImpedanceParameters, validate_peg
-from pegimp_ros.core.outcome import Outcome  # also importable from here, as before
+from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.errors import (
     BackendClosedError,
     InvalidRequestError,

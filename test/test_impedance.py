@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import just_inside, just_outside, near_limit_cases
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -88,37 +89,67 @@ def test_categories_follow_the_paper_bins():
 
 
 def _valid_rows() -> st.SearchStrategy[list[float]]:
-    return st.tuples(*(st.floats(RENDERABLE_LIMITS[n].low, RENDERABLE_LIMITS[n].high)
-                       for n in PARAMETER_NAMES)).map(list)
+    """A valid row; each field anywhere in its range or on / within 0.1 % of a bound."""
+    return st.tuples(*(st.one_of(st.floats(RENDERABLE_LIMITS[n].low, RENDERABLE_LIMITS[n].high),
+                                 just_inside(n)) for n in PARAMETER_NAMES)).map(list)
+
+
+def _bad_value(index: int) -> st.SearchStrategy[tuple[int, float]]:
+    """``(index, value)``: a value field ``index`` must refuse, most often just outside it."""
+    far = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 1e9]),
+                    st.floats(1001.0, 1e6), st.floats(-1e6, 0.09))
+    return st.tuples(st.just(index), st.one_of(just_outside(PARAMETER_NAMES[index]), far))
 
 
 def _invalid_rows() -> st.SearchStrategy[list[float]]:
-    """A valid row with one or more fields replaced by out-of-range or non-finite values."""
-    bad = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 1e9]),
-                    st.floats(1001.0, 1e6), st.floats(-1e6, 0.09))
-    return st.tuples(_valid_rows(), st.lists(st.tuples(st.integers(0, 7), bad), min_size=1,
-                                             max_size=8)).map(
+    """A valid row with one or more fields replaced by values outside their own range."""
+    bad = st.integers(0, 7).flatmap(_bad_value)
+    return st.tuples(_valid_rows(), st.lists(bad, min_size=1, max_size=3)).map(
         lambda pair: [dict(pair[1]).get(i, v) for i, v in enumerate(pair[0])])
 
 
-def test_array_validation_agrees_with_the_value_object():
-    seen = {True: 0, False: 0}
+def _verdict(values: list[float]) -> bool:
+    try:
+        ImpedanceParameters.from_sequence(values)
+    except ImpedanceError:
+        return False
+    return True
 
-    @settings(max_examples=200)
-    @given(st.one_of(_valid_rows(), _invalid_rows(),
+
+@pytest.mark.parametrize("name, value, valid", near_limit_cases())
+def test_each_bound_of_each_field_holds_just_outside_and_just_inside(name, value, valid):
+    """0.1 %, 1e-6 and twice the float tolerance outside each bound are refused, naming the
+    field; the bound itself and values just inside are accepted, by both validations."""
+    row = with_value(name, value)
+    assert bool(validate_array(np.array([row], dtype=float))[0]) is valid
+    if valid:
+        assert ImpedanceParameters.from_sequence(row).as_dict()[name] == value
+    else:
+        with pytest.raises(ImpedanceError, match=f"^{name} = .* outside the renderable range"):
+            ImpedanceParameters.from_sequence(row)
+
+
+def test_array_validation_agrees_with_the_value_object():
+    seen = {"valid": 0, "invalid": 0, "any": 0}
+
+    @settings(max_examples=300)
+    @given(st.one_of(_valid_rows().map(lambda row: (row, True)),
+                     _invalid_rows().map(lambda row: (row, False)),
                      st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=8,
-                              max_size=8)))
-    def check(values):
-        try:
-            ImpedanceParameters.from_sequence(values)
-            valid = True
-        except ImpedanceError:
-            valid = False
-        seen[valid] += 1
+                              max_size=8).map(lambda row: (row, None))))
+    def check(drawn):
+        values, expected = drawn
+        valid = _verdict(values)
+        if expected is None:  # arbitrary floats: the two validations must agree
+            seen["any"] += 1
+        else:  # built valid or invalid: both validations must say so
+            assert valid is expected, values
+            seen["valid" if valid else "invalid"] += 1
         assert bool(validate_array(np.array([values]))[0]) == valid
 
     check()
-    assert seen[True] >= 20 and seen[False] >= 20, seen  # both paths really ran
+    # Both paths really ran.
+    assert seen["valid"] >= 30 and seen["invalid"] >= 30 and seen["any"] >= 30, seen
 
 
 def test_array_validation_rejects_non_finite_values_in_an_otherwise_valid_row():

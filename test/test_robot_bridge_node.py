@@ -8,6 +8,7 @@ import math
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
+from helpers import just_inside, just_outside, near_limit_cases
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.parameter import Parameter
@@ -99,6 +100,29 @@ def test_invalid_set_is_rejected_with_reason(bridge_graph):
     assert "octagon" in by_id[3].detail
 
 
+def test_each_bound_of_each_field_is_held_by_the_bridge(bridge_graph):
+    """Just outside either bound of any field: rejected naming the field, nothing reaches the
+    robot; on the bound and just inside: the trial runs with exactly that value."""
+    bridge, publisher, results, _, _ = bridge_graph
+    server = bridge.fake_server
+    counts = {True: 0, False: 0}
+    for trial_id, (name, value, valid) in enumerate(near_limit_cases(), start=800):
+        publisher.publish(make_command(trial_id, GOOD.as_dict() | {name: value}))
+        assert results.wait_for(lambda m, t=trial_id: any(r.trial_id == t for r in m)), trial_id
+        (result,) = [r for r in results.messages if r.trial_id == trial_id]
+        counts[valid] += 1
+        if valid:
+            assert result.outcome in FINAL and result.trial_started, (name, value, result.detail)
+            assert getattr(result.parameters, name) == value
+        else:
+            assert result.outcome == TrialResult.REJECTED and result.command_invalid, (name, value)
+            assert name in result.detail and not result.trial_started
+            assert result.wrench_samples == 0
+    assert counts == {True: 48, False: 48}, counts  # both paths, every field and bound
+    if server is not None:  # what reached the socket: the valid trials, nothing else
+        assert server.received_invalid == 0 and server.received_trials == counts[True]
+
+
 def test_command_while_running_is_rejected(ros_context):
     import rclpy
 
@@ -137,15 +161,29 @@ def test_diagnostics_report_connection(bridge_graph):
 
 
 def _valid_values() -> st.SearchStrategy[dict[str, float]]:
-    return st.fixed_dictionaries({n: st.floats(RENDERABLE_LIMITS[n].low, RENDERABLE_LIMITS[n].high)
-                                  for n in PARAMETER_NAMES})
+    """A valid set; each field anywhere in its range or on / within 0.1 % of a bound."""
+    return st.fixed_dictionaries({n: st.one_of(st.floats(RENDERABLE_LIMITS[n].low,
+                                                         RENDERABLE_LIMITS[n].high),
+                                               just_inside(n)) for n in PARAMETER_NAMES})
+
+
+def _bad_field(name: str) -> st.SearchStrategy[tuple[str, float]]:
+    """``(name, value)``: a value field ``name`` must refuse, most often just outside it."""
+    far = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 1e9]),
+                    st.floats(1001.0, 1e12), st.floats(-1e12, 0.09))
+    return st.tuples(st.just(name), st.one_of(just_outside(name), far))
 
 
 def _invalid_values() -> st.SearchStrategy[dict[str, float]]:
-    bad = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 1e9]),
-                    st.floats(1001.0, 1e12), st.floats(-1e12, 0.09))
-    return st.tuples(_valid_values(), st.dictionaries(st.sampled_from(PARAMETER_NAMES), bad,
-                                                      min_size=1)).map(lambda p: p[0] | p[1])
+    bad = st.lists(st.sampled_from(PARAMETER_NAMES).flatmap(_bad_field), min_size=1, max_size=3)
+    return st.tuples(_valid_values(), bad).map(lambda p: p[0] | dict(p[1]))
+
+
+def _near_limit(values: dict[str, float]) -> bool:
+    """Every out-of-range field of ``values`` lies within 10 % beyond its bound."""
+    outside = [(n, v) for n, v in values.items() if v not in RENDERABLE_LIMITS[n]]
+    return bool(outside) and all(
+        RENDERABLE_LIMITS[n].low * 0.9 <= v <= RENDERABLE_LIMITS[n].high * 1.1 for n, v in outside)
 
 
 #: ROS strings are UTF-8 and end at a NUL character, so drawn text has neither a NUL nor a lone
@@ -182,7 +220,8 @@ def test_random_commands_get_exactly_one_result_and_the_bridge_keeps_working(bri
     After every batch a valid trial still runs (a bad command must not brick the bridge).
     """
     bridge, publisher, results, _, _ = bridge_graph
-    seen = {"valid": 0, "invalid": 0, "ran": 0, "busy": 0}
+    server = bridge.fake_server
+    seen = {"valid": 0, "invalid": 0, "near_limit": 0, "ran": 0, "busy": 0}
     next_id = [100_000]
 
     @settings(max_examples=40, deadline=None)
@@ -196,6 +235,7 @@ def test_random_commands_get_exactly_one_result_and_the_bridge_keeps_working(bri
             command.attempt = fields["attempt"]
             sent[next_id[0]] = (command, valid)
         before = len(results.messages)
+        trials_before = server.received_trials if server is not None else 0
         for command, _ in sent.values():
             publisher.publish(command)
         assert results.wait_count(before + len(sent), 20.0), "a command got no result"
@@ -222,17 +262,22 @@ def test_random_commands_get_exactly_one_result_and_the_bridge_keeps_working(bri
                     assert result.outcome in FINAL and result.trial_started
             else:
                 seen["invalid"] += 1
+                values = {n: getattr(command.parameters, n) for n in PARAMETER_NAMES}
+                seen["near_limit"] += _near_limit(values)
                 assert result.outcome == TrialResult.REJECTED and result.command_invalid
                 assert result.wrench_samples == 0 and "invalid trial command" in result.detail
+                assert not result.trial_started
         (last,) = [r for r in results.messages if r.trial_id == probe]
         assert last.outcome in FINAL, last.detail
-        server = bridge.fake_server
-        if server is not None:  # the robot side never saw an invalid command
+        if server is not None:  # the robot side saw every trial that ran, and nothing else
             assert server.received_invalid == 0
+            started = sum(1 for r in got if r.trial_started) + 1
+            assert server.received_trials - trials_before == started
 
     check()
     print(f"commands: {seen}")
     assert seen["valid"] >= 20 and seen["invalid"] >= 20 and seen["ran"] >= 5, seen
+    assert seen["near_limit"] >= 10, seen
 
 
 def test_burst_of_commands_each_get_one_result(bridge_graph):

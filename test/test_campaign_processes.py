@@ -283,11 +283,18 @@ def test_no_command_before_the_recorder_listens_to_results(tmp_path, ros_context
         scheduler = cell.add("scheduler", "trial_scheduler", scheduler_parameters(
             directory, count=5, command_subscribers=2, result_subscribers=2,
             discovery_timeout_s=1.0))
+        statuses = Collector(watcher, CampaignStatus, "/pegimp/campaign_status", LATCHED_QOS)
         cell.start(bridge)
         cell.start(scheduler)
-        # The watcher listens to commands (2 command subscribers) but not to results.
-        assert not commands.wait_count(1, 8.0), "a command went out before results were heard"
-        assert scheduler.running
+        # The watcher listens to commands (2 command subscribers) but not to results. Proof
+        # that the scheduler has found both command subscribers and holds back for the second
+        # result subscriber: its log says so, then it keeps publishing its status.
+        assert wait_until(lambda: "holding commands for /: fewer than 2 result subscribers"
+                          in scheduler.log_tail(50), 120.0), scheduler.log_tail()
+        count = len(statuses.messages)
+        assert statuses.wait_count(count + 5, 30.0), "the scheduler stopped ticking"
+        assert commands.messages == [], "a command went out before results were heard"
+        assert scheduler.running and statuses.messages[-1].trials_done == 0
         recorder_stand_in = Collector(watcher, TrialResult, "/pegimp/trial_result",
                                       RELIABLE_QOS)
         assert scheduler.wait(120.0) == 0, scheduler.log_tail()

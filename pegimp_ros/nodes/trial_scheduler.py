@@ -222,6 +222,10 @@ class TrialScheduler(Node):
         result_topic = self.resolve_topic_name(_topic(cell, TRIAL_RESULT_TOPIC))
         if self.remote is not None:
             self.remote.subscribe_results(cell, result_topic)
+        if (self._command_pubs[cell].get_subscription_count() >= self._command_subscribers
+                and self.count_subscribers(result_topic) < self._result_subscribers):
+            self.get_logger().info(f"holding commands for {cell or '/'}: fewer than "
+                                   f"{self._result_subscribers} result subscribers", once=True)
         return (self._command_pubs[cell].get_subscription_count() >= self._command_subscribers
                 and self.count_subscribers(result_topic) >= self._result_subscribers
                 and self.count_publishers(result_topic) > 0)

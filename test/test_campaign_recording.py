@@ -6,6 +6,8 @@ what a subscriber received from the same publishers during the campaign.
 
 from __future__ import annotations
 
+import csv
+
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -15,7 +17,7 @@ from rosutil import Collector, Spinner, wait_until
 
 from pegimp_msgs.msg import TrialResult
 from pegimp_ros.campaign.cell import LocalCell
-from pegimp_ros.campaign.store import RESULTS_FILE, read_results
+from pegimp_ros.campaign.store import RESULTS_FILE
 from pegimp_ros.core.impedance import PARAMETER_NAMES
 from pegimp_ros.nodes.common import RELIABLE_QOS
 
@@ -73,14 +75,19 @@ def test_campaign_bag_holds_what_was_published(tmp_path, ros_context):
         assert got.peak_wrench.force.z == sent.peak_wrench.force.z
         assert (got.header.stamp.sec, got.header.stamp.nanosec) == (
             sent.header.stamp.sec, sent.header.stamp.nanosec)
-    # The bag agrees with the campaign's own record too.
-    rows = read_results(directory / RESULTS_FILE)
-    assert {(r.trial_id, r.outcome) for r in rows.values()} == {
+    # The bag agrees with the campaign's own record too, row for row in the order written (a
+    # list, not a set: a result recorded or written twice shows).
+    with (directory / RESULTS_FILE).open(newline="") as handle:
+        rows = [(int(row["trial_id"]), row["outcome"]) for row in csv.DictReader(handle)]
+    assert rows == [
         (m.trial_id, ("", "SUCCESS", "PARTIAL", "FAILURE", "ABORTED", "REJECTED")[m.outcome])
-        for m in recorded_results}
+        for m in recorded_results]
+    assert sorted(trial_id for trial_id, _ in rows) == list(range(10))
     # Wrench: best effort, but at ~250 samples/s nothing should be lost on loopback.
     published = sum(m.wrench_samples for m in results.messages)
     assert len(recorded_wrenches) >= 0.99 * published > 0
+    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in recorded_wrenches]
+    assert len(set(stamps)) == len(stamps), "a wrench sample recorded twice"
     received = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in wrenches.messages}
     common = [m for m in recorded_wrenches
               if (m.header.stamp.sec, m.header.stamp.nanosec) in received]

@@ -238,33 +238,64 @@ def test_play_into_a_second_recorder_gives_the_same_messages(ros_context, execut
         assert [d for t, d in got if t == topic] == [d for t, d in sent if t == topic]
 
 
-def test_sigterm_finishes_the_bag(tmp_path: Path) -> None:
+def test_sigterm_writes_every_received_message_into_the_bag(ros_context,
+                                                            tmp_path: Path) -> None:
+    """N known results reach the recorder process, none of them flushed yet (flush period 60 s);
+    SIGTERM then finishes the bag with all N, in order, read back by rosbags."""
     import signal
+    import threading
 
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosbags.rosbag2 import Reader
 
+    from pegimp_msgs.msg import TrialResult
+
+    count = 25
     bag = tmp_path / "terminated"
+    node = rclpy.create_node("sigterm_publisher", context=ros_context)
+    publisher = node.create_publisher(TrialResult, "/pegimp/trial_result", QoSProfile(
+        depth=count, reliability=ReliabilityPolicy.RELIABLE))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     process = subprocess.Popen(
         [*PEGIMP, "run", "recorder", "--ros-args", "-p", f"output_dir:={bag}",
-         "-p", "flush_period_s:=0.1"], env=env, cwd=REPO,
+         "-p", "flush_period_s:=60.0", "-p", "status_period_s:=0.1",
+         "-p", "discovery_period_s:=0.1"], env=env, cwd=REPO,
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 20
-        mcap = bag / "terminated_0.mcap"
-        # Running: a flush wrote its own /diagnostics message into the file.
-        while not mcap.is_file() or mcap.stat().st_size < 300:
-            assert process.poll() is None, process.communicate(timeout=5)[1]
-            assert time.monotonic() < deadline, "recorder did not start"
+    log: list[str] = []
+    assert process.stderr is not None
+    pump = threading.Thread(target=lambda: log.extend(iter(process.stderr.readline, "")),
+                            daemon=True)
+    pump.start()
+
+    def wait_for(condition: Callable[[], bool], what: str) -> None:
+        deadline = time.monotonic() + 30.0
+        while not condition():
+            assert process.poll() is None, "".join(log)
+            assert time.monotonic() < deadline, f"no {what}: {''.join(log)}"
             time.sleep(0.05)
+
+    try:
+        wait_for(lambda: publisher.get_subscription_count() > 0, "recorder subscription")
+        for i in range(count):
+            publisher.publish(TrialResult(campaign_id="term", trial_id=i, attempt=1,
+                                          peg="square", detail=f"result {i} of {count}"))
+        # Proof that all N arrived (the recorder logs its counts every 0.1 s).
+        wait_for(lambda: f"/pegimp/trial_result: {count}" in "".join(log), f"{count} received")
         process.send_signal(signal.SIGTERM)
-        _, err = process.communicate(timeout=20)
+        process.wait(timeout=20)
+        pump.join(10.0)
     finally:
         if process.poll() is None:
             process.kill()
             process.wait(timeout=10)
+        node.destroy_node()
+    err = "".join(log)
     assert process.returncode == 0, err
     assert "bag written" in err and "Traceback" not in err
+    recorded = _read(bag).get("/pegimp/trial_result", [])
+    assert [(m.trial_id, m.detail) for m in recorded] == [
+        (i, f"result {i} of {count}") for i in range(count)]
     with Reader(bag) as reader:
         assert reader.message_count == sum(1 for _ in reader.messages())
 

@@ -15,20 +15,30 @@ import time
 
 from pegimp_ros.core.processes import StopFlag
 
+#: The child counts exactly 3000 handled signals: the 3000th handler itself ignores SIGTERM
+#: from then on (a handler that was already due returns without counting), so no signal is
+#: handled between the loop's end and the switch to SIG_IGN. No bytecode between the check and
+#: the count of a handler lets another handler in.
 CHILD = r'''
 import signal, sys
 from pegimp_ros.core.processes import StopFlag
 flag = StopFlag(poll_s=0.0001)
 count = [0]
+late = [0]
 def handler(*_):
+    if count[0] >= 3000:
+        late[0] += 1
+        return
     count[0] += 1
+    if count[0] == 3000:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)   # the storm may still be arriving
     flag.set()
 signal.signal(signal.SIGTERM, handler)
 print("ready", flush=True)
 while count[0] < 3000:
     flag.wait(0.0001)
-signal.signal(signal.SIGTERM, signal.SIG_IGN)   # the storm may still be arriving
 print("ended", count[0], flush=True)
+print("late", late[0], file=sys.stderr, flush=True)
 '''
 
 

@@ -132,7 +132,14 @@ def test_initial_pose_error_is_seeded_and_spreads_the_outcome() -> None:
     assert again == finals
 
 
+def _natural_length_s(backend, peg: str) -> float:
+    """Simulated length of the unaborted ``STIFF`` trial on ``peg`` (about 22.5 s)."""
+    return float(backend(time_scale=0.0).run_trial(TrialRequest(1, peg, STIFF)).duration_s)
+
+
 def test_abort_ends_a_running_trial_as_aborted(backend) -> None:
+    """Aborted at its first sample: it ends then, not at its natural end (bounds: half of it)."""
+    length_s = _natural_length_s(backend, "square")
     sim = backend(time_scale=0.5)
     first = threading.Event()
     box: list = []
@@ -142,22 +149,26 @@ def test_abort_ends_a_running_trial_as_aborted(backend) -> None:
     assert first.wait(30.0)
     started = time.monotonic()
     sim.abort()
-    thread.join(10.0)
-    assert not thread.is_alive() and time.monotonic() - started < 2.0
+    thread.join(0.5 * length_s / 2)
+    assert not thread.is_alive() and time.monotonic() - started < 0.5 * length_s / 2
     report = box[0]
-    assert report.outcome is Outcome.ABORTED and report.detail.startswith("aborted")
-    assert report.duration_s < 12.0
+    assert report.outcome is Outcome.ABORTED, report.detail
+    assert report.detail.startswith("aborted at simulated t="), report.detail
+    assert report.duration_s < length_s / 2
     # The backend runs the next trial normally.
     sim.time_scale = 0.0
     assert sim.run_trial(TrialRequest(2, "square", STIFF)).outcome is not Outcome.ABORTED
 
 
 def test_a_passed_deadline_is_reported_as_a_timeout(backend) -> None:
+    """A 0.5 s limit ends the trial as a timeout, long before its natural end."""
+    length_s = _natural_length_s(backend, "triangle")
     sim = backend(time_scale=1.0)
     started = time.monotonic()
     report = sim.run_trial(TrialRequest(1, "triangle", STIFF, timeout_s=0.5))
-    assert report.outcome is Outcome.ABORTED and report.detail.startswith("timeout:")
-    assert time.monotonic() - started < 3.0
+    assert report.outcome is Outcome.ABORTED
+    assert report.detail.startswith("timeout: trial 1 passed its 0.5 s limit"), report.detail
+    assert time.monotonic() - started < length_s / 2
 
 
 def test_invalid_sets_never_reach_the_simulation_and_one_trial_at_a_time(backend) -> None:

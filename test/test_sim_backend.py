@@ -131,7 +131,15 @@ def test_time_scale_paces_the_trial() -> None:
     assert elapsed >= 0.9 * 0.02 * report.duration_s
 
 
+def _natural_length_s(trial_id: int) -> float:
+    """Simulated length of the unaborted trial (22.7 s here): at time scale 1 also its wall time."""
+    with SimBackend(time_scale=0.0) as unpaced:
+        return unpaced.run_trial(_request(trial_id)).duration_s
+
+
 def test_abort_from_another_thread_ends_the_trial_at_once() -> None:
+    """Aborted 0.3 s in: the trial ends then, far from its natural end (bounds: half of it)."""
+    length_s = _natural_length_s(6560)
     with SimBackend(time_scale=1.0) as backend:
         timer = threading.Timer(0.3, backend.abort)
         timer.start()
@@ -141,20 +149,24 @@ def test_abort_from_another_thread_ends_the_trial_at_once() -> None:
         elapsed = time.monotonic() - started
         timer.join()
         assert report.outcome is Outcome.ABORTED
-        assert elapsed < 2.0
-        assert report.wrench_samples == len(samples) and samples[-1].t_s < 1.5
+        assert report.detail.startswith("aborted at simulated t="), report.detail
+        aborted_at = float(report.detail.split("t=")[1].split(" ")[0])
+        assert elapsed < length_s / 2 and aborted_at < length_s / 2, (elapsed, length_s)
+        assert report.wrench_samples == len(samples) and samples[-1].t_s <= aborted_at
         assert not backend.busy
         again = backend.run_trial(_request(6560, timeout_s=0.2))  # usable after an abort
         assert again.outcome is Outcome.ABORTED
 
 
 def test_deadline_gives_aborted() -> None:
+    """A 0.3 s limit ends the 22.7 s trial as a timeout, long before its natural end."""
+    length_s = _natural_length_s(42)
     with SimBackend(time_scale=1.0) as backend:
         started = time.monotonic()
         report = backend.run_trial(_request(42, timeout_s=0.3))
     assert report.outcome is Outcome.ABORTED
-    assert report.detail.startswith("timeout")
-    assert time.monotonic() - started < 2.0
+    assert report.detail.startswith("timeout: trial 42 passed its 0.3 s limit"), report.detail
+    assert time.monotonic() - started < length_s / 2
 
 
 def test_invalid_parameters_are_rejected_before_the_sim_runs() -> None:

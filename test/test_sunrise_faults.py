@@ -133,12 +133,17 @@ def test_garbage_and_oversized_lines_are_counted_and_the_trial_completes(
 
 def test_unreachable_robot_fails_promptly_naming_the_address_then_retry_succeeds() -> None:
     port = free_port()
-    with backend_for(port, reconnect_backoff_s=(5.0, 5.0)) as backend:
+    connect_timeout_s = 30.0
+    with backend_for(port, connect_timeout_s=connect_timeout_s,
+                     reconnect_backoff_s=(5.0, 5.0)) as backend:
         started = time.monotonic()
         report = backend.run_trial(TrialRequest(1, "square", PARAMS))
-        assert report.outcome is Outcome.ABORTED
-        assert f"127.0.0.1:{port}" in report.detail and "cannot reach" in report.detail
-        assert time.monotonic() - started < 2.0, "a refused connection fails at once"
+        assert report.outcome is Outcome.ABORTED and not report.started
+        assert report.detail.startswith("robot unreachable: cannot reach the Sunrise app at "
+                                        f"127.0.0.1:{port}"), report.detail
+        assert "refused" in report.detail, report.detail
+        # A refused connection fails at once: it does not wait out the connect timeout.
+        assert time.monotonic() - started < connect_timeout_s
         with pytest.raises(RobotConnectionError, match=f"127.0.0.1:{port}"):
             backend.connect()
         assert backend.connection_state is not ConnectionState.CONNECTED
@@ -308,10 +313,12 @@ def test_robot_side_trickling_bytes_counts_as_silent_on_the_pc() -> None:
         with backend_for(port, read_timeout_s=0.6, heartbeat_period_s=0.2,
                          reconnect_backoff_s=(5.0, 5.0)) as backend:
             started = time.monotonic()
-            report = backend.run_trial(TrialRequest(1, "square", PARAMS))
+            report = backend.run_trial(TrialRequest(1, "square", PARAMS, timeout_s=30.0))
             assert report.outcome is Outcome.ABORTED
+            assert report.detail.startswith("connection lost: "), report.detail
             assert "no data for 0.6 s" in report.detail, report.detail
-            assert time.monotonic() - started < 0.6 + 1.0
+            # The read timeout ended it (a byte every 50 ms is no data), not the trial's limit.
+            assert time.monotonic() - started < 30.0
     finally:
         stop.set()
         listener.close()

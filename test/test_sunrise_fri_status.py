@@ -236,7 +236,9 @@ def test_this_pc_against_a_version_2_robot_fails_at_once_with_one_line(
         started = time.monotonic()
         with pytest.raises(RobotConnectionError) as info:
             backend.connect(timeout_s=5.0)
-        assert time.monotonic() - started < 2.0
+        # One refused handshake ends it: no second try after the 5 s backoff.
+        assert time.monotonic() - started < 5.0
+        assert backend.connections == 0
     assert expected in str(info.value) and "\n" not in str(info.value), str(info.value)
 
 

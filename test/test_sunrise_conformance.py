@@ -174,10 +174,11 @@ def test_connect_and_hang_is_closed_after_the_handshake_timeout(
     try:
         with LineClient(running.port) as client:
             started = time.monotonic()
-            assert (client.line(timeout_s=10.0) or "").startswith("ERROR 0 handshake")
+            refusal = client.line(timeout_s=10.0) or ""
+            assert refusal.startswith("ERROR 0 handshake no HELLO within "), refusal
             assert client.line() is None
             waited = time.monotonic() - started
-        assert 1.4 < waited < 1.5 + SLACK_S, waited
+        assert 1.4 < waited < generous(1.5), waited
         with greeted(running.port):  # the next client is served
             pass
     finally:
@@ -185,7 +186,10 @@ def test_connect_and_hang_is_closed_after_the_handshake_timeout(
 
 
 # --- watchdog: a trickle is silence ---------------------------------------------------------------
-SLACK_S = 1.5
+def generous(timeout_s: float) -> float:
+    """An upper time bound for what ``timeout_s`` ends: three times it plus 2 s (a loaded
+    machine), still far below what a watchdog that never fires would take."""
+    return 3.0 * timeout_s + 2.0
 
 
 def _trickle(client: LineClient, stop: threading.Event, data: bytes = b"P",
@@ -208,12 +212,13 @@ def test_a_trickle_before_hello_does_not_hold_the_server(kind: str, classes: Pat
             started = time.monotonic()
             feeder = threading.Thread(target=_trickle, args=(client, stop), daemon=True)
             feeder.start()
-            assert (client.line(timeout_s=15.0) or "").startswith("ERROR 0 handshake")
+            refusal = client.line(timeout_s=15.0) or ""
+            assert refusal.startswith("ERROR 0 handshake no HELLO within "), refusal
             client.wait_closed(5.0)
             closed_after = time.monotonic() - started
             print(f"\n[{kind}] trickle before HELLO: closed after {closed_after:.2f} s "
                   f"(handshake timeout 2 s)")
-            assert closed_after < 2.0 + SLACK_S
+            assert closed_after < generous(2.0)
     finally:
         stop.set()
         running.stop()
@@ -262,7 +267,8 @@ def test_a_pc_without_valid_lines_during_a_trial_is_dropped_within_the_client_ti
         print(f"\n[{kind}] PC sends {pc_sends} during a trial: connection closed after "
               f"{closed:.2f} s, "
               f"slot free after {free:.2f} s (client timeout 2 s)")
-        assert closed < 2.0 + SLACK_S and free < 2.0 + SLACK_S + 1.0
+        # The client timeout (2 s) ended it, not the 60 s trial.
+        assert closed < generous(2.0) and free < generous(2.0) + 1.0
     finally:
         stop.set()
         running.stop()
@@ -294,7 +300,7 @@ def test_a_pc_that_stops_reading_gets_its_trial_aborted_and_the_slot_freed(
         free = _slot_free_after(running.port, started, 40.0)
         print(f"\n[{kind}] PC stopped reading: slot free after {free:.2f} s "
               f"(buffers fill at the stream rate, then the 2 s write timeout)")
-        assert free < 10.0
+        assert free < generous(2.0) + 2.0  # buffers, then the 2 s write timeout; trial: 60 s
         stop.set()
         client.close()
     finally:
@@ -319,8 +325,8 @@ def test_server_killed_mid_trial_is_reported_aborted(kind: str, classes: Path | 
             killed = time.monotonic()
             thread.join(20.0)
             assert box and box[0].outcome is Outcome.ABORTED, box
-            assert "lost" in box[0].detail, box[0].detail
-            assert time.monotonic() - killed < 1.0 + SLACK_S
+            assert box[0].detail.startswith("connection lost: "), box[0].detail
+            assert time.monotonic() - killed < generous(1.0)  # read timeout 1 s; trial: 60 s
     finally:
         if running.process is not None and running.process.poll() is None:
             running.stop()

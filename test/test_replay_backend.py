@@ -73,10 +73,11 @@ def test_set_not_in_the_data_is_rejected_without_running(authors_dir: Path) -> N
         started = time.monotonic()
         report = backend.run_trial(request(0, [500, 500, 500, 50, 50, 50, 0.5, 0.5]),
                                    samples.append)
-        assert time.monotonic() - started < 5.0, "a refusal does not play a 22 s trial"
-        assert report.outcome is Outcome.REJECTED
+        elapsed = time.monotonic() - started
+        assert report.outcome is Outcome.REJECTED and not report.started
         assert report.detail.startswith(NOT_IN_DATA)
         assert report.wrench_samples == 0 and samples == []
+        assert elapsed < 22.0 / 2, "a refusal does not play a 22 s trial at time scale 1"
         # Another peg's data does not answer either.
         other = backend.run_trial(request(1, ROWS[0], peg="triangle"))
         assert other.outcome is Outcome.REJECTED

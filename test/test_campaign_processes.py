@@ -271,6 +271,7 @@ def test_ctrl_c_stops_every_node_and_resume_finishes(tmp_path):
 def test_no_command_before_the_recorder_listens_to_results(tmp_path, ros_context):
     """With result_subscribers=2 the scheduler waits for a second result subscriber."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
 
     from pegimp_msgs.msg import TrialCommand, TrialResult
     from pegimp_ros.nodes.common import RELIABLE_QOS
@@ -284,6 +285,7 @@ def test_no_command_before_the_recorder_listens_to_results(tmp_path, ros_context
             directory, count=5, command_subscribers=2, result_subscribers=2,
             discovery_timeout_s=1.0))
         statuses = Collector(watcher, CampaignStatus, "/pegimp/campaign_status", LATCHED_QOS)
+        diagnostics = Collector(watcher, DiagnosticArray, "/diagnostics", 10)
         cell.start(bridge)
         cell.start(scheduler)
         # The watcher listens to commands (2 command subscribers) but not to results. Proof
@@ -295,9 +297,14 @@ def test_no_command_before_the_recorder_listens_to_results(tmp_path, ros_context
         assert statuses.wait_count(count + 5, 30.0), "the scheduler stopped ticking"
         assert commands.messages == [], "a command went out before results were heard"
         assert scheduler.running and statuses.messages[-1].trials_done == 0
+        # The bridge knows the watcher (its diagnostics reach it), so it matches the stand-in
+        # below as soon as the scheduler does and misses none of its results.
+        assert diagnostics.wait_for(lambda arrays: any(
+            "robot connection" in status.name for a in arrays for status in a.status), 60.0)
         recorder_stand_in = Collector(watcher, TrialResult, "/pegimp/trial_result",
                                       RELIABLE_QOS)
         assert scheduler.wait(120.0) == 0, scheduler.log_tail()
-        assert recorder_stand_in.wait_count(5, 10.0)
+        assert recorder_stand_in.wait_count(5, 10.0), \
+            f"results heard: {[r.trial_id for r in recorder_stand_in.messages]}"
     watcher.destroy_node()
     assert sorted(results(directory)) == list(range(5))

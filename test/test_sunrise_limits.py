@@ -54,7 +54,7 @@ def python_verdict(values: list[float]) -> str | None:
 
 
 class Robot:
-    """One greeted session; :meth:`verdict` sends a raw ``RUN`` and reads the server's answer."""
+    """One greeted connection; :meth:`verdict` sends a raw ``RUN`` and reads the server's answer."""
 
     def __init__(self, port: int) -> None:
         self.client = LineClient(port)

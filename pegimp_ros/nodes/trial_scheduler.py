@@ -318,7 +318,12 @@ class TrialScheduler(Node):
         if self.remote is not None:
             self.remote.subscribe_results(cell, result_topic)
         settings = self.settings
-        return (self._command_pubs[cell].get_subscription_count() >= settings.command_subscribers
+        commands_heard = (self._command_pubs[cell].get_subscription_count()
+                          >= settings.command_subscribers)
+        if commands_heard and self.count_subscribers(result_topic) < settings.result_subscribers:
+            self.get_logger().info(f"holding commands for {cell or '/'}: fewer than "
+                                   f"{settings.result_subscribers} result subscribers", once=True)
+        return (commands_heard
                 and self.count_subscribers(result_topic) >= settings.result_subscribers
                 and self.count_publishers(result_topic) > 0)
 

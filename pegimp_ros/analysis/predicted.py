@@ -36,11 +36,11 @@ def load_predictor(path: str | None) -> SuccessPredictor:
         from pegimp_ros.learning.service import FeasibilityModel
     except ImportError as error:
         raise PredictorUnavailable(
-            f"the learning package is not available ({error})") from None
+            f"the learning package is not available ({error})") from error
     try:
         return FeasibilityModel.load(path)
     except (OSError, ValueError, RuntimeError, KeyError) as error:
-        raise PredictorUnavailable(f"cannot load model {path or '(shipped)'}: {error}") from None
+        raise PredictorUnavailable(f"cannot load model {path or '(shipped)'}: {error}") from error
 
 
 def predicted_successes(model: SuccessPredictor, pegs: Sequence[str], target: int,

@@ -81,7 +81,7 @@ def _read_trials(source: Path) -> list[tuple[str, PaperTrials]]:
     try:
         return [(peg, read_paper_file(path, peg)) for peg, path in files]
     except PaperDataError as error:
-        raise BagError(str(error)) from None
+        raise BagError(str(error)) from error
 
 
 def _messages(peg: str, data: PaperTrials, row: int, command_ns: int,

@@ -145,7 +145,7 @@ def message_definition(type_name: str) -> MessageDefinition:
         try:
             return MessageDefinition(type_name, "ros2idl", _full_text(type_name, ".idl", "IDL"))
         except DefinitionNotFoundError:
-            raise msg_error from None
+            raise msg_error from None  # the .msg lookup's error is the one to show
 
 
 @cache

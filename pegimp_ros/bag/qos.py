@@ -108,7 +108,7 @@ class QosProfile:
         except (KeyError, TypeError, ValueError) as error:
             if isinstance(error, QosError):
                 raise
-            raise QosError(f"QoS profile {dict(data)!r} is not valid: {error!r}") from None
+            raise QosError(f"QoS profile {dict(data)!r} is not valid: {error!r}") from error
 
 
 def _bool(value: bool) -> str:
@@ -146,7 +146,7 @@ def parse_qos_profiles(value: str | Sequence[Mapping[str, Any]] | None) -> list[
         try:
             value = yaml.safe_load(value)
         except yaml.YAMLError as error:
-            raise QosError(f"offered_qos_profiles is not valid YAML: {error}") from None
+            raise QosError(f"offered_qos_profiles is not valid YAML: {error}") from error
         if value is None:
             return []
     if not isinstance(value, list):

@@ -79,7 +79,7 @@ def is_complete(path: Path) -> bool:
             stream.seek(-len(MCAP_MAGIC), 2)
             tail = stream.read(len(MCAP_MAGIC))
     except OSError as error:
-        raise NotABagError(f"cannot read {path}: {error.strerror}") from None
+        raise NotABagError(f"cannot read {path}: {error.strerror}") from error
     return tail == MCAP_MAGIC
 
 
@@ -89,7 +89,7 @@ def _topic(schema: Schema | None, channel: Channel, count: int) -> BagTopic:
     try:
         qos = tuple(parse_qos_profiles(channel.metadata.get("offered_qos_profiles", "")))
     except QosError as error:
-        raise NotABagError(f"topic {channel.topic}: {error}") from None
+        raise NotABagError(f"topic {channel.topic}: {error}") from error
     return BagTopic(channel.topic, schema.name, qos, channel.metadata.get("topic_type_hash", ""),
                     MessageDefinition(schema.name, schema.encoding, schema.data.decode("utf-8")),
                     count)
@@ -118,7 +118,7 @@ class BagReader:
                     header = reader.get_header()
                     summary = reader.get_summary()
                 except (McapError, ValueError, EOFError) as error:
-                    raise NotABagError(f"{file} is not a readable MCAP file: {error}") from None
+                    raise NotABagError(f"{file} is not a readable MCAP file: {error}") from error
                 if header.profile != "ros2":
                     raise NotABagError(f"{file} is MCAP with profile {header.profile!r}, not ros2")
                 if summary is None:
@@ -175,7 +175,7 @@ class BagReader:
                                              key=lambda item: (item[0], item[1])):
                 yield message
         except (McapError, ValueError, EOFError) as error:
-            raise NotABagError(f"{self.path}: damaged data: {error}") from None
+            raise NotABagError(f"{self.path}: damaged data: {error}") from error
 
     def close(self) -> None:
         """Close the files; idempotent."""

@@ -179,7 +179,7 @@ def recover_bag(directory: str | Path) -> RecoveryReport:
     try:
         info = _bag_info(directory)
     except NotABagError as error:
-        raise BagError(f"recovered files are not readable: {error}") from None
+        raise BagError(f"recovered files are not readable: {error}") from error
     for path in rebuilt:
         _add_rosbag2_record(path, info)
     counts = {f.path: f.message_count for f in info.files}

@@ -88,10 +88,10 @@ class BagWriter:
                                  "choose a new directory")
         try:
             path.mkdir(parents=True)
-        except FileExistsError:
-            raise BagExistsError(f"{path} exists already; bags are never overwritten") from None
+        except FileExistsError as error:
+            raise BagExistsError(f"{path} exists already; bags are never overwritten") from error
         except OSError as error:
-            raise BagError(f"cannot create bag directory {path}: {error.strerror}") from None
+            raise BagError(f"cannot create bag directory {path}: {error.strerror}") from error
         self.directory = path
         self.compression = compression
         self._compression_type = COMPRESSIONS[compression]
@@ -114,7 +114,7 @@ class BagWriter:
         try:
             stream = open(self.directory / name, "xb")  # noqa: SIM115 - closed with its file
         except OSError as error:
-            raise BagError(f"cannot create {self.directory / name}: {error.strerror}") from None
+            raise BagError(f"cannot create {self.directory / name}: {error.strerror}") from error
         writer = Writer(stream, chunk_size=self._chunk_size, compression=self._compression_type,
                         index_types=IndexType.ALL, use_chunking=True, use_statistics=True,
                         use_summary_offsets=True, enable_crcs=False)

@@ -69,7 +69,7 @@ class CampaignConfig:
             try:
                 validate_peg(peg)
             except ImpedanceError as error:
-                raise CampaignConfigError(str(error)) from None
+                raise CampaignConfigError(str(error)) from error
         if len(set(self.pegs)) != len(self.pegs):
             raise CampaignConfigError(f"a peg is listed twice: {', '.join(self.pegs)}")
         if self.design not in DESIGNS:
@@ -164,7 +164,7 @@ def check_output_dir(path: str | os.PathLike[str]) -> Path:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise CampaignConfigError(f"cannot create output directory {directory}: "
-                                  f"{error.strerror or error}") from None
+                                  f"{error.strerror or error}") from error
     if not directory.is_dir():
         raise CampaignConfigError(f"output path {directory} is not a directory")
     if not os.access(directory, os.W_OK | os.X_OK):

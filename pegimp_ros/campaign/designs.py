@@ -102,7 +102,7 @@ def read_design_file(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str
             raise DesignError(f"design file {path}: unknown format {suffix!r} "
                               "(use .csv, .yaml or the authors' .txt)")
     except (OSError, yaml.YAMLError, PaperDataError) as error:
-        raise DesignError(f"cannot read design file {path}: {error}") from None
+        raise DesignError(f"cannot read design file {path}: {error}") from error
     if not rows:
         raise DesignError(f"design file {path} holds no parameter sets")
     x = np.empty((len(rows), len(PARAMETER_NAMES)))
@@ -113,9 +113,9 @@ def read_design_file(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str
                 raise DesignError(f"{path}: row {index + 1} has no {name}")
             try:
                 x[index, column] = float(value)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError) as error:
                 raise DesignError(f"{path}: row {index + 1}: {name} = {value!r} is not a number") \
-                    from None
+                    from error
     pegs = [str(row["peg"]) for row in rows] if all("peg" in row for row in rows) else None
     return x, pegs
 

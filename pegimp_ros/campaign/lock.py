@@ -57,13 +57,13 @@ class CampaignLock:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 break
-            except BlockingIOError:
+            except BlockingIOError as error:
                 if time.monotonic() >= deadline:
                     holder = _holder(path)
                     os.close(fd)
                     raise CampaignLockedError(
                         f"{directory} is in use by another pegimp campaign ({holder}); stop it "
-                        "first, or choose another --out") from None
+                        "first, or choose another --out") from error
                 time.sleep(0.1)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"pid {os.getpid()} host {socket.gethostname()}\n".encode(), 0)

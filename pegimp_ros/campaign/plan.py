@@ -133,7 +133,7 @@ def build_plan(config: CampaignConfig,
         else:
             per_peg = [(peg, _peg_design(config, peg, suggest)) for peg in config.pegs]
     except DesignError as error:
-        raise CampaignConfigError(str(error)) from None
+        raise CampaignConfigError(str(error)) from error
     plan: list[PlannedTrial] = []
     for peg, x in per_peg:
         for _ in range(config.repeats):
@@ -143,7 +143,7 @@ def build_plan(config: CampaignConfig,
                 except ImpedanceError as error:
                     raise CampaignConfigError(
                         f"design row {row_number + 1} for {peg} is not renderable: {error}") \
-                        from None
+                        from error
                 plan.append(PlannedTrial(len(plan), peg, parameters))
     if not plan:
         raise CampaignConfigError("the design holds no trials for the configured pegs")

@@ -227,7 +227,7 @@ def _read_campaign_file(path: Path) -> dict:
     try:
         document = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as error:
-        raise CampaignConfigError(f"cannot read {path}: {error}") from None
+        raise CampaignConfigError(f"cannot read {path}: {error}") from error
     if not isinstance(document, dict) or "config" not in document:
         raise CampaignConfigError(f"{path} is not a pegimp campaign file")
     return document
@@ -237,7 +237,7 @@ def _check_same_campaign(stored: dict, config: CampaignConfig, directory: Path) 
     try:
         previous = CampaignConfig.from_dict(stored["config"]).identity()
     except (TypeError, CampaignConfigError) as error:
-        raise CampaignConfigError(f"{directory / CAMPAIGN_FILE}: {error}") from None
+        raise CampaignConfigError(f"{directory / CAMPAIGN_FILE}: {error}") from error
     current = config.identity()
     differences = [f"{key}: {previous.get(key)!r} there, {current.get(key)!r} now"
                    for key in sorted(set(previous) | set(current))
@@ -271,7 +271,7 @@ def read_plan(path: Path, repair: bool = False) -> list[PlannedTrial]:
         plan = [PlannedTrial(int(row["trial_id"]), row["peg"],
                              ImpedanceParameters.from_mapping(row)) for row in reader]
     except (OSError, KeyError, ValueError) as error:
-        raise CampaignConfigError(f"cannot read the plan {path}: {error}") from None
+        raise CampaignConfigError(f"cannot read the plan {path}: {error}") from error
     for index, trial in enumerate(plan):
         if trial.trial_id != index:
             raise CampaignConfigError(f"{path}: row {index + 2} has trial id {trial.trial_id}, "
@@ -307,7 +307,7 @@ def read_attempt_rows(path: Path, repair: bool = False) -> list[AttemptRow]:
                                    else not line["detail"].startswith(_NO_RESULT_DETAIL)))
         except (KeyError, ValueError, TypeError) as error:
             raise CampaignConfigError(f"{path}: unreadable row {reader.line_num}: {error}") \
-                from None
+                from error
     return rows
 
 

@@ -79,7 +79,7 @@ def _analyze(args: argparse.Namespace) -> int:
         kind = source_kind(args.input)
         table = read_table(args.input, exclude_incomplete=args.exclude_incomplete)
     except (RecordsError, ValueError) as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
     source = f"`{args.input}` ({kind})"
     used = ""
     if kind is SourceKind.CAMPAIGN:
@@ -90,7 +90,7 @@ def _analyze(args: argparse.Namespace) -> int:
     try:
         results = run_analysis(table, args.out, options, source=source)
     except OSError as error:
-        raise CommandError(f"cannot write into {args.out}: {error.strerror or error}") from None
+        raise CommandError(f"cannot write into {args.out}: {error.strerror or error}") from error
     if kind is SourceKind.CAMPAIGN:
         _adaptive_section(Path(args.input), Path(args.out), results, not args.no_figures)
     predicted = results["predicted"]
@@ -115,7 +115,7 @@ def _adaptive_section(directory: Path, out: Path, results: dict, figures: bool) 
     try:
         add_adaptive_report(_campaign_directory(directory), out, results, draw_figures=figures)
     except OSError as error:
-        raise CommandError(f"cannot write into {out}: {error.strerror or error}") from None
+        raise CommandError(f"cannot write into {out}: {error.strerror or error}") from error
 
 
 def _campaign_directory(path: Path) -> Path:

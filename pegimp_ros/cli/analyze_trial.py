@@ -20,7 +20,7 @@ def plot_one_trial(source: Path, trial_id: int, out: Path) -> int:
     try:
         streams = load_trial(bags, trial_id)
     except TrialPlotError as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
     out.mkdir(parents=True, exist_ok=True)
     path = plot_trial(streams, out / f"trial_{trial_id}.png")
     span = (streams.end_ns - streams.start_ns) / 1e9

@@ -67,7 +67,7 @@ def _open(path: Path) -> BagReader:
     try:
         return BagReader(path)
     except BagError as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -143,7 +143,7 @@ def _recover(args: argparse.Namespace) -> int:
     try:
         report = recover_bag(args.bag)
     except BagError as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
     for item in report.files:
         if item.was_complete:
             print(f"{item.path.name}: complete, {plural(item.messages, 'message')} "
@@ -162,7 +162,7 @@ def _import_paper(args: argparse.Namespace) -> int:
     try:
         out = import_paper(args.txt_dir, args.out)
     except BagError as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
     print(f"wrote {out}")
     return 0
 
@@ -210,7 +210,7 @@ def _play(args: argparse.Namespace) -> int:
             _wait_for_delivery(publishers, _DELIVERY_TIMEOUT_S)
             print(f"played {plural(played, 'message')} on {plural(len(publishers), 'topic')}")
         except BagError as error:
-            raise CommandError(str(error)) from None
+            raise CommandError(str(error)) from error
         except ExternalShutdownException:
             return 130
         finally:

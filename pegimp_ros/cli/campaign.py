@@ -152,7 +152,7 @@ def _config_from_args(args: argparse.Namespace) -> CampaignConfig:
             min_probability=args.min_probability, limit=args.limit,
             **adaptive_config_fields(args))
     except CampaignConfigError as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
 
 
 def run_campaign(args: argparse.Namespace) -> int:
@@ -170,12 +170,12 @@ def run_campaign(args: argparse.Namespace) -> int:
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         lock = lock_directory(Path(config.output_dir))
     except (CampaignConfigError, CampaignLockedError) as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
     try:
         settings = _run_settings(args, config)
         return run(config, settings, lock, _open_monitor)
     except CellProcessError as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
     finally:
         lock.release()
 

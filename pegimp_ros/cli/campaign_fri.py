@@ -63,7 +63,7 @@ def _check_ports_free(first: int, last: int) -> None:
             except OSError as error:
                 raise CommandError(f"--fri-port: UDP port {port} is in use ("
                                    f"{error.strerror or error}); another FRI client or "
-                                   "campaign holds it, choose another --fri-port") from None
+                                   "campaign holds it, choose another --fri-port") from error
 
 
 def extra_subscribers(args: argparse.Namespace) -> int:

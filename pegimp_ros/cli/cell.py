@@ -127,7 +127,7 @@ def run_cell(args: argparse.Namespace) -> int:
                 supervisor.check()
             supervisor.stop()
     except CellProcessError as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)

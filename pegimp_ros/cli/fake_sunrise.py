@@ -76,7 +76,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         secret = p.load_secret(args.secret_file)
     except p.SecretError as error:
-        raise CommandError(str(error)) from None
+        raise CommandError(str(error)) from error
     try:
         server = FakeSunriseServer(
             args.host, args.port, seed=args.seed, time_scale=args.time_scale, secret=secret,

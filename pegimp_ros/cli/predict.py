@@ -112,9 +112,9 @@ def _default_peg(peg: str | None, path: Path, peg_column: int | None,
     if peg is None and peg_column is None:
         try:
             peg = peg_from_filename(path)
-        except PaperDataError:
+        except PaperDataError as error:
             if model.architecture != "paper":
-                raise CommandError("no peg: give --peg or a 'peg' column") from None
+                raise CommandError("no peg: give --peg or a 'peg' column") from error
             peg = model.pegs[0]  # the paper network ignores the peg
     if peg is not None:
         try:
@@ -158,8 +158,8 @@ def _cell_value(name: str, text: str) -> float:
     """
     try:
         number = float(text)
-    except ValueError:
-        raise ImpedanceError(f"{name} = {text!r} is not a number") from None
+    except ValueError as error:
+        raise ImpedanceError(f"{name} = {text!r} is not a number") from error
     return check_value(name, number)
 
 

@@ -118,8 +118,8 @@ def check_value(name: str, value: float) -> float:
     unit = f" {UNITS[name]}" if UNITS[name] else ""
     try:
         number = float(value)
-    except (TypeError, ValueError):
-        raise ImpedanceError(f"{name} = {value!r} is not a number") from None
+    except (TypeError, ValueError) as error:
+        raise ImpedanceError(f"{name} = {value!r} is not a number") from error
     if math.isnan(number):
         raise ImpedanceError(f"{name} is NaN; allowed range {limits}{unit}")
     if math.isinf(number):

@@ -133,7 +133,7 @@ def read_paper_file(path: str | os.PathLike[str], peg: str | None = None) -> Pap
         try:
             x[count] = [float(v) for v in fields[:8]]
         except ValueError as error:
-            raise PaperDataError(f"{path}:{line_number}: {error}") from None
+            raise PaperDataError(f"{path}:{line_number}: {error}") from error
         success[count] = _parse_bool(fields[8], path, line_number)
         partial[count] = _parse_bool(fields[9], path, line_number)
         count += 1

@@ -246,8 +246,8 @@ class PegNet(nn.Module):
         """
         try:
             return self.pegs.index(peg)
-        except ValueError:
-            raise ImpedanceError(unknown_peg_message(peg, self.pegs)) from None
+        except ValueError as error:
+            raise ImpedanceError(unknown_peg_message(peg, self.pegs)) from error
 
     def predict(self, peg: str, x: np.ndarray) -> np.ndarray:
         """Calibrated success probability for parameter rows (n, 8) of one peg."""

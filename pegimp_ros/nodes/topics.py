@@ -137,10 +137,10 @@ def message_class(type_name: str) -> Any:
     try:
         module = importlib.import_module(f"{parts[0]}.{parts[1]}")
         return getattr(module, parts[2])
-    except (ImportError, AttributeError):
+    except (ImportError, AttributeError) as error:
         raise DefinitionNotFoundError(
             f"message type {type_name} is not installed (no Python module {parts[0]}.{parts[1]}"
-            f".{parts[2]}); build and source its package") from None
+            f".{parts[2]}); build and source its package") from error
 
 
 def qos_compatible(subscription: QoSProfile, offered: QoSProfile) -> bool:

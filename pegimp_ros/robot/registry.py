@@ -32,9 +32,9 @@ def backend_class(name: str) -> type[RobotBackend]:
     """
     try:
         module_name, class_name = BACKENDS[name]
-    except KeyError:
+    except KeyError as error:
         raise BackendNotFoundError(
-            f"unknown robot backend {name!r}; available: {', '.join(BACKENDS)}") from None
+            f"unknown robot backend {name!r}; available: {', '.join(BACKENDS)}") from error
     module = importlib.import_module(module_name)
     cls = getattr(module, class_name)
     if not (isinstance(cls, type) and issubclass(cls, RobotBackend)):

@@ -133,7 +133,7 @@ class OutcomeModel:
                     coef = np.asarray(entry["coef"], dtype=np.float64)
                     intercept = float(entry["intercept"])
                 except (KeyError, TypeError, ValueError) as error:
-                    raise SimModelError(f"{peg}/{target}{where}: {error}") from None
+                    raise SimModelError(f"{peg}/{target}{where}: {error}") from error
                 if coef.shape != (len(FEATURE_NAMES),) or not np.isfinite(coef).all():
                     raise SimModelError(
                         f"{peg}/{target}{where}: expected {len(FEATURE_NAMES)} finite "
@@ -185,9 +185,9 @@ def load_model(path: str | os.PathLike[str] | None = None) -> OutcomeModel:
     try:
         text = resolved.read_text(encoding="utf-8")
     except OSError as error:
-        raise SimModelError(f"cannot read sim outcome model {resolved}: {error}") from None
+        raise SimModelError(f"cannot read sim outcome model {resolved}: {error}") from error
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as error:
-        raise SimModelError(f"{resolved} is not valid YAML: {error}") from None
+        raise SimModelError(f"{resolved} is not valid YAML: {error}") from error
     return OutcomeModel.from_dict(data, resolved)

@@ -519,7 +519,7 @@ class _Session:
             # The timeout bounds every sendall of the writer; reads wait in select instead.
             self.sock.settimeout(self.server.write_timeout_s)
         except OSError as error:  # closed meanwhile (server stopping)
-            raise _SessionEnd(f"socket setup failed: {error}") from None
+            raise _SessionEnd(f"socket setup failed: {error}") from error
 
     def _serve_client(self) -> None:
         """Read and answer lines until the client leaves, the server stops or a watchdog fires
@@ -552,7 +552,7 @@ class _Session:
             ready = select.select([self.sock], [], [], _POLL_S)[0]
             return self.sock.recv(65536) if ready else None
         except (OSError, ValueError) as error:
-            raise _SessionEnd(f"receive failed: {error}") from None
+            raise _SessionEnd(f"receive failed: {error}") from error
 
     def _read_hello(self, reader: p.LineReader) -> float | None:
         """Answer the handshake from the lines received so far: when the client was greeted,
@@ -566,7 +566,7 @@ class _Session:
                 self.send(p.encode(p.Error(0, "handshake", str(error))),
                           wait_s=server.write_timeout_s)
                 server.refused_handshakes += 1
-                raise _SessionEnd("bad first line") from None
+                raise _SessionEnd("bad first line") from error
             if line is None:
                 return None
             if not server.answer_handshake:

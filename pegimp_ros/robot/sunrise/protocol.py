@@ -136,7 +136,7 @@ def load_secret(secret_file: str | os.PathLike[str] | None = None,
             text = Path(path).read_text(encoding="ascii")
         except (OSError, UnicodeDecodeError) as error:
             raise SecretError(f"cannot read the Sunrise secret file {os.fspath(path)}: "
-                              f"{getattr(error, 'strerror', None) or error}") from None
+                              f"{getattr(error, 'strerror', None) or error}") from error
         first = text.splitlines()[0].strip() if text.strip() else ""
         return check_secret(first, f"the secret in {os.fspath(path)}")
     value = env.get(SECRET_ENV)
@@ -491,8 +491,8 @@ def decode(line: str | bytes) -> Message:
     if isinstance(line, bytes):
         try:
             line = line.decode("ascii")
-        except UnicodeDecodeError:
-            raise MalformedLineError("line is not US-ASCII") from None
+        except UnicodeDecodeError as error:
+            raise MalformedLineError("line is not US-ASCII") from error
     if line.endswith("\r"):
         line = line[:-1]
     if len(line) + 1 > MAX_LINE_BYTES:
@@ -566,7 +566,7 @@ def _decode_run(rid: int, fields: list[str]) -> RunTrial:
         timeout = _parse_num(fields[2], "timeout_s", rid)
         values = [_parse_num(token, name, rid) for token, name in zip(fields[3:], PARAMETER_NAMES)]
     except MalformedLineError as error:
-        raise InvalidParametersError(str(error), rid) from None
+        raise InvalidParametersError(str(error), rid) from error
     if not (0.0 < timeout <= MAX_TRIAL_TIMEOUT_S):
         raise InvalidParametersError(
             f"timeout_s {timeout:g} outside (0, {MAX_TRIAL_TIMEOUT_S:g}]", rid)
@@ -574,7 +574,7 @@ def _decode_run(rid: int, fields: list[str]) -> RunTrial:
         peg = validate_peg(peg_token)
         parameters = ImpedanceParameters.from_sequence(values)
     except ImpedanceError as error:
-        raise InvalidParametersError(str(error), rid) from None
+        raise InvalidParametersError(str(error), rid) from error
     return RunTrial(rid, trial_id, peg, timeout, parameters)
 
 
@@ -598,7 +598,7 @@ def _decode_fri_line(verb: str, rest: str) -> Welcome | Status:
     try:
         return Status(rid, _decode_fri(parts[1:], "STATUS"))
     except MalformedLineError as error:
-        raise MalformedLineError(str(error), rid) from None
+        raise MalformedLineError(str(error), rid) from error
 
 
 def _decode_fri(parts: list[str], verb: str) -> FriStatus:
@@ -706,8 +706,8 @@ class LineReader:
             item = item[:-1]
         try:
             return item.decode("ascii")
-        except UnicodeDecodeError:
-            raise MalformedLineError("line is not US-ASCII") from None
+        except UnicodeDecodeError as error:
+            raise MalformedLineError("line is not US-ASCII") from error
 
     @property
     def pending_bytes(self) -> int:

@@ -112,6 +112,25 @@ def test_a_registered_backend_is_a_backend_choice_with_its_summary(
     assert f"echo: answers every trial with its echo level (default {default})" in out
 
 
+def test_a_backend_option_is_a_command_line_flag_that_reaches_the_bridge(
+        echo_registered: None, capsys: pytest.CaptureFixture[str]) -> None:
+    from pegimp_ros.cli import cell
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["campaign", "--help"])
+    assert "--echo-level ECHO_LEVEL how loud the echo is (echo; default 3)" in _flat(
+        capsys.readouterr().out)
+    args = build_parser().parse_args(["cell", "--namespace", "/c1", "--backend", "echo",
+                                      "--echo-level", "7"])
+    parameters = cell._bridge_parameters(args)
+    assert parameters["backend"] == "echo" and parameters["echo_level"] == 7
+    # Only the chosen backend's options go to its bridge.
+    assert "host" not in parameters and "time_scale" not in parameters
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["cell", "--namespace", "/c1", "--echo-level", "11"])
+    assert "--echo-level: must be within [0, 10], got 11" in capsys.readouterr().err
+
+
 def test_two_backends_declaring_one_option_differently_is_an_error(
         echo_registered: None, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(BACKENDS, "clash", (__name__, "ClashingEchoBackend"))

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pegimp_ros.cli import campaign_fri, campaign_remote
+from pegimp_ros.cli._arguments import add_backend_arguments, backend_values
 from pegimp_ros.cli.campaign_adaptive import (
     adaptive_config_fields,
     adaptive_scheduler_parameters,
@@ -83,20 +84,10 @@ def _add_robot_options(parser: argparse.ArgumentParser) -> None:
                         help="robots working in parallel, one bridge each (default 1)")
     parser.add_argument("--backend", default="sim", choices=tuple(BACKENDS),
                         help=f"{backend_help()} (default sim)")
-    parser.add_argument("--replay-data", default="", metavar="PATH",
-                        help="replay: a directory of the authors' parameters_<peg>.txt, one "
-                             "such file, a bag or a campaign directory (required with "
-                             "--backend replay; default: none)")
-    parser.add_argument("--host", default="127.0.0.1",
-                        help="Sunrise controller address (sunrise; default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=30001,
-                        help="Sunrise port of cell 1; cell k uses port + k - 1 (sunrise; default "
-                             "30001)")
-    parser.add_argument("--time-scale", type=float, default=0.0,
-                        help="sim: 1 = real time (~22 s a trial), 0 = as fast as possible "
-                             "(default 0)")
-    parser.add_argument("--wrench-rate-hz", type=float, default=10.0,
-                        help="sim: wrench samples per second of trial time (default 10)")
+    add_backend_arguments(
+        parser, defaults={"time_scale": 0.0, "wrench_rate_hz": 10.0},
+        notes={"port": "cell k uses port + k - 1",
+               "time_scale": "1 = real time, ~22 s a trial"})
 
 
 def _add_trial_options(parser: argparse.ArgumentParser) -> None:
@@ -221,12 +212,14 @@ def _run_settings(args: argparse.Namespace, config: CampaignConfig) -> RunSettin
 
     _skip_missing_nodes(args, config)
     local = () if campaign_remote.remote_cells(args) else config.cells
+    options = backend_values(args, args.backend)
+    if options.get("replay_data"):
+        options["replay_data"] = str(Path(str(options["replay_data"])).resolve())
     bridges = tuple(
         (namespace,
-         {"backend": args.backend, "seed": args.seed, "time_scale": args.time_scale,
-          "wrench_rate_hz": args.wrench_rate_hz, "host": args.host,
-          "port": args.port + index - 1, "default_trial_timeout_s": args.trial_timeout,
-          "replay_data": str(Path(args.replay_data).resolve()) if args.replay_data else ""})
+         {"backend": args.backend, "seed": args.seed,
+          "default_trial_timeout_s": args.trial_timeout, **options,
+          **({"port": args.port + index - 1} if "port" in options else {})})
         for index, namespace in enumerate(local, start=1))
     return RunSettings(
         bridges=bridges, scheduler=_scheduler_parameters(args, config),

@@ -19,7 +19,12 @@ import signal
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pegimp_ros.cli._arguments import int_at_least, non_negative_float, positive_float
+from pegimp_ros.cli._arguments import (
+    add_backend_arguments,
+    backend_values,
+    int_at_least,
+    positive_float,
+)
 from pegimp_ros.cli.main import CommandError
 from pegimp_ros.core.processes import StopFlag
 from pegimp_ros.robot.registry import BACKENDS, backend_help
@@ -43,18 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the cell's namespace, e.g. /cell1 (required)")
     parser.add_argument("--backend", default="sunrise", choices=tuple(BACKENDS),
                         help=f"{backend_help()} (default sunrise)")
-    parser.add_argument("--host", default="127.0.0.1",
-                        help="Sunrise controller address (sunrise; default 127.0.0.1)")
-    parser.add_argument("--port", type=int_at_least(1), default=30001,
-                        help="Sunrise port (sunrise; default 30001)")
     parser.add_argument("--seed", type=int_at_least(0), default=0,
                         help="sim seed (sim, replay, physics; default 0)")
-    parser.add_argument("--time-scale", type=non_negative_float, default=1.0,
-                        help="sim: 1 = real time, 0 = as fast as possible (default 1)")
-    parser.add_argument("--wrench-rate-hz", type=non_negative_float, default=100.0,
-                        help="sim: wrench samples per second of trial time (default 100)")
-    parser.add_argument("--replay-data", default="", metavar="PATH",
-                        help="replay: recorded data to answer from (default: none)")
+    add_backend_arguments(parser)
     parser.add_argument("--trial-timeout", type=positive_float, default=60.0,
                         help="time limit of a trial whose command gives none (default 60)")
     parser.add_argument("--result-history", type=int_at_least(1), default=10,
@@ -83,10 +79,11 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def _bridge_parameters(args: argparse.Namespace) -> dict[str, Any]:
-    return {"backend": args.backend, "host": args.host, "port": args.port, "seed": args.seed,
-            "time_scale": args.time_scale, "wrench_rate_hz": args.wrench_rate_hz,
-            "default_trial_timeout_s": args.trial_timeout,
-            "replay_data": str(Path(args.replay_data).resolve()) if args.replay_data else "",
+    options = backend_values(args, args.backend)
+    if options.get("replay_data"):
+        options["replay_data"] = str(Path(str(options["replay_data"])).resolve())
+    return {"backend": args.backend, "seed": args.seed,
+            "default_trial_timeout_s": args.trial_timeout, **options,
             "result_history": args.result_history}
 
 

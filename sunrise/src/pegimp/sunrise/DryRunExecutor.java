@@ -1,12 +1,19 @@
 package pegimp.sunrise;
 
+import java.util.ArrayList;
+import java.util.List;
 import java.util.Locale;
+
+import com.kuka.common.ThreadInterruptedException;
+import com.kuka.common.ThreadUtil;
 
 /**
  * A motion-free executor for checking the robot side on a PC: it runs the real
  * {@link TrialSequence} (same steps, same stop rules, same lift bound) against a simulated arm
  * on a virtual clock, and appends the sequence's journal to each RESULT. It never touches a
- * robot. Faults can be injected at any step: an abort, a motion error, an excessive force.
+ * robot. Faults can be injected at any step: an abort, a motion error, an excessive force, an
+ * interrupt of the trial's thread. The arm waits through Sunrise's {@code ThreadUtil.milliSleep}
+ * (the stub behaves like the real one), so an interrupt takes the robot's path.
  */
 public final class DryRunExecutor implements TrialExecutor {
 
@@ -25,14 +32,17 @@ public final class DryRunExecutor implements TrialExecutor {
     private final TrialSequence.Step abortAt;
     private final TrialSequence.Step failAt;
     private final TrialSequence.Step forceAt;
+    private final TrialSequence.Step interruptAt;
 
     public DryRunExecutor(double durationS, double timeScale, TrialSequence.Step abortAt,
-                          TrialSequence.Step failAt, TrialSequence.Step forceAt) {
+                          TrialSequence.Step failAt, TrialSequence.Step forceAt,
+                          TrialSequence.Step interruptAt) {
         this.durationS = durationS;
         this.timeScale = timeScale;
         this.abortAt = abortAt;
         this.failAt = failAt;
         this.forceAt = forceAt;
+        this.interruptAt = interruptAt;
     }
 
     @Override
@@ -45,8 +55,14 @@ public final class DryRunExecutor implements TrialExecutor {
             throws Exception {
         DryArm arm = new DryArm(abort);
         TrialSequence sequence = new TrialSequence(arm);
-        Outcome result = sequence.run(spec, sink, abort);
-        String detail = result.detail + (result.detail.length() > 0 ? "; " : "") + "dry run: "
+        Outcome result;
+        try {
+            result = sequence.run(spec, sink, abort);
+        } finally {
+            Thread.interrupted();  // the injected interrupt belongs to this trial only
+        }
+        String detail = result.detail + (result.detail.length() > 0 ? "; " : "")
+                + "motions left running: " + arm.leftRunning() + "; dry run: "
                 + sequence.journal();
         return new Outcome(result.outcome, result.depthM, result.finalZM, result.durationS,
                 result.breakCondition, detail);
@@ -62,9 +78,22 @@ public final class DryRunExecutor implements TrialExecutor {
         private long startedNs;
         private long nextSampleNs;
         private DryMotion current;
+        private final List<DryMotion> started = new ArrayList<DryMotion>();
 
         DryArm(AbortFlag abort) {
             this.abort = abort;
+        }
+
+        /** Steps whose motion is still queued (neither finished, failed nor cancelled). */
+        String leftRunning() {
+            StringBuilder names = new StringBuilder();
+            for (DryMotion motion : started) {
+                if (!motion.ended()) {
+                    names.append(names.length() > 0 ? " " : "").append(motion.step.name()
+                            .toLowerCase(Locale.ROOT));
+                }
+            }
+            return names.length() == 0 ? "none" : names.toString();
         }
 
         @Override
@@ -107,6 +136,7 @@ public final class DryRunExecutor implements TrialExecutor {
             long lengthNs = (long) (durationS * SHARE[step.ordinal()] * 1e9);
             current = new DryMotion(step, tcp.clone(), to, clockNs, Math.max(lengthNs, 1),
                     fired);
+            started.add(current);
             return current;
         }
 
@@ -142,12 +172,12 @@ public final class DryRunExecutor implements TrialExecutor {
         }
 
         @Override
-        public void sleep(long ms) throws InterruptedException {
-            if (timeScale > 0.0) {
-                long real = (long) (ms * timeScale);
-                if (real > 0) {
-                    Thread.sleep(real);
-                }
+        public void sleep(long ms) {
+            long real = timeScale > 0.0 ? (long) (ms * timeScale) : 0;
+            if (real > 0) {
+                ThreadUtil.milliSleep(real);  // an interrupt: ThreadInterruptedException
+            } else {
+                ThreadInterruptedException.checkInterrupted();  // the same, without waiting
             }
             clockNs += ms * 1000000L;
             if (current != null) {
@@ -215,6 +245,9 @@ public final class DryRunExecutor implements TrialExecutor {
                 if (step == failAt && s >= 0.5) {
                     error = "dry run: injected motion error in " + step.name().toLowerCase();
                 }
+                if (step == interruptAt && s >= 0.5) {
+                    Thread.currentThread().interrupt();  // as if the application were stopped
+                }
             }
 
             double forceZ() {
@@ -228,6 +261,10 @@ public final class DryRunExecutor implements TrialExecutor {
             @Override
             public boolean isFinished() {
                 return error == null && (cancelled || clockNs - startNs >= lengthNs);
+            }
+
+            boolean ended() {
+                return cancelled || error != null || clockNs - startNs >= lengthNs;
             }
 
             @Override
@@ -305,27 +342,57 @@ public final class DryRunExecutor implements TrialExecutor {
      * (127.0.0.1), {@code --port N} (30001; 0 picks one), {@code --duration S} (1.0, virtual
      * trial time), {@code --time-scale X} (0: as fast as possible), {@code --client-timeout S},
      * {@code --handshake-timeout S}, {@code --write-timeout S}, {@code --abort-at STEP},
-     * {@code --fail-at STEP}, {@code --force-at STEP}; a simulated FRI session (no UDP) with
+     * {@code --fail-at STEP}, {@code --force-at STEP}, {@code --interrupt-at STEP}; after a motion
+     * error the server is halted (as on the robot) until {@code --resume-after-s S} plays the
+     * operator's resume S s later ({@code --on-motion-error continue} does not halt;
+     * {@code --halted TEXT} starts halted); a simulated FRI session (no UDP) with
      * {@code --fri-client-ip IP} ({@code --fri-send-period-ms N} 5, {@code --fri-port N} 30200,
      * {@code --fri-open-s S} 0, {@code --fri-ready-after-s S} 0.5, {@code --fri-fail TEXT}: opening
      * fails). The secret comes from the environment (PEGIMP_SUNRISE_SECRET_FILE or
-     * PEGIMP_SUNRISE_SECRET), never from the command line. SIGTERM closes the FRI session.
+     * PEGIMP_SUNRISE_SECRET), never from the command line. SIGTERM closes the FRI session. A bad
+     * option, secret or address ends it with one line on stderr and exit status 2.
      */
-    public static void main(String[] args) throws Exception {
-        RobotLimits.check();
-        TrialServer.Config config = new TrialServer.Config();
-        config.appName = "PegimpDryRun";
+    public static void main(String[] args) {
+        try {
+            serve(args);
+        } catch (IllegalArgumentException e) {
+            fail(e.getMessage());
+        } catch (java.io.IOException e) {
+            fail(e.toString());
+        }
+    }
+
+    private static void fail(String message) {
+        System.err.println("pegimp dry run: " + message);
+        System.err.flush();
+        System.exit(2);
+    }
+
+    /** What the command line asks for, beside the server's own settings. */
+    private static final class Options {
         double duration = 1.0;
         double scale = 0.0;
-        String abortAt = null;
-        String failAt = null;
-        String forceAt = null;
-        String friIp = null;
+        String abortAt;
+        String failAt;
+        String forceAt;
+        String interruptAt;
+        double resumeAfterS = -1.0;
+        String halted;
+        String friIp;
         int friPeriod = 5;
         int friPort = FriSettings.MIN_PORT;
         double friOpenS = 0.0;
         double friReadyS = 0.5;
-        String friFail = null;
+        String friFail;
+    }
+
+    /** Long because it lists every option, one branch each. */
+    private static Options parse(String[] args, TrialServer.Config config) {
+        Options o = new Options();
+        if (args.length % 2 != 0) {
+            throw new IllegalArgumentException("option " + args[args.length - 1]
+                    + " needs a value");
+        }
         for (int i = 0; i + 1 < args.length; i += 2) {
             String key = args[i];
             String value = args[i + 1];
@@ -334,9 +401,9 @@ public final class DryRunExecutor implements TrialExecutor {
             } else if (key.equals("--port")) {
                 config.port = Integer.parseInt(value);
             } else if (key.equals("--duration")) {
-                duration = Double.parseDouble(value);
+                o.duration = Double.parseDouble(value);
             } else if (key.equals("--time-scale")) {
-                scale = Double.parseDouble(value);
+                o.scale = Double.parseDouble(value);
             } else if (key.equals("--client-timeout")) {
                 config.clientTimeoutMs = (long) (Double.parseDouble(value) * 1000.0);
             } else if (key.equals("--handshake-timeout")) {
@@ -344,29 +411,48 @@ public final class DryRunExecutor implements TrialExecutor {
             } else if (key.equals("--write-timeout")) {
                 config.writeTimeoutMs = (long) (Double.parseDouble(value) * 1000.0);
             } else if (key.equals("--abort-at")) {
-                abortAt = value;
+                o.abortAt = value;
             } else if (key.equals("--fail-at")) {
-                failAt = value;
+                o.failAt = value;
             } else if (key.equals("--force-at")) {
-                forceAt = value;
+                o.forceAt = value;
+            } else if (key.equals("--interrupt-at")) {
+                o.interruptAt = value;
+            } else if (key.equals("--resume-after-s")) {
+                o.resumeAfterS = Double.parseDouble(value);
+            } else if (key.equals("--on-motion-error")) {
+                if (!value.equals("halt") && !value.equals("continue")) {
+                    throw new IllegalArgumentException("--on-motion-error is halt or continue");
+                }
+                config.haltOnMotionError = value.equals("halt");
+            } else if (key.equals("--halted")) {
+                o.halted = value;
             } else if (key.equals("--fri-client-ip")) {
-                friIp = value;
+                o.friIp = value;
             } else if (key.equals("--fri-send-period-ms")) {
-                friPeriod = Integer.parseInt(value);
+                o.friPeriod = Integer.parseInt(value);
             } else if (key.equals("--fri-port")) {
-                friPort = Integer.parseInt(value);
+                o.friPort = Integer.parseInt(value);
             } else if (key.equals("--fri-open-s")) {
-                friOpenS = Double.parseDouble(value);
+                o.friOpenS = Double.parseDouble(value);
             } else if (key.equals("--fri-ready-after-s")) {
-                friReadyS = Double.parseDouble(value);
+                o.friReadyS = Double.parseDouble(value);
             } else if (key.equals("--fri-fail")) {
-                friFail = value;
+                o.friFail = value;
             } else {
                 throw new IllegalArgumentException("unknown option " + key);
             }
         }
+        return o;
+    }
+
+    private static void serve(String[] args) throws java.io.IOException {
+        RobotLimits.check();
+        TrialServer.Config config = new TrialServer.Config();
+        config.appName = "PegimpDryRun";
+        Options o = parse(args, config);
         config.secret = Protocol.secretFromEnvironment();
-        final FriReport fri = new FriReport(FriSettings.of(friIp, friPeriod, friPort,
+        final FriReport fri = new FriReport(FriSettings.of(o.friIp, o.friPeriod, o.friPort,
                 FriSettings.MIN_PORT));
         config.fri = fri;
         final TrialServer.Log log = new TrialServer.Log() {
@@ -382,8 +468,15 @@ public final class DryRunExecutor implements TrialExecutor {
                 System.err.flush();
             }
         };
-        final TrialServer server = new TrialServer(config, new DryRunExecutor(duration, scale,
-                step(abortAt), step(failAt), step(forceAt)), log);
+        final TrialServer server = new TrialServer(config, new DryRunExecutor(o.duration,
+                o.scale, step(o.abortAt), step(o.failAt), step(o.forceAt), step(o.interruptAt)),
+                log);
+        if (o.halted != null) {
+            server.halt(o.halted);
+        }
+        if (o.resumeAfterS >= 0.0) {
+            startOperator(server, (long) (o.resumeAfterS * 1000.0), log);
+        }
         Runtime.getRuntime().addShutdownHook(new Thread("pegimp-dry-run-stop") {
             @Override
             public void run() {
@@ -391,8 +484,8 @@ public final class DryRunExecutor implements TrialExecutor {
                 server.stop();
             }
         });
-        final FriReport.Opener opener = dryFri((long) (friOpenS * 1000.0),
-                (long) (friReadyS * 1000.0), friFail);
+        final FriReport.Opener opener = dryFri((long) (o.friOpenS * 1000.0),
+                (long) (o.friReadyS * 1000.0), o.friFail);
         Thread friOpener = new Thread("pegimp-fri-open") {
             @Override
             public void run() {
@@ -406,6 +499,30 @@ public final class DryRunExecutor implements TrialExecutor {
         } finally {
             closeFri(fri, log);
         }
+    }
+
+    /** Plays the operator: {@code afterMs} after each halt, resume on the "smartPAD". */
+    private static void startOperator(final TrialServer server, final long afterMs,
+                                      final TrialServer.Log log) {
+        Thread operator = new Thread("pegimp-dry-run-operator") {
+            @Override
+            public void run() {
+                try {
+                    while (true) {
+                        Thread.sleep(10);
+                        if (server.haltedReason() != null) {
+                            Thread.sleep(afterMs);
+                            log.info("dry run: the operator resumes on the smartPAD");
+                            server.resume();
+                        }
+                    }
+                } catch (InterruptedException e) {
+                    Thread.currentThread().interrupt();
+                }
+            }
+        };
+        operator.setDaemon(true);
+        operator.start();
     }
 
     /** Closes the FRI session exactly once (when serve() ends and from the shutdown hook). */

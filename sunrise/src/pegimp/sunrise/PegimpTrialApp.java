@@ -4,6 +4,8 @@ import static com.kuka.roboticsAPI.motionModel.BasicMotions.linRel;
 import static com.kuka.roboticsAPI.motionModel.BasicMotions.positionHold;
 import static com.kuka.roboticsAPI.motionModel.BasicMotions.ptp;
 
+import java.io.Serializable;
+import java.lang.reflect.InvocationTargetException;
 import java.util.Collections;
 import java.util.IdentityHashMap;
 import java.util.List;
@@ -21,7 +23,6 @@ import com.kuka.roboticsAPI.conditionModel.ForceCondition;
 import com.kuka.roboticsAPI.deviceModel.Device;
 import com.kuka.roboticsAPI.deviceModel.JointPosition;
 import com.kuka.roboticsAPI.deviceModel.LBR;
-import com.kuka.roboticsAPI.executionModel.IFiredConditionInfo;
 import com.kuka.roboticsAPI.geometricModel.CartDOF;
 import com.kuka.roboticsAPI.geometricModel.Frame;
 import com.kuka.roboticsAPI.geometricModel.ObjectFrame;
@@ -39,7 +40,9 @@ import com.kuka.roboticsAPI.motionModel.IMotionContainer;
 import com.kuka.roboticsAPI.motionModel.controlModeModel.CartesianImpedanceControlMode;
 import com.kuka.roboticsAPI.motionModel.controlModeModel.CartesianSineImpedanceControlMode;
 import com.kuka.roboticsAPI.motionModel.controlModeModel.JointImpedanceControlMode;
+import com.kuka.roboticsAPI.persistenceModel.processDataModel.IProcessData;
 import com.kuka.roboticsAPI.sensorModel.ForceSensorData;
+import com.kuka.roboticsAPI.uiModel.ApplicationDialogType;
 import com.kuka.task.ITaskLogger;
 
 /**
@@ -66,6 +69,12 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
     static final String KEY_BIND_ADDRESS = "pegimp_bind_address";
     static final String KEY_PORT = "pegimp_port";
     static final String KEY_SECRET = "pegimp_secret";
+    /** Boolean; true: a motion error does not halt the trials (default false: it halts). */
+    static final String KEY_CONTINUE_AFTER_MOTION_ERROR = "pegimp_continue_after_motion_error";
+    /** The tool frame that is moved and in which force, limits and depth are measured. */
+    static final String TCP_FRAME = "/TCP";
+    /** Class of the FRI part; a project without the FRI option leaves its file out. */
+    static final String FRI_SESSION_CLASS = "pegimp.sunrise.FriMonitoringSession";
     /** No complete, valid line from the PC for this long aborts the trial and drops it, ms. */
     public static final long CLIENT_TIMEOUT_MS = 5000;
     /** Wrench sampling rate of the sampler thread, Hz (protocol: at least 100 Hz). */
@@ -110,8 +119,13 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
     public void initialize() {
         super.initialize();
         RobotLimits.check();
+        // Frames first: a missing one refuses the start here, not in the middle of a trial.
+        if (getApplicationData().tryGetFrame(TARGET_FRAME) == null) {
+            throw new IllegalStateException("frame " + TARGET_FRAME + " missing in the "
+                    + "application data: teach it above the hole (sunrise/README.md)");
+        }
+        tcp = toolFrame(TCP_FRAME);
         adapter.attachTo(lbr.getFlange());
-        tcp = adapter.getFrame("/TCP");
         liftMode = new CartesianImpedanceControlMode();
         liftMode.parametrize(CartDOF.X).setStiffness(350.0);
         liftMode.parametrize(CartDOF.Y).setStiffness(350.0);
@@ -125,12 +139,15 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         holdMode = new JointImpedanceControlMode(HOLD_JOINT_STIFFNESS, HOLD_JOINT_STIFFNESS,
                 HOLD_JOINT_STIFFNESS, HOLD_JOINT_STIFFNESS, HOLD_JOINT_STIFFNESS,
                 HOLD_JOINT_STIFFNESS, HOLD_JOINT_STIFFNESS);
-        contactForce = ForceCondition.createSpatialForceCondition(
-                adapter.getDefaultMotionFrame(), TrialSequence.CONTACT_FORCE_N);
-        insertForce = ForceCondition.createNormalForceCondition(
-                adapter.getDefaultMotionFrame(), CoordinateAxis.Z, TrialSequence.INSERT_FORCE_N);
-        // A failed asynchronous motion is recorded and ends the trial (TrialSequence polls it);
-        // the following motions of the trial are not started.
+        // The motions move /TCP itself, so the breaks, limits and depth use the moved frame.
+        contactForce = ForceCondition.createSpatialForceCondition(tcp,
+                TrialSequence.CONTACT_FORCE_N);
+        insertForce = ForceCondition.createNormalForceCondition(tcp, CoordinateAxis.Z,
+                TrialSequence.INSERT_FORCE_N);
+        // The container reports its own failure (SunriseMotion asks it first); the handler
+        // records the containers cancelled with it. Ignore lets the application go on to
+        // report the error and then halt the trials (TrialServer) until an operator resumes
+        // them on the smartPAD: the controller's acknowledgement never starts a trial.
         getApplicationControl().registerMoveAsyncErrorHandler(new IErrorHandler() {
             @Override
             public ErrorHandlingAction handleError(Device device, IMotionContainer failed,
@@ -146,6 +163,21 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         });
     }
 
+    /** The tool's frame {@code path}; a missing one refuses the start with one line. */
+    private ObjectFrame toolFrame(String path) {
+        ObjectFrame frame;
+        try {
+            frame = adapter.getFrame(path);
+        } catch (RuntimeException e) {
+            frame = null;
+        }
+        if (frame == null) {
+            throw new IllegalStateException("frame " + path + " missing on the tool 'Adapter' "
+                    + "(station configuration, sunrise/README.md)");
+        }
+        return frame;
+    }
+
     @Override
     public void run() {
         TrialServer.Config config = new TrialServer.Config();
@@ -155,6 +187,8 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         config.port = port.intValue();
         config.secret = processData(KEY_SECRET);
         config.clientTimeoutMs = CLIENT_TIMEOUT_MS;
+        Boolean continueAfterError = optionalProcessData(KEY_CONTINUE_AFTER_MOTION_ERROR);
+        config.haltOnMotionError = continueAfterError == null || !continueAfterError.booleanValue();
         TrialServer.Log log = new TrialServer.Log() {
             @Override
             public void info(String message) {
@@ -207,8 +241,8 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
             public void run() {
                 report.open(new FriReport.Opener() {
                     @Override
-                    public FriReport.Session open(FriSettings settings) {
-                        return FriMonitoringSession.open(lbr, settings, log);
+                    public FriReport.Session open(FriSettings settings) throws Exception {
+                        return openFri(settings, log);
                     }
                 }, log);
             }
@@ -226,6 +260,10 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
             if (job != null) {
                 job.runHere();
             }
+            String halted = current.haltedReason();
+            if (halted != null && !disposing) {
+                askOperatorToResume(current, halted);
+            }
         }
         current.stop();
         if (failed[0] != null) {
@@ -233,28 +271,67 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
         }
     }
 
-    /** A process data value; a missing key stops the application with a clear message. */
-    private <T> T processData(String key) {
-        try {
-            T value = getApplicationData().getProcessData(key).getValue();
-            if (value == null) {
-                throw new IllegalStateException("process data '" + key + "' has no value");
-            }
-            return value;
-        } catch (RuntimeException e) {
-            throw new IllegalStateException("process data '" + key + "' missing or empty: "
-                    + "define it in the project's RoboticsAPI.data.xml (sunrise/README.md)", e);
+    /**
+     * Halted after a motion error: a modal dialog on the smartPAD, answered by a person, resumes
+     * the trials (a dialog rather than a process-data flag, which could be left set and would
+     * then let every later error pass unseen). Blocks the main thread, which has no trial to
+     * run meanwhile (every RUN is refused "halted").
+     */
+    private void askOperatorToResume(TrialServer current, String reason) {
+        logger.warn("pegimp halted: " + reason + "; waiting for the operator on the smartPAD");
+        getApplicationUI().displayModalDialog(ApplicationDialogType.WARNING,
+                "pegimp trials halted after a motion error:\n" + reason
+                + "\nInspect the cell and the arm, then resume.", "Resume trials");
+        if (!disposing) {
+            current.resume();
         }
     }
 
-    /** A process data value, or null when the key is not defined or has no value. */
-    private <T> T optionalProcessData(String key) {
+    /**
+     * Opens the FRI monitoring session through {@link #FRI_SESSION_CLASS}, loaded by name so that
+     * a project without the Fast Robot Interface option builds without that file; a missing
+     * class is reported as FRI state "error".
+     */
+    private FriReport.Session openFri(FriSettings settings, TrialServer.Log log)
+            throws Exception {
+        Class<?> type;
         try {
-            T value = getApplicationData().getProcessData(key).getValue();
-            return value;
-        } catch (RuntimeException e) {
+            type = Class.forName(FRI_SESSION_CLASS);
+        } catch (ClassNotFoundException e) {
+            throw new IllegalStateException("FRI monitoring is not built into this application "
+                    + "(FriMonitoringSession.java left out: the project has no Fast Robot "
+                    + "Interface option)", e);
+        }
+        try {
+            return (FriReport.Session) type.getDeclaredMethod("open", LBR.class,
+                    FriSettings.class, TrialServer.Log.class).invoke(null, lbr, settings, log);
+        } catch (InvocationTargetException e) {
+            Throwable cause = e.getCause();
+            if (cause instanceof Exception) {
+                throw (Exception) cause;
+            }
+            throw e;
+        }
+    }
+
+    /** A process data value; a missing key stops the application with a clear message. */
+    private <T extends Serializable> T processData(String key) {
+        T value = optionalProcessData(key);
+        if (value == null) {
+            throw new IllegalStateException("process data '" + key + "' missing or empty: "
+                    + "define it in the project's RoboticsAPI.data.xml (sunrise/README.md)");
+        }
+        return value;
+    }
+
+    /** A process data value, or null when the key is not defined or has no value. */
+    private <T extends Serializable> T optionalProcessData(String key) {
+        IProcessData entry = getApplicationData().tryGetProcessData(key);
+        if (entry == null) {
             return null;
         }
+        T value = entry.getValue();
+        return value;
     }
 
     /** Closes the FRI session exactly once: called when run() ends and from dispose(). */
@@ -391,36 +468,8 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
                 default:
                     throw new IllegalArgumentException("unknown step " + step);
             }
-            final IMotionContainer container = adapter.moveAsync(motion);
-            return new TrialSequence.Motion() {
-                @Override
-                public boolean isFinished() {
-                    return container.isFinished();
-                }
-
-                @Override
-                public String error() {
-                    String own = failures.get(container);
-                    if (own != null) {
-                        return own;
-                    }
-                    synchronized (failures) {
-                        // Any failure of this trial stops it, also one reported late.
-                        return failures.isEmpty() ? null : failures.values().iterator().next();
-                    }
-                }
-
-                @Override
-                public void cancel() {
-                    container.cancel();
-                }
-
-                @Override
-                public String firedBreak() {
-                    IFiredConditionInfo info = container.getFiredBreakConditionInfo();
-                    return info == null ? null : String.valueOf(info);
-                }
-            };
+            // /TCP itself is moved: the motion frame is the frame limits and depth are read in.
+            return new SunriseMotion(tcp.moveAsync(motion), failures);
         }
 
         @Override
@@ -456,7 +505,7 @@ public class PegimpTrialApp extends RoboticsAPIApplication implements TrialExecu
 
         @Override
         public void sleep(long ms) {
-            ThreadUtil.milliSleep(ms);
+            ThreadUtil.milliSleep(ms);  // an interrupt: ThreadInterruptedException, flag set
         }
 
         @Override

@@ -3,13 +3,17 @@ package pegimp.sunrise;
 import java.util.regex.Pattern;
 
 /**
- * Protocol version 3 of the pegimp command channel (docs/sunrise_protocol.md): constants,
+ * Protocol version 4 of the pegimp command channel (docs/sunrise_protocol.md): constants,
  * number grammar, range checks and line formatting. Plain Java, no Sunrise API.
  */
 public final class Protocol {
 
-    /** 2: HELLO carries the shared secret; 3: WELCOME and STATUS report the FRI session. */
-    public static final int VERSION = 3;
+    /**
+     * 2: HELLO carries the shared secret; 3: WELCOME and STATUS report the FRI session; 4: they
+     * report the robot state ({@code ready}, {@code halted}) and RUN may be refused
+     * {@code halted}.
+     */
+    public static final int VERSION = 4;
     public static final String CLIENT_APP = "pegimp";
     /** Maximum line length in bytes, including the terminating newline. */
     public static final int MAX_LINE_BYTES = 1024;
@@ -108,7 +112,7 @@ public final class Protocol {
         return new double[] {DAMPING_RATIO_MIN, DAMPING_RATIO_MAX};
     }
 
-    /** Check one parameter against its range (same tolerance as the PC: 1e-9 of the maximum). */
+    /** Check one parameter against its range (same tolerance as the PC: 1e-9 x max(1, upper limit)). */
     public static void checkParameter(int index, double value, long requestId)
             throws BadLineException {
         double[] range = limits(index);

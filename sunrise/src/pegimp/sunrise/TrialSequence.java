@@ -70,8 +70,12 @@ public final class TrialSequence {
 
         Sampler startSampler(TrialExecutor.SampleSink sink, long startedNs);
 
-        /** Wait {@code ms} (a pause of the sequence or one poll period). */
-        void sleep(long ms) throws InterruptedException;
+        /**
+         * Wait {@code ms} (a pause of the sequence or one poll period). An interrupt ends it with
+         * an unchecked exception and the thread's interrupt flag set (Sunrise's
+         * {@code ThreadUtil.milliSleep} throws {@code ThreadInterruptedException}).
+         */
+        void sleep(long ms);
 
         /** Trial time in ns since {@code startedNs} (the arm's clock; the dry run's is virtual). */
         long elapsedNs(long startedNs);
@@ -129,7 +133,7 @@ public final class TrialSequence {
                 Motion slide = run(Step.CONTACT, spec, abort, deadline, start, 0.0);
                 String contact = slide.firedBreak() == null ? "no contact on the slide"
                         : "contact at " + CONTACT_FORCE_N + " N";
-                arm.sleep(CONTACT_PAUSE_MS);
+                pause(CONTACT_PAUSE_MS, "the contact pause");
                 double[] goal = arm.alignGoalMm();
                 String outside = outsideBox(goal, start);
                 if (outside != null) {
@@ -180,6 +184,11 @@ public final class TrialSequence {
             journal.append(" lift=0");
             return null;  // the start pose was never reached: nothing was moved down
         }
+        if (Thread.currentThread().isInterrupted()) {
+            // The application is being stopped: nothing new is queued, the arm holds.
+            journal.append(" lift=skipped");
+            return "lift skipped: the application thread was interrupted";
+        }
         double down = start[2] - arm.tcpMm()[2];
         double liftMm = Math.max(0.0, Math.min(down, RobotLimits.MAX_LIFT_MM));
         if (liftMm < MIN_LIFT_MM) {
@@ -205,6 +214,10 @@ public final class TrialSequence {
         if (step == Step.LIFT) {
             journal.append('=').append(Math.round(liftMm * 10.0) / 10.0);
         }
+        if (Thread.currentThread().isInterrupted()) {
+            journal.append('!');
+            throw new Stopped("abort", "interrupted before " + step.name().toLowerCase());
+        }
         Motion motion;
         try {
             motion = arm.start(step, spec, liftMm);
@@ -213,6 +226,25 @@ public final class TrialSequence {
             throw new Stopped("motion_error", step.name().toLowerCase() + " could not start: "
                     + e);
         }
+        try {
+            return poll(motion, step, abort, deadline, start);
+        } catch (Stopped s) {
+            throw s;  // poll cancelled the motion
+        } catch (RuntimeException e) {
+            // Any exception while the motion is queued cancels it (also the unchecked interrupt
+            // of Sunrise's sleep, which leaves the thread's interrupt flag set).
+            motion.cancel();
+            journal.append('!');
+            if (Thread.currentThread().isInterrupted()) {
+                throw new Stopped("abort", "interrupted during " + step.name().toLowerCase());
+            }
+            throw e;
+        }
+    }
+
+    /** Poll a started motion until it ends; cancel it and throw on any stop reason. */
+    private Motion poll(Motion motion, Step step, TrialExecutor.AbortFlag abort, long deadline,
+                        double[] start) throws Stopped {
         while (true) {
             String why = null;
             String detail = null;
@@ -245,14 +277,20 @@ public final class TrialSequence {
                 journal.append('!');
                 throw new Stopped(why, detail);
             }
-            try {
-                arm.sleep(POLL_MS);
-            } catch (InterruptedException e) {
-                Thread.currentThread().interrupt();
-                motion.cancel();
+            arm.sleep(POLL_MS);
+        }
+    }
+
+    /** A pause between motions; an interrupt ends the trial as an abort. */
+    private void pause(long ms, String what) throws Stopped {
+        try {
+            arm.sleep(ms);
+        } catch (RuntimeException e) {
+            if (Thread.currentThread().isInterrupted()) {
                 journal.append('!');
-                throw new Stopped("abort", "interrupted during " + step.name().toLowerCase());
+                throw new Stopped("abort", "interrupted during " + what);
             }
+            throw e;
         }
     }
 

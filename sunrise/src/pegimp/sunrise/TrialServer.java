@@ -52,6 +52,11 @@ public final class TrialServer {
         public long writeTimeoutMs = 2000;
         /** The FRI session reported in WELCOME and STATUS (default: FRI not configured). */
         public FriReport fri = new FriReport(null);
+        /**
+         * True (the default): a trial that ends with a motion error halts the server until
+         * {@link TrialServer#resume()} (an operator on the smartPAD); false continues at once.
+         */
+        public boolean haltOnMotionError = true;
     }
 
     private static final int POLL_MS = 50;
@@ -68,26 +73,75 @@ public final class TrialServer {
     /** The one trial slot, across sessions: owned by the running trial, null when free. */
     private final AtomicReference<Trial> slot = new AtomicReference<Trial>();
     private volatile ServerSocket listener;
+    /** The resolved address to bind (never a wildcard or multicast address). */
+    private final InetAddress bindAddress;
+    /** Why the server is halted (every RUN refused until {@link #resume()}), null when not. */
+    private volatile String haltedReason;
 
+    /** @throws IllegalArgumentException a bad secret or bind address (one-line message) */
     public TrialServer(Config config, TrialExecutor executor, Log log) {
         String problem = Protocol.checkSecret(config.secret);
         if (problem != null) {
             throw new IllegalArgumentException("pegimp secret: " + problem);
         }
-        if (config.bindAddress == null || config.bindAddress.trim().length() == 0
-                || isWildcard(config.bindAddress)) {
-            throw new IllegalArgumentException("bind address must be the controller's own "
-                    + "interface address, not '" + config.bindAddress + "'");
-        }
+        this.bindAddress = resolveBindAddress(config.bindAddress);
         this.config = config;
         this.secret = Protocol.asciiBytes(config.secret);
         this.executor = executor;
         this.log = log;
     }
 
-    private static boolean isWildcard(String address) {
-        String a = address.trim();
-        return a.equals("0.0.0.0") || a.equals("::") || a.equals("*") || a.equals("[::]");
+    /**
+     * The address {@code text} names, refused when it listens on more than one interface
+     * (any spelling of the wildcard: {@code 0}, {@code 0.0}, {@code ::0}, {@code ::ffff:0.0.0.0},
+     * ...) or is a multicast address, or does not resolve.
+     */
+    static InetAddress resolveBindAddress(String text) {
+        String trimmed = text == null ? "" : text.trim();
+        if (trimmed.length() == 0) {
+            throw new IllegalArgumentException("bind address is empty: give the controller's "
+                    + "own interface address");
+        }
+        InetAddress address;
+        try {
+            address = InetAddress.getByName(trimmed);
+        } catch (IOException e) {
+            throw new IllegalArgumentException("bind address '" + Protocol.text(trimmed)
+                    + "' does not resolve: " + e.getMessage(), e);
+        }
+        if (address.isAnyLocalAddress() || address.isMulticastAddress()) {
+            throw new IllegalArgumentException("bind address must be the controller's own "
+                    + "interface address, not '" + Protocol.text(trimmed) + "' ("
+                    + address.getHostAddress() + (address.isAnyLocalAddress()
+                    ? ": every interface)" : ": multicast)"));
+        }
+        return address;
+    }
+
+    /** The reason the server is halted, or null when it runs trials. */
+    public String haltedReason() {
+        return haltedReason;
+    }
+
+    /** Refuse every RUN with {@code halted} until {@link #resume()}. */
+    public void halt(String reason) {
+        haltedReason = Protocol.text(reason).length() == 0 ? "halted" : Protocol.text(reason);
+        log.warn("pegimp halted: " + haltedReason + " (resume on the smartPAD)");
+    }
+
+    /** End a halt (the operator's decision); returns false when the server was not halted. */
+    public boolean resume() {
+        String was = haltedReason;
+        haltedReason = null;
+        if (was != null) {
+            log.info("pegimp resumed after: " + was);
+        }
+        return was != null;
+    }
+
+    /** The robot state field of WELCOME and STATUS: {@code ready} or {@code halted}. */
+    String robotState() {
+        return haltedReason == null ? "ready" : "halted";
     }
 
     /** Ask {@link #serve()} to return; a running trial is aborted. */
@@ -114,11 +168,10 @@ public final class TrialServer {
     public void serve() throws IOException {
         ServerSocket socket = new ServerSocket();
         socket.setReuseAddress(true);
-        socket.bind(new InetSocketAddress(InetAddress.getByName(config.bindAddress.trim()),
-                config.port));
+        socket.bind(new InetSocketAddress(bindAddress, config.port));
         socket.setSoTimeout(POLL_MS * 4);
         listener = socket;
-        log.info("pegimp trial server listening on " + config.bindAddress.trim() + ":"
+        log.info("pegimp trial server listening on " + bindAddress.getHostAddress() + ":"
                 + socket.getLocalPort());
         try {
             while (!stopped) {
@@ -409,7 +462,7 @@ public final class TrialServer {
                 return "wrong or missing secret";
             }
             send("WELCOME " + Protocol.token(config.appName) + " " + Protocol.VERSION + " "
-                    + config.fri.fields());
+                    + robotState() + " " + config.fri.fields());
             log.info("client connected: " + socket.getRemoteSocketAddress());
             return null;
         }
@@ -421,7 +474,8 @@ public final class TrialServer {
                 if (request.verb.equals("PING")) {
                     send("PONG " + request.requestId);
                 } else if (request.verb.equals("STATUS")) {
-                    send("STATUS " + request.requestId + " " + config.fri.fields());
+                    send("STATUS " + request.requestId + " " + robotState() + " "
+                            + config.fri.fields());
                 } else if (request.verb.equals("ABORT")) {
                     send("OK " + request.requestId);
                     Trial running = trial;
@@ -439,6 +493,11 @@ public final class TrialServer {
         }
 
         private void startTrial(Protocol.TrialSpec spec) {
+            String halted = haltedReason;
+            if (halted != null) {
+                send(Protocol.error(spec.requestId, "halted", halted));
+                return;
+            }
             Trial next = new Trial(spec, this);
             if (!slot.compareAndSet(null, next)) {
                 Trial owner = slot.get();
@@ -606,6 +665,10 @@ public final class TrialServer {
                     return;
                 }
                 finishing = true;
+                if ("motion_error".equals(result.breakCondition) && config.haltOnMotionError) {
+                    // Before RESULT: a RUN sent on receipt of it is refused already.
+                    halt("motion error in trial " + spec.trialId + ": " + result.detail);
+                }
                 owner.sendAndWait("RESULT " + spec.requestId + " " + result.outcome + " "
                         + Protocol.meas(result.depthM) + " " + Protocol.meas(result.finalZM)
                         + " " + Protocol.num(result.durationS) + " " + count[0] + " "

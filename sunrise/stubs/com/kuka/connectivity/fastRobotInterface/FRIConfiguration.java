@@ -1,9 +1,9 @@
 package com.kuka.connectivity.fastRobotInterface;
 
-import com.kuka.roboticsAPI.deviceModel.LBR;
+import com.kuka.roboticsAPI.deviceModel.Device;
 
 public class FRIConfiguration {
-    public static FRIConfiguration createRemoteConfiguration(LBR device, String hostName) { throw new UnsupportedOperationException("compile-only stub"); }
+    public static FRIConfiguration createRemoteConfiguration(Device device, String hostName) { throw new UnsupportedOperationException("compile-only stub"); }
     public void setSendPeriodMilliSec(int sendPeriod) { throw new UnsupportedOperationException("compile-only stub"); }
     public int getSendPeriodMilliSec() { throw new UnsupportedOperationException("compile-only stub"); }
     public void setReceiveMultiplier(int receiveMultiplier) { throw new UnsupportedOperationException("compile-only stub"); }

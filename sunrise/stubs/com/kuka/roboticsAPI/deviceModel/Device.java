@@ -1,4 +1,6 @@
 package com.kuka.roboticsAPI.deviceModel;
 
-public abstract class Device {
+import com.kuka.roboticsAPI.geometricModel.PhysicalObject;
+
+public abstract class Device extends PhysicalObject {
 }

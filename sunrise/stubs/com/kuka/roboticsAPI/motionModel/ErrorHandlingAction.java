@@ -1,5 +1,5 @@
 package com.kuka.roboticsAPI.motionModel;
 
 public enum ErrorHandlingAction {
-    Ignore, PauseMotion
+    Ignore, PauseMotion, EndApplication
 }

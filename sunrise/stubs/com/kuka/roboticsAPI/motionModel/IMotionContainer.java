@@ -1,10 +1,7 @@
 package com.kuka.roboticsAPI.motionModel;
 
-import com.kuka.roboticsAPI.executionModel.IFiredConditionInfo;
+import com.kuka.roboticsAPI.executionModel.ICommandContainer;
 
-public interface IMotionContainer {
-    boolean isFinished();
+public interface IMotionContainer extends ICommandContainer {
     void cancel();
-    IFiredConditionInfo getFiredBreakConditionInfo();
-    String getErrorMessage();
 }

@@ -1,4 +1,4 @@
 package com.kuka.roboticsAPI.motionModel;
 
-public class PTP extends KROSMotion<PTP> {
+public final class PTP extends RobotMotion<PTP> {
 }

@@ -1,4 +1,5 @@
 package com.kuka.roboticsAPI.motionModel;
 
-public class PositionHold extends KROSMotion<PositionHold> {
+/** Holds the position for a time; no velocity modifiers (it is not a {@link RobotMotion}). */
+public final class PositionHold extends KROSMotion<PositionHold> {
 }

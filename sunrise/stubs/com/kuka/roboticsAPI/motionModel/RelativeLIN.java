@@ -1,4 +1,4 @@
 package com.kuka.roboticsAPI.motionModel;
 
-public class RelativeLIN extends KROSMotion<RelativeLIN> {
+public final class RelativeLIN extends RobotMotion<RelativeLIN> {
 }

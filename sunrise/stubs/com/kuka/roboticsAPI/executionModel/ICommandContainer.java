@@ -1,0 +1,4 @@
+package com.kuka.roboticsAPI.executionModel;
+
+public interface ICommandContainer extends IExecutionContainer {
+}

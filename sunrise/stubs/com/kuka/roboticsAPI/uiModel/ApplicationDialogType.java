@@ -1,0 +1,5 @@
+package com.kuka.roboticsAPI.uiModel;
+
+public enum ApplicationDialogType {
+    INFORMATION, QUESTION, WARNING, ERROR
+}

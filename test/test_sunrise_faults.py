@@ -173,7 +173,7 @@ def test_wrong_answer_to_hello_is_a_connection_error() -> None:
 
 
 def test_robot_going_silent_mid_trial_is_detected_by_the_heartbeat() -> None:
-    raw = RawServer(f"WELCOME Silent {p.PROTOCOL_VERSION} none - 0 -\n".encode())
+    raw = RawServer(f"WELCOME Silent {p.PROTOCOL_VERSION} ready none - 0 -\n".encode())
     try:
         with backend_for(raw.port, read_timeout_s=0.6, heartbeat_period_s=0.2,
                          reconnect_backoff_s=(5.0, 5.0)) as backend:
@@ -295,7 +295,7 @@ def test_robot_side_trickling_bytes_counts_as_silent_on_the_pc() -> None:
         client, _ = listener.accept()
         with client:
             client.recv(1024)
-            client.sendall(f"WELCOME Trickle {p.PROTOCOL_VERSION} none - 0 -\n".encode())
+            client.sendall(f"WELCOME Trickle {p.PROTOCOL_VERSION} ready none - 0 -\n".encode())
             while not stop.wait(0.05):
                 try:
                     client.sendall(b"W")

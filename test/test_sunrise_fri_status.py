@@ -1,4 +1,4 @@
-"""The robot side's FRI session in ``WELCOME`` and ``STATUS`` (protocol 3), one test body for the
+"""The robot side's FRI session in ``WELCOME`` and ``STATUS`` (since protocol 3), one test body for the
 Java ``TrialServer`` (dry run, simulated FRI session) and ``FakeSunriseServer`` (a real fake FRI
 controller sending UDP to a real :class:`FriMonitor`), over real loopback sockets; the PC side
 (:class:`SunriseBackend`) shows the state; old peers are refused with one clear line.
@@ -97,9 +97,9 @@ def test_without_fri_welcome_and_status_say_none(kind: str, classes: Path | None
     try:
         with LineClient(server.port) as client:
             welcome = client.hello()
-            assert re.fullmatch(rf"WELCOME \S+ {p.PROTOCOL_VERSION} none - 0 -", welcome)
+            assert re.fullmatch(rf"WELCOME \S+ {p.PROTOCOL_VERSION} ready none - 0 -", welcome)
             client.send(b"STATUS 7\nSTATUS 8 x\nSTATUS 0\nSTATUS\nPING 9\n")
-            assert client.line() == "STATUS 7 none - 0 -"
+            assert client.line() == "STATUS 7 ready none - 0 -"
             assert (client.line() or "").startswith("ERROR 8 bad_request")
             assert (client.line() or "").startswith("ERROR 0 bad_request")
             assert (client.line() or "").startswith("ERROR 0 bad_request")   # bare STATUS
@@ -226,7 +226,9 @@ class _OldServer:
     (b"ERROR 0 version this server speaks pegimp protocol 2\n",
      "refused the handshake: version: this server speaks pegimp protocol 2 (this PC speaks "
      f"protocol {p.PROTOCOL_VERSION}"),
-    (b"WELCOME PegimpTrialServer 2\n", "speaks protocol 2, this client 3"),
+    (b"WELCOME PegimpTrialServer 2\n", f"speaks protocol 2, this client {p.PROTOCOL_VERSION}"),
+    (b"WELCOME PegimpTrialServer 3 none - 0 -\n",
+     f"speaks protocol 3, this client {p.PROTOCOL_VERSION}"),
 ])
 def test_this_pc_against_a_version_2_robot_fails_at_once_with_one_line(
         answer: bytes, expected: str) -> None:

@@ -119,7 +119,7 @@ def test_python_client_runs_trials_against_the_java_server(java_server: JavaServ
 @needs_java
 def test_java_server_rechecks_parameters_and_rejects_bad_lines(java_server: JavaServer) -> None:
     with LineClient(java_server.port) as client:
-        assert client.hello() == f"WELCOME PegimpDryRun {p.PROTOCOL_VERSION} none - 0 -"
+        assert client.hello() == f"WELCOME PegimpDryRun {p.PROTOCOL_VERSION} ready none - 0 -"
         for values, name in (("350 350 500 20 35 35 0.7 1.5", "zeta_r"),
                              ("350 350 500 20 35 35 0.7 NaN", "zeta_r"),
                              ("350 350 5000 20 35 35 0.7 0.7", "k_z"),

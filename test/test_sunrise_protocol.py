@@ -43,6 +43,12 @@ messages = st.one_of(
     st.builds(p.Hello, tokens, st.integers(1, p.MAX_REQUEST_ID),
               st.from_regex(r"[A-Za-z0-9_.:=/+-]{16,64}", fullmatch=True)),
     st.builds(p.Welcome, tokens, st.integers(1, p.MAX_REQUEST_ID)),
+    st.builds(p.Welcome, tokens, st.just(p.PROTOCOL_VERSION), st.just(p.FriStatus()),
+              st.sampled_from(p.ROBOT_STATES)),
+    st.builds(p.Status, request_ids, st.builds(
+        p.FriStatus, st.sampled_from(p.FRI_STATES), tokens, st.integers(0, p.MAX_FRI_PERIOD_MS),
+        st.sampled_from(p.FRI_QUALITIES), texts.filter(lambda t: t == t.strip())),
+        st.sampled_from(p.ROBOT_STATES)),
     st.builds(p.RunTrial, request_ids, st.integers(0, p.MAX_TRIAL_ID), st.sampled_from(PEGS),
               st.floats(1e-3, p.MAX_TRIAL_TIMEOUT_S), parameter_sets()),
     st.builds(p.Accepted, request_ids, st.integers(0, p.MAX_TRIAL_ID)),

@@ -58,6 +58,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="send an over-long line after every N-th sample (default: never)")
     faults.add_argument("--no-handshake", action="store_true",
                         help="accept connections but never answer HELLO (default: answer)")
+    faults.add_argument("--halted", metavar="REASON", default=None,
+                        help="start halted, as the robot is after a motion error: every RUN is "
+                             "refused 'halted REASON' (default: ready)")
+    faults.add_argument("--resume-after-s", type=non_negative_float, default=None,
+                        help="play the operator's resume this long after each halt (default: "
+                             "never)")
     parser.set_defaults(handler=_run)
 
 
@@ -84,7 +90,8 @@ def _run(args: argparse.Namespace) -> int:
             wrench_rate_hz=args.wrench_rate_hz, rot_damping=args.rot_damping,
             drop_after_samples=args.drop_after_samples, delay_s=args.delay_s,
             garbage_every=args.garbage_every, oversized_every=args.oversized_every,
-            answer_handshake=not args.no_handshake, fri=fri)
+            answer_handshake=not args.no_handshake, fri=fri, halted=args.halted,
+            resume_after_s=args.resume_after_s)
         server.start()
     except ValueError as error:
         raise CommandError(str(error)) from error

@@ -124,7 +124,8 @@ def check_value(name: str, value: float) -> float:
         raise ImpedanceError(f"{name} is {number}; allowed range {limits}{unit}")
     if number < 0.0:
         raise ImpedanceError(f"{name} = {number:g} is negative; allowed range {limits}{unit}")
-    # A tolerance of one part in 1e9 absorbs float noise such as 0.1 * 9 = 0.9000000000000001.
+    # The protocol's tolerance, 1e-9 x max(1, upper limit) (the same on the robot), absorbs
+    # float noise such as 0.1 * 9 = 0.9000000000000001.
     tolerance = 1e-9 * max(1.0, limits.high)
     if not (limits.low - tolerance <= number <= limits.high + tolerance):
         raise ImpedanceError(

@@ -1,8 +1,9 @@
-"""The ``sunrise`` backend: TCP client of the robot-side Java application (protocol version 3).
+"""The ``sunrise`` backend: TCP client of the robot-side Java application (protocol version 4).
 
 One background thread owns the socket: it connects (with backoff), does the handshake, reads
 and dispatches lines, and sends the heartbeat with a ``STATUS`` request (the robot's FRI
-session state, :attr:`SunriseBackend.fri_status`, logged when it changes). The trial runs in
+session state, :attr:`SunriseBackend.fri_status`, and whether it is halted,
+:attr:`SunriseBackend.robot_state`; both logged when they change). The trial runs in
 the caller's thread, which sends ``RUN``/``ABORT`` and consumes the lines of its trial from a
 queue. See ``docs/sunrise_protocol.md`` for the contract.
 """
@@ -54,6 +55,12 @@ class _Lost:
 
 
 _ABORT_WAKE: Final = object()
+
+
+class RobotHaltedError(RobotUnreachableError):
+    """The robot application is halted after a motion error: it refuses every trial until a
+    person resumes it on the smartPAD. Like an unreachable robot, the trial never started and
+    the campaign waits (its status says ``robot halted: <reason>``; ``--max-outage`` applies)."""
 
 
 class SunriseBackend(RobotBackend):
@@ -119,6 +126,9 @@ class SunriseBackend(RobotBackend):
         #: The robot application's FRI session as last reported (``WELCOME``, then ``STATUS``
         #: with every heartbeat); None while not connected.
         self.fri_status: p.FriStatus | None = None
+        #: ``ready`` or ``halted`` as the robot last reported it; None while not connected.
+        self.robot_state: str | None = None
+        self._halted_reason = ""
         self._cond = threading.Condition()
         self._state = ConnectionState.DISCONNECTED
         self._sock: socket.socket | None = None
@@ -245,6 +255,10 @@ class SunriseBackend(RobotBackend):
                    duration_s: float) -> RobotSideResult:
         """An ``ERROR`` for the running request: before ``ACCEPTED`` it never started."""
         reason = f"{error.code}: {error.text}"
+        if error.code == "halted" and not accepted:
+            self._note_robot_state("halted", error.text)
+            raise RobotHaltedError(f"robot halted: {error.text or 'no reason given'} (an "
+                                   f"operator must resume {self.address} on the smartPAD)")
         if not accepted and samples == 0:
             return RobotSideResult(Outcome.REJECTED,
                             f"robot refused trial {request.trial_id}: {reason}", duration_s,
@@ -372,6 +386,7 @@ class SunriseBackend(RobotBackend):
                 self._sock = None
                 self._state = ConnectionState.DISCONNECTED
             self.fri_status = None   # not known until the next WELCOME
+            self.robot_state = None
             with self._send_lock:
                 sock.close()
             self._inbox.put(_Lost(reason))
@@ -401,6 +416,7 @@ class SunriseBackend(RobotBackend):
             self.server_app = welcome.app
             if welcome.fri is not None:
                 self._note_fri(welcome.fri)
+            self._note_robot_state(welcome.robot_state)
             return sock, reader
         except BaseException as error:
             sock.close()
@@ -464,6 +480,21 @@ class SunriseBackend(RobotBackend):
             return
         log = _LOG.warning if fri.state == "error" else _LOG.info
         log("robot FRI session at %s: %s", self.address, fri.describe())
+
+    def _note_robot_state(self, state: str, reason: str = "") -> None:
+        """Keep the robot state (``ready``/``halted``); log a change and a new halt reason."""
+        previous, self.robot_state = self.robot_state, state
+        if state == "halted":
+            if reason and reason != self._halted_reason:
+                self._halted_reason = reason
+                _LOG.warning("robot halted: %s (the Sunrise app at %s refuses trials until an "
+                             "operator resumes it on the smartPAD)", reason, self.address)
+            elif previous != "halted" and not reason and not self._halted_reason:
+                _LOG.warning("the Sunrise app at %s is halted (resume on the smartPAD)",
+                             self.address)
+        elif previous == "halted":
+            self._halted_reason = ""
+            _LOG.info("the Sunrise app at %s was resumed: trials run again", self.address)
 
     def _open_error(self, error: BaseException) -> RobotError | None:
         """The backend error a failed connection attempt reports (None: ``error`` itself)."""
@@ -566,6 +597,7 @@ class SunriseBackend(RobotBackend):
             return
         if isinstance(message, p.Status):
             self._note_fri(message.fri)
+            self._note_robot_state(message.robot_state)
             return
         if isinstance(message, (p.Accepted, p.Wrench, p.Result, p.Error)):
             if message.request_id == self._active_rid and message.request_id != 0:

@@ -67,6 +67,10 @@ class FakeSunriseServer:
     :param write_timeout_s: a send that makes no progress for this long closes the connection.
     :param fri: the robot's FRI monitoring session (a fake FRI controller sending to the PC),
         reported in ``WELCOME`` and ``STATUS``; None: FRI not configured (state ``none``).
+    :param halted: fault injection: start halted with this reason, as the robot application is
+        after a motion error (``WELCOME``/``STATUS`` say ``halted``, every ``RUN`` is refused
+        ``ERROR <id> halted <reason>``) until :meth:`resume`.
+    :param resume_after_s: play the operator's resume this long after each halt (None: never).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *, seed: int = 0,
@@ -77,7 +81,8 @@ class FakeSunriseServer:
                  oversized_every: int | None = None, answer_handshake: bool = True,
                  client_timeout_s: float = 5.0, handshake_timeout_s: float = 10.0,
                  write_timeout_s: float = 2.0, app_name: str = "PegimpFakeSunrise",
-                 fri: FriSessionOptions | None = None) -> None:
+                 fri: FriSessionOptions | None = None, halted: str | None = None,
+                 resume_after_s: float | None = None) -> None:
         if rot_damping not in p.ROT_DAMPING_MODES:
             raise ValueError(f"rot_damping must be one of {', '.join(p.ROT_DAMPING_MODES)}")
         for label, value in (("drop_after_samples", drop_after_samples),
@@ -85,6 +90,9 @@ class FakeSunriseServer:
                              ("oversized_every", oversized_every)):
             if value is not None and value < 1:
                 raise ValueError(f"{label} must be at least 1, got {value}")
+        if resume_after_s is not None and not (math.isfinite(resume_after_s)
+                                               and resume_after_s >= 0.0):
+            raise ValueError(f"resume_after_s must be finite and >= 0, got {resume_after_s}")
         if not (math.isfinite(delay_s) and delay_s >= 0.0):
             raise ValueError(f"delay_s must be finite and >= 0, got {delay_s}")
         for label, limit in (("client_timeout_s", client_timeout_s),
@@ -120,6 +128,38 @@ class FakeSunriseServer:
         self._session: _Session | None = None
         self._stopped = False
         self.fri = FakeFriSession(fri)
+        self.resume_after_s = resume_after_s
+        self._halted: str | None = None
+        self._resume_timer: threading.Timer | None = None
+        if halted is not None:
+            self.halt(halted)
+
+    # --- halted state ---------------------------------------------------------------------------
+    @property
+    def halted_reason(self) -> str | None:
+        """Why every ``RUN`` is refused ``halted``; None while trials run."""
+        return self._halted
+
+    @property
+    def robot_state(self) -> str:
+        """``ready`` or ``halted``, as ``WELCOME`` and ``STATUS`` report it."""
+        return "ready" if self._halted is None else "halted"
+
+    def halt(self, reason: str) -> None:
+        """Refuse every ``RUN`` with ``halted`` until :meth:`resume` (the operator)."""
+        self._halted = p.sanitize_text(reason) or "halted"
+        _LOG.warning("fake robot halted: %s", self._halted)
+        if self.resume_after_s is not None:
+            timer = threading.Timer(self.resume_after_s, self.resume)
+            timer.daemon = True
+            self._resume_timer = timer
+            timer.start()
+
+    def resume(self) -> None:
+        """The operator's resume on the smartPAD: trials run again."""
+        if self._halted is not None:
+            _LOG.info("fake robot resumed after: %s", self._halted)
+        self._halted = None
 
     def _zero_counters(self) -> None:
         self.received_trials = 0
@@ -163,6 +203,8 @@ class FakeSunriseServer:
             return
         self._stopped = True
         self._stop.set()
+        if self._resume_timer is not None:
+            self._resume_timer.cancel()
         self.fri.close()
         self._sim.abort()
         if self._thread is not None:
@@ -579,7 +621,7 @@ class _Session:
             server.connections += 1
             greeted_at = time.monotonic()
             self.send(p.encode(p.Welcome(server.app_name, p.PROTOCOL_VERSION,
-                                         server.fri.status())))
+                                         server.fri.status(), server.robot_state)))
             return greeted_at
         return None
 
@@ -645,7 +687,8 @@ class _Session:
             server.pings += 1
             self.send(p.encode(p.Pong(message.request_id)))
         elif isinstance(message, p.StatusRequest):
-            self.send(p.encode(p.Status(message.request_id, server.fri.status())))
+            self.send(p.encode(p.Status(message.request_id, server.fri.status(),
+                                        server.robot_state)))
         elif isinstance(message, p.Abort):
             server.aborts_received += 1
             self.send(p.encode(p.Ok(message.request_id)))
@@ -655,6 +698,10 @@ class _Session:
                 trial.abort.set()
                 server._sim.abort()
         elif isinstance(message, p.RunTrial):
+            halted = server.halted_reason
+            if halted is not None:
+                self.send(p.encode(p.Error(message.request_id, "halted", halted)))
+                return True
             trial = _Trial(server, self, message)
             if not server._claim_slot(trial):
                 self.send(p.encode(p.Error(message.request_id, "busy",

@@ -1,4 +1,4 @@
-"""Codec of the Sunrise command channel, protocol version 3 (see ``docs/sunrise_protocol.md``).
+"""Codec of the Sunrise command channel, protocol version 4 (see ``docs/sunrise_protocol.md``).
 
 ROS-free. :func:`encode` turns a message object into one ``\\n``-terminated US-ASCII line,
 :func:`decode` turns one line (without its ``\\n``) back into a message object, and
@@ -28,8 +28,9 @@ from pegimp_ros.robot.base import WrenchSample
 from pegimp_ros.robot.errors import ProtocolError
 
 #: Protocol version spoken by this codec (2: HELLO carries the shared secret; 3: WELCOME and
-#: STATUS report the robot's FRI session).
-PROTOCOL_VERSION: Final = 3
+#: STATUS report the robot's FRI session; 4: they report the robot state, and ``RUN`` may be
+#: refused ``halted``).
+PROTOCOL_VERSION: Final = 4
 #: Application name the PC sends in ``HELLO``.
 CLIENT_APP: Final = "pegimp"
 #: Maximum line length in bytes, including the terminating ``\n``.
@@ -46,7 +47,11 @@ OUTCOMES: Final = ("success", "partial", "failure", "aborted")
 ROT_DAMPING_MODES: Final = ("fixed", "original")
 #: Error codes of ``ERROR`` replies.
 ERROR_CODES: Final = ("version", "handshake", "auth", "bad_request", "line_too_long",
-                      "invalid_parameters", "busy", "internal")
+                      "invalid_parameters", "busy", "halted", "internal")
+#: Robot states of ``WELCOME`` and ``STATUS``: ``ready`` runs trials; ``halted`` (after a motion
+#: error) refuses every ``RUN`` with ``ERROR <id> halted <reason>`` until an operator resumes it
+#: on the smartPAD.
+ROBOT_STATES: Final = ("ready", "halted")
 #: Environment variable naming a file whose first line is the shared secret (preferred).
 SECRET_FILE_ENV: Final = "PEGIMP_SUNRISE_SECRET_FILE"
 #: Environment variable holding the shared secret itself.
@@ -186,12 +191,13 @@ class FriStatus:
 
 @dataclass(frozen=True)
 class Welcome:
-    """``WELCOME <app> <version> <fri...>``: handshake accepted; ``fri`` is None only for a
-    ``WELCOME`` of another protocol version (then the client refuses it)."""
+    """``WELCOME <app> <version> <robot_state> <fri...>``: handshake accepted; ``fri`` is None
+    only for a ``WELCOME`` of another protocol version (then the client refuses it)."""
 
     app: str
     version: int = PROTOCOL_VERSION
     fri: FriStatus | None = FriStatus()
+    robot_state: str = "ready"
 
 
 @dataclass(frozen=True)
@@ -203,10 +209,11 @@ class StatusRequest:
 
 @dataclass(frozen=True)
 class Status:
-    """``STATUS <id> <fri...>``: the robot side's answer to ``STATUS <id>``."""
+    """``STATUS <id> <robot_state> <fri...>``: the robot side's answer to ``STATUS <id>``."""
 
     request_id: int
     fri: FriStatus
+    robot_state: str = "ready"
 
 
 @dataclass(frozen=True)
@@ -396,10 +403,11 @@ def _encode_fields(message: Message) -> str:
         if isinstance(message, Hello) and message.secret:
             line += " " + check_secret(message.secret)
         if isinstance(message, Welcome) and message.fri is not None:
-            line += " " + _encode_fri(message.fri)
+            line += f" {_fmt_robot_state(message.robot_state)} {_encode_fri(message.fri)}"
         return line
     if isinstance(message, Status):
-        return f"STATUS {_fmt_id(message.request_id, 'request_id')} {_encode_fri(message.fri)}"
+        return (f"STATUS {_fmt_id(message.request_id, 'request_id')} "
+                f"{_fmt_robot_state(message.robot_state)} {_encode_fri(message.fri)}")
     if isinstance(message, Accepted):
         return (f"ACCEPTED {_fmt_id(message.request_id, 'request_id')} "
                 f"{_fmt_id(message.trial_id, 'trial_id', 0, MAX_TRIAL_ID)}")
@@ -425,6 +433,12 @@ def _encode_run(message: RunTrial) -> str:
     return (f"RUN {_fmt_id(message.request_id, 'request_id')} "
             f"{_fmt_id(message.trial_id, 'trial_id', 0, MAX_TRIAL_ID)} {peg} "
             f"{_fmt_num(timeout, 'timeout_s')} {values}")
+
+
+def _fmt_robot_state(state: str) -> str:
+    if state not in ROBOT_STATES:
+        raise ValueError(f"robot state must be one of {', '.join(ROBOT_STATES)}, got {state!r}")
+    return state
 
 
 def _encode_fri(fri: FriStatus) -> str:
@@ -501,7 +515,7 @@ def decode(line: str | bytes) -> Message:
     verb, _, rest = line.partition(" ")
     if verb in ("RESULT", "ERROR"):
         return _decode_with_text(verb, rest)
-    if verb == "WELCOME" or (verb == "STATUS" and rest.count(" ") >= 4):
+    if verb == "WELCOME" or (verb == "STATUS" and rest.count(" ") >= 5):
         return _decode_fri_line(verb, rest)
     if verb not in _FIELD_COUNTS:
         raise MalformedLineError(f"unknown verb {verb[:32]!r}")
@@ -547,7 +561,7 @@ def decode_request(line: str) -> Message:
     if verb not in CLIENT_VERBS:
         raise MalformedLineError(f"unknown or unexpected verb {verb[:32]!r}")
     if verb == "STATUS" and line.count(" ") != 1:
-        # A client's STATUS is the 2-field request (the 6-field form is the robot's answer).
+        # A client's STATUS is the 2-field request (the 7-field form is the robot's answer).
         fields = line.split(" ")
         rid = int(fields[1]) if len(fields) > 1 and _ID.match(fields[1]) \
             and int(fields[1]) <= MAX_REQUEST_ID else 0
@@ -576,26 +590,37 @@ def _decode_run(rid: int, fields: list[str]) -> RunTrial:
 
 
 def _decode_fri_line(verb: str, rest: str) -> Welcome | Status:
-    """``WELCOME <app> <version> <fri...>`` (a bare ``WELCOME <app> <version>`` of another
-    version decodes with ``fri`` None) or ``STATUS <id> <fri...>``."""
-    fixed = 6 if verb == "WELCOME" else 5   # fields before the free text
+    """``WELCOME <app> <version> <robot_state> <fri...>`` (a ``WELCOME`` of another version
+    decodes with ``fri`` None: the client refuses it by its version) or
+    ``STATUS <id> <robot_state> <fri...>``."""
+    fixed = 7 if verb == "WELCOME" else 6   # fields before the free text
     parts = rest.split(" ", fixed)
     if "" in parts[:fixed]:
         raise MalformedLineError(f"{verb}: empty field")
     if verb == "WELCOME":
         if len(parts) < 2:
-            raise MalformedLineError("WELCOME needs <app> <version> <fri_state> <fri_client> "
-                                     "<fri_period_ms> <fri_quality> [text]")
+            raise MalformedLineError("WELCOME needs <app> <version> <robot_state> <fri_state> "
+                                     "<fri_client> <fri_period_ms> <fri_quality> [text]")
         app = _parse_token(parts[0], "app")
         version = _parse_int(parts[1], "version", MAX_REQUEST_ID, 1)
-        if len(parts) == 2 and version != PROTOCOL_VERSION:
-            return Welcome(app, version, None)
-        return Welcome(app, version, _decode_fri(parts[2:], "WELCOME"))
+        try:
+            return Welcome(app, version, _decode_fri(parts[3:], "WELCOME"),
+                           _parse_robot_state(parts[2:3]))
+        except MalformedLineError:
+            if version == PROTOCOL_VERSION:
+                raise
+            return Welcome(app, version, None)   # another version's layout
     rid = _parse_int(parts[0], "request_id", MAX_REQUEST_ID, 1)
     try:
-        return Status(rid, _decode_fri(parts[1:], "STATUS"))
+        return Status(rid, _decode_fri(parts[2:], "STATUS"), _parse_robot_state(parts[1:2]))
     except MalformedLineError as error:
         raise MalformedLineError(str(error), rid) from None
+
+
+def _parse_robot_state(parts: list[str]) -> str:
+    if not parts or parts[0] not in ROBOT_STATES:
+        raise MalformedLineError(f"robot state must be one of {', '.join(ROBOT_STATES)}")
+    return parts[0]
 
 
 def _decode_fri(parts: list[str], verb: str) -> FriStatus:

@@ -33,16 +33,18 @@ public final class DryRunExecutor implements TrialExecutor {
     private final TrialSequence.Step failAt;
     private final TrialSequence.Step forceAt;
     private final TrialSequence.Step interruptAt;
+    private final boolean interruptInPause;
 
     public DryRunExecutor(double durationS, double timeScale, TrialSequence.Step abortAt,
                           TrialSequence.Step failAt, TrialSequence.Step forceAt,
-                          TrialSequence.Step interruptAt) {
+                          String interruptAt) {
         this.durationS = durationS;
         this.timeScale = timeScale;
         this.abortAt = abortAt;
         this.failAt = failAt;
         this.forceAt = forceAt;
-        this.interruptAt = interruptAt;
+        this.interruptInPause = "pause".equals(interruptAt);
+        this.interruptAt = interruptInPause ? TrialSequence.Step.CONTACT : step(interruptAt);
     }
 
     @Override
@@ -245,8 +247,10 @@ public final class DryRunExecutor implements TrialExecutor {
                 if (step == failAt && s >= 0.5) {
                     error = "dry run: injected motion error in " + step.name().toLowerCase();
                 }
-                if (step == interruptAt && s >= 0.5) {
-                    Thread.currentThread().interrupt();  // as if the application were stopped
+                if (step == interruptAt && s >= (interruptInPause ? 1.0 : 0.5)) {
+                    // As if the application were stopped: mid-motion, or (pause) when the
+                    // contact slide ends, so the 200 ms contact pause meets it.
+                    Thread.currentThread().interrupt();
                 }
             }
 
@@ -342,7 +346,8 @@ public final class DryRunExecutor implements TrialExecutor {
      * (127.0.0.1), {@code --port N} (30001; 0 picks one), {@code --duration S} (1.0, virtual
      * trial time), {@code --time-scale X} (0: as fast as possible), {@code --client-timeout S},
      * {@code --handshake-timeout S}, {@code --write-timeout S}, {@code --abort-at STEP},
-     * {@code --fail-at STEP}, {@code --force-at STEP}, {@code --interrupt-at STEP}; after a motion
+     * {@code --fail-at STEP}, {@code --force-at STEP}, {@code --interrupt-at STEP} (or {@code pause}:
+     * the contact pause); after a motion
      * error the server is halted (as on the robot) until {@code --resume-after-s S} plays the
      * operator's resume S s later ({@code --on-motion-error continue} does not halt;
      * {@code --halted TEXT} starts halted); a simulated FRI session (no UDP) with
@@ -358,7 +363,7 @@ public final class DryRunExecutor implements TrialExecutor {
         } catch (IllegalArgumentException e) {
             fail(e.getMessage());
         } catch (java.io.IOException e) {
-            fail(e.toString());
+            fail(String.valueOf(e.getMessage()));
         }
     }
 
@@ -451,7 +456,12 @@ public final class DryRunExecutor implements TrialExecutor {
         TrialServer.Config config = new TrialServer.Config();
         config.appName = "PegimpDryRun";
         Options o = parse(args, config);
-        config.secret = Protocol.secretFromEnvironment();
+        try {
+            config.secret = Protocol.secretFromEnvironment();
+        } catch (java.io.IOException e) {
+            throw new IllegalArgumentException("cannot read the secret file named by "
+                    + "PEGIMP_SUNRISE_SECRET_FILE: " + e.getMessage(), e);
+        }
         final FriReport fri = new FriReport(FriSettings.of(o.friIp, o.friPeriod, o.friPort,
                 FriSettings.MIN_PORT));
         config.fri = fri;
@@ -469,7 +479,7 @@ public final class DryRunExecutor implements TrialExecutor {
             }
         };
         final TrialServer server = new TrialServer(config, new DryRunExecutor(o.duration,
-                o.scale, step(o.abortAt), step(o.failAt), step(o.forceAt), step(o.interruptAt)),
+                o.scale, step(o.abortAt), step(o.failAt), step(o.forceAt), o.interruptAt),
                 log);
         if (o.halted != null) {
             server.halt(o.halted);

@@ -1,5 +1,6 @@
 package com.kuka.roboticsAPI.geometricModel;
 
 public class Tool extends PhysicalObject {
-    public Tool(String name) { throw new UnsupportedOperationException("compile-only stub"); }
+    /** Does nothing (test doubles extend it); the real one creates the tool. */
+    public Tool(String name) { }
 }

@@ -1,4 +1,4 @@
-"""The robot side's FRI session in ``WELCOME`` and ``STATUS`` (since protocol 3), one test body for the
+"""The robot side's FRI session in ``WELCOME`` and ``STATUS``, one test body for the
 Java ``TrialServer`` (dry run, simulated FRI session) and ``FakeSunriseServer`` (a real fake FRI
 controller sending UDP to a real :class:`FriMonitor`), over real loopback sockets; the PC side
 (:class:`SunriseBackend`) shows the state; old peers are refused with one clear line.
@@ -226,7 +226,8 @@ class _OldServer:
     (b"ERROR 0 version this server speaks pegimp protocol 2\n",
      "refused the handshake: version: this server speaks pegimp protocol 2 (this PC speaks "
      f"protocol {p.PROTOCOL_VERSION}"),
-    (b"WELCOME PegimpTrialServer 2\n", f"speaks protocol 2, this client {p.PROTOCOL_VERSION}"),
+    (b"WELCOME PegimpTrialServer 2\n",
+     f"speaks protocol 2, this client {p.PROTOCOL_VERSION}"),
     (b"WELCOME PegimpTrialServer 3 none - 0 -\n",
      f"speaks protocol 3, this client {p.PROTOCOL_VERSION}"),
 ])

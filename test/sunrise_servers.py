@@ -62,6 +62,18 @@ class ServerOptions:
     #: Opening the FRI session fails with this message.
     fri_fail: str | None = None
     fri_ready_after_s: float = 0.5
+    #: Start halted with this reason, as the robot application is after a motion error.
+    halted: str | None = None
+    #: Play the operator's resume this long after each halt (None: never).
+    resume_after_s: float | None = None
+
+
+def halt_args(options: ServerOptions) -> list[str]:
+    """Command-line options of both server programs for ``options``' halted state."""
+    args = ["--halted", options.halted] if options.halted is not None else []
+    if options.resume_after_s is not None:
+        args += ["--resume-after-s", repr(options.resume_after_s)]
+    return args
 
 
 def fri_args(options: ServerOptions) -> list[str]:
@@ -124,7 +136,8 @@ class JavaServer(Server):
                 "--client-timeout", repr(options.client_timeout_s),
                 "--handshake-timeout", repr(options.handshake_timeout_s),
                 "--write-timeout", repr(options.write_timeout_s), *fri_args(options),
-                "--fri-ready-after-s", repr(options.fri_ready_after_s), *extra]
+                "--fri-ready-after-s", repr(options.fri_ready_after_s), *halt_args(options),
+                *extra]
         self.process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                         text=True, env=_secret_env(options))
         assert self.process.stdout is not None
@@ -166,7 +179,8 @@ class FakeServer(Server):
             client_timeout_s=options.client_timeout_s,
             handshake_timeout_s=options.handshake_timeout_s,
             write_timeout_s=options.write_timeout_s,
-            secret=options.secret, fri=fri).start()
+            secret=options.secret, fri=fri, halted=options.halted,
+            resume_after_s=options.resume_after_s).start()
         self.port = self.server.port
 
     def stop(self) -> None:
@@ -183,7 +197,8 @@ class FakeProcessServer(Server):
             [sys.executable, "-m", "pegimp_ros.cli.main", "fake-sunrise", "--port", "0",
              "--time-scale", repr(options.time_scale),
              "--wrench-rate-hz", repr(options.wrench_rate_hz),
-             "--client-timeout-s", repr(options.client_timeout_s), *fri_args(options)],
+             "--client-timeout-s", repr(options.client_timeout_s), *fri_args(options),
+             *halt_args(options)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_secret_env(options))
         assert self.process.stdout is not None
         line = self.process.stdout.readline()

@@ -534,3 +534,101 @@ def test_java_server_does_not_start_without_a_usable_secret(
     assert "listening" not in done.stdout
     if secret:
         assert secret not in done.stderr
+
+
+# --- halted after a motion error (protocol section 4.4) -----------------------------------------
+HALT_REASON = "motion error in trial 7: collision at the hole"
+
+
+def _status_state(client: LineClient, rid: int) -> str:
+    client.send(f"STATUS {rid}\n".encode())
+    while True:
+        line = client.line() or ""
+        if line.startswith(f"STATUS {rid} "):
+            return line.split(" ")[2]
+
+
+def test_a_halted_robot_refuses_every_run_and_says_so(kind: str, classes: Path | None) -> None:
+    server = serve(kind, classes, halted=HALT_REASON)
+    try:
+        with LineClient(server.port) as client:
+            welcome = client.hello()
+            assert welcome.split(" ")[3] == "halted", welcome
+            for rid in (1, 2):
+                client.send(run_line(rid))
+                assert client.line() == f"ERROR {rid} halted {HALT_REASON}"
+            assert _status_state(client, 3) == "halted"
+            client.send(b"PING 4\n")
+            assert client.line() == "PONG 4"   # the channel itself goes on
+    finally:
+        server.stop()
+
+
+def test_after_the_operators_resume_trials_run_again(kind: str, classes: Path | None) -> None:
+    server = serve(kind, classes, halted=HALT_REASON, resume_after_s=0.5)
+    try:
+        with LineClient(server.port) as client:
+            assert client.hello().startswith("WELCOME ")
+            deadline = time.monotonic() + 15.0
+            rid = 1
+            while _status_state(client, rid) == "halted":
+                assert time.monotonic() < deadline, "never resumed"
+                time.sleep(0.05)
+                rid += 1
+            client.send(run_line(rid + 1))
+            assert client.line() == f"ACCEPTED {rid + 1} 1"
+    finally:
+        server.stop()
+
+
+def test_the_pc_reports_a_halted_robot_as_an_outage_never_as_success(
+        kind: str, classes: Path | None, caplog: pytest.LogCaptureFixture) -> None:
+    server = serve(kind, classes, halted=HALT_REASON)
+    try:
+        with caplog.at_level("WARNING"), \
+                SunriseBackend(port=server.port, connect_timeout_s=10.0) as backend:
+            for trial_id in (1, 2):
+                report = backend.run_trial(TrialRequest(trial_id, "square", PARAMS))
+                assert report.outcome is Outcome.ABORTED, report
+                assert not report.started   # the campaign keeps the trial and waits
+                assert f"robot halted: {HALT_REASON}" in report.detail, report.detail
+            assert backend.robot_state == "halted"
+        logged = [r.getMessage() for r in caplog.records if "robot halted" in r.getMessage()]
+        assert len(logged) == 1 and HALT_REASON in logged[0], logged   # once, not per trial
+    finally:
+        server.stop()
+
+
+def test_a_campaign_waits_for_a_halted_robot_and_max_outage_applies(tmp_path: Path) -> None:
+    """The backend's report of a halted robot, fed to the campaign state machine the way the
+    bridge reports it: the trial stays pending, the cell waits with the reason in the status,
+    and --max-outage ends the run."""
+    from pegimp_ros.campaign.config import CampaignConfig
+    from pegimp_ros.campaign.plan import build_plan
+    from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
+    from pegimp_ros.campaign.store import CampaignStore
+
+    cfg = CampaignConfig(campaign_id="h", pegs=("square",), design="uniform", count=2,
+                         output_dir=str(tmp_path / "campaign"), seed=4)
+    now = [0.0]
+    server = FakeServer(ServerOptions(halted=HALT_REASON))
+    try:
+        with SunriseBackend(port=server.port, connect_timeout_s=10.0) as backend, \
+                CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+            run = CampaignRun(store, ("",), 10.0, max_retries=0, clock=lambda: now[0],
+                              max_outage_s=60.0, wall_clock=lambda: 1e9 + now[0])
+            while not run.stopped_by_outage:
+                (dispatch,) = run.next_dispatches_for(("",))
+                report = backend.run_trial(TrialRequest(dispatch.trial.trial_id, "square",
+                                                        dispatch.trial.parameters))
+                run.on_result("", AttemptResult(dispatch.trial.trial_id, dispatch.attempt,
+                                                report.outcome, report.detail,
+                                                started=report.started))
+                (waiting,) = run.waiting()
+                assert f"robot halted: {HALT_REASON}" in waiting.reason, waiting
+                now[0] += waiting.retry_in_s + 0.01
+                run.on_tick()
+            assert not store.finished   # nothing recorded, least of all a success
+            assert any("--max-outage" in notice for notice in run.notices), run.notices
+    finally:
+        server.stop()

@@ -12,7 +12,10 @@ the plain-Java part of the application behaves as documented. It has not run on 
 from __future__ import annotations
 
 import math
+import os
 import re
+import shutil
+import subprocess
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -52,6 +55,26 @@ def classes(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_application_compiles_against_the_stubs_without_warnings(classes: Path) -> None:
     for name in ("PegimpTrialApp", "TrialServer", "TrialSequence", "RobotLimits"):
         assert (classes / "pegimp" / "sunrise" / f"{name}.class").is_file()
+
+
+#: The Eclipse compiler (Debian package ``ecj``), as Sunrise Workbench compiles; scripts/setup
+#: installs it. In CI a missing ecj is a failure, not a skip.
+ECJ = shutil.which("ecj")
+
+
+@pytest.mark.skipif(ECJ is None and not os.environ.get("CI"),
+                    reason="ecj not found (apt-get install ecj; scripts/setup installs it)")
+def test_the_eclipse_compiler_builds_the_application_at_java_7(tmp_path: Path) -> None:
+    """Workbench compiles with the Eclipse compiler: source and target 1.7 against the stubs,
+    every warning an error."""
+    assert ECJ is not None, "ecj not found: scripts/setup installs it (apt-get install ecj)"
+    done = subprocess.run(
+        [ECJ, "-1.7", "-proc:none", "-encoding", "US-ASCII", "-failOnWarning",
+         "-d", str(tmp_path), "-sourcepath", str(SUNRISE / "stubs"),
+         *(str(source) for source in sorted((SUNRISE / "src").rglob("*.java")))],
+        capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert (tmp_path / "pegimp" / "sunrise" / "PegimpTrialApp.class").is_file()
 
 
 def _java_constants(name: str) -> dict[str, float]:

@@ -68,7 +68,7 @@ def _dry_run(classes: Path, *args: str, env: dict[str, str] | None = None) -> \
                    if k not in ("PEGIMP_SUNRISE_SECRET", "PEGIMP_SUNRISE_SECRET_FILE")}
     environment.update(env if env is not None else {"PEGIMP_SUNRISE_SECRET": TEST_SECRET})
     return subprocess.run(["java", "-cp", str(classes), "pegimp.sunrise.DryRunExecutor",
-                           "--port", "0", *args], capture_output=True, text=True, timeout=60,
+                           "--port", "0", *args], capture_output=True, text=True, timeout=20,
                           env=environment)
 
 
@@ -215,11 +215,16 @@ def test_a_bind_address_that_listens_on_every_interface_is_refused(
 
 
 def test_the_resolved_bind_address_is_logged(classes: Path) -> None:
-    server = JavaServer(classes, ServerOptions(), extra=("--bind", "localhost"))
+    process = subprocess.Popen(
+        ["java", "-cp", str(classes), "pegimp.sunrise.DryRunExecutor", "--port", "0", "--bind",
+         "localhost"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
-        assert any("listening on 127.0.0.1:" in line for line in server.log), server.log
+        assert process.stdout is not None
+        first = process.stdout.readline()   # the dry run's first line is the listening line
     finally:
-        server.stop()
+        process.kill()
+        process.wait(timeout=20)
+    assert re.fullmatch(r"pegimp trial server listening on 127\.0\.0\.1:\d+\n", first), first
 
 
 # --- 5. no or a bad secret: one line, exit 2 --------------------------------------------------

@@ -1,6 +1,8 @@
 // FRI interop probe: KUKA FRI Client SDK client (ClientApplication + LBRClient defaults) that
 // logs session state and quality; built by scripts/interop_fri against an SDK built outside the
-// repository. Exit 0 when it saw MONITORING_READY with quality GOOD or better.
+// repository. Exit 0 when it saw MONITORING_READY with quality GOOD or better. Its window of
+// argv[1] seconds starts when the first datagram arrives (the first step() returns), so a
+// controller that starts late under load does not eat into it.
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
@@ -31,8 +33,10 @@ int main(int argc, char** argv) {
   double seconds = argc > 1 ? atof(argv[1]) : 3.0;
   Probe client; UdpConnection connection; ClientApplication app(connection, client);
   app.connect(30200, NULL);
+  bool ok = app.step();   // blocks until the first datagram (the script bounds it with timeout)
   time_t end = time(NULL) + (time_t)seconds;
-  bool ok = true;
+  printf("SDK client: first datagram received, window of %g s starts\n", seconds);
+  fflush(stdout);
   while (time(NULL) < end) { ok = app.step(); if (!ok) { printf("SDK client: step failed\n"); }
     if (client.robotState().getSessionState() == IDLE && client.best_state >= 2) break; }
   app.disconnect();

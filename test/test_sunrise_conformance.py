@@ -593,7 +593,8 @@ def test_the_pc_reports_a_halted_robot_as_an_outage_never_as_success(
                 assert not report.started   # the campaign keeps the trial and waits
                 assert f"robot halted: {HALT_REASON}" in report.detail, report.detail
             assert backend.robot_state == "halted"
-        logged = [r.getMessage() for r in caplog.records if "robot halted" in r.getMessage()]
+        logged = [r.getMessage() for r in caplog.records
+                  if r.name.endswith("backend") and "robot halted" in r.getMessage()]
         assert len(logged) == 1 and HALT_REASON in logged[0], logged   # once, not per trial
     finally:
         server.stop()

@@ -98,22 +98,21 @@ public final class TrialServer {
      */
     static InetAddress resolveBindAddress(String text) {
         String trimmed = text == null ? "" : text.trim();
+        String refused = "bind address must be the controller's own interface address, not '"
+                + Protocol.text(trimmed) + "'";
         if (trimmed.length() == 0) {
-            throw new IllegalArgumentException("bind address is empty: give the controller's "
-                    + "own interface address");
+            throw new IllegalArgumentException(refused + " (empty)");
         }
         InetAddress address;
         try {
             address = InetAddress.getByName(trimmed);
         } catch (IOException e) {
-            throw new IllegalArgumentException("bind address '" + Protocol.text(trimmed)
-                    + "' does not resolve: " + e.getMessage(), e);
+            throw new IllegalArgumentException(refused + " (does not resolve: " + e.getMessage()
+                    + ")", e);
         }
         if (address.isAnyLocalAddress() || address.isMulticastAddress()) {
-            throw new IllegalArgumentException("bind address must be the controller's own "
-                    + "interface address, not '" + Protocol.text(trimmed) + "' ("
-                    + address.getHostAddress() + (address.isAnyLocalAddress()
-                    ? ": every interface)" : ": multicast)"));
+            throw new IllegalArgumentException(refused + " (" + address.getHostAddress()
+                    + (address.isAnyLocalAddress() ? ": every interface)" : ": multicast)"));
         }
         return address;
     }

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import socket
 import subprocess
 import threading
@@ -77,6 +78,7 @@ def test_hammering_run_right_after_result_never_runs_two_trials(server: Server) 
         open_trials: set[int] = set()
         concurrent = accepted = busy = 0
         foreign_samples = 0
+        inside = 0   # the Java dry run's own count of trials in execute() at once
         rid += 1
         client.send(run_line(rid))
         pending = {rid}
@@ -98,6 +100,8 @@ def test_hammering_run_right_after_result_never_runs_two_trials(server: Server) 
                         foreign_samples += 1
                 elif verb == "RESULT":
                     open_trials.discard(number)
+                    counted = re.search(r"; max concurrent trials: (\d+);", line)
+                    inside = max(inside, int(counted.group(1))) if counted else inside
                 elif verb == "ERROR":
                     assert line.split(" ")[2] == "busy", line
                     busy += 1
@@ -110,8 +114,11 @@ def test_hammering_run_right_after_result_never_runs_two_trials(server: Server) 
     print(f"\n[{server.kind}] hammering: {HAMMER_TRIES} tries, {accepted} trials accepted, "
           f"{busy} busy, {concurrent} concurrent, {foreign_samples} foreign samples")
     assert concurrent == 0 and foreign_samples == 0, (concurrent, foreign_samples)
-    if isinstance(server, FakeServer):  # seen from inside as well: never two trial threads
+    # Seen from inside as well: never two trial threads.
+    if isinstance(server, FakeServer):
         assert server.server.max_concurrent_trials == 1
+    else:
+        assert inside == 1, inside
     # Both paths ran: trials were accepted and the second RUN of a pair was refused busy.
     assert accepted >= HAMMER_TRIES and busy > 0, (accepted, busy)
 

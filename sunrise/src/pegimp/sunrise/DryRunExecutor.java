@@ -3,6 +3,7 @@ package pegimp.sunrise;
 import java.util.ArrayList;
 import java.util.List;
 import java.util.Locale;
+import java.util.concurrent.atomic.AtomicInteger;
 
 import com.kuka.common.ThreadInterruptedException;
 import com.kuka.common.ThreadUtil;
@@ -34,6 +35,9 @@ public final class DryRunExecutor implements TrialExecutor {
     private final TrialSequence.Step forceAt;
     private final TrialSequence.Step interruptAt;
     private final boolean interruptInPause;
+    /** Trials in execute() now, and the most there ever were at once (server side: 1). */
+    private final AtomicInteger running = new AtomicInteger();
+    private final AtomicInteger maxConcurrent = new AtomicInteger();
 
     public DryRunExecutor(double durationS, double timeScale, TrialSequence.Step abortAt,
                           TrialSequence.Step failAt, TrialSequence.Step forceAt,
@@ -55,6 +59,11 @@ public final class DryRunExecutor implements TrialExecutor {
     @Override
     public Outcome execute(Protocol.TrialSpec spec, SampleSink sink, AbortFlag abort)
             throws Exception {
+        int now = running.incrementAndGet();
+        int most = maxConcurrent.get();
+        while (now > most && !maxConcurrent.compareAndSet(most, now)) {
+            most = maxConcurrent.get();
+        }
         DryArm arm = new DryArm(abort);
         TrialSequence sequence = new TrialSequence(arm);
         Outcome result;
@@ -62,10 +71,11 @@ public final class DryRunExecutor implements TrialExecutor {
             result = sequence.run(spec, sink, abort);
         } finally {
             Thread.interrupted();  // the injected interrupt belongs to this trial only
+            running.decrementAndGet();
         }
         String detail = result.detail + (result.detail.length() > 0 ? "; " : "")
-                + "motions left running: " + arm.leftRunning() + "; dry run: "
-                + sequence.journal();
+                + "motions left running: " + arm.leftRunning() + "; max concurrent trials: "
+                + maxConcurrent.get() + "; dry run: " + sequence.journal();
         return new Outcome(result.outcome, result.depthM, result.finalZM, result.durationS,
                 result.breakCondition, detail);
     }

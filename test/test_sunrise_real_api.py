@@ -336,3 +336,67 @@ def test_the_stubs_stay_free_of_kuka_files() -> None:
         assert path.suffix in ("", ".java", ".md"), path   # sources only, no jars or classes
         if path.suffix == ".java":
             assert not re.search(r"Copyright.*KUKA", path.read_text(), re.IGNORECASE), path
+
+
+# --- the sequence's other branches and its limits, in the dry run ---------------------------------
+def _fields(result: str) -> tuple[list[str], list[str]]:
+    assert result.startswith("RESULT "), result
+    return result.split(" "), result.split("dry run: ")[1].split()
+
+
+@pytest.mark.parametrize("force, stopped", [(80.0, False), (80.1, True)])
+def test_the_force_limit_is_above_80_n_not_at_it(classes: Path, force: float,
+                                                 stopped: bool) -> None:
+    fields, journal = _fields(_trial(classes, "--force-at", "insert", "--force-n", repr(force)))
+    if stopped:
+        assert fields[2] == "aborted" and fields[8] == "limit_force", fields
+        # Stopped half way down the 20 mm insertion: 20 + 2 + 6 + 10 mm moved down, lifted back.
+        assert "insert!" in journal and journal[journal.index("insert!") + 1] == "lift=38.0"
+    else:
+        assert fields[2] != "aborted" and "insert!" not in journal, fields
+
+
+@pytest.mark.parametrize("step", ["approach", "insert"])
+def test_leaving_the_workspace_box_stops_the_motion_and_the_lift(classes: Path,
+                                                                step: str) -> None:
+    result = _trial(classes, "--drift-at", step)
+    fields, journal = _fields(result)
+    assert fields[2] == "aborted" and fields[8] == "limit_workspace", result
+    assert f"{step}!" in journal, journal
+    # The lift starts outside the box too: it is stopped at once by the same limit.
+    assert "lift stopped: TCP outside the workspace box" in result, result
+    assert "motions left running: none" in result
+
+
+def test_the_lift_never_exceeds_max_lift_mm(classes: Path) -> None:
+    fields, journal = _fields(_trial(classes, "--insert-depth-mm", "150"))
+    # 20 + 2 + 6 + 150 mm = 178 mm down, inside the 200 mm box: the lift stops at 175 mm.
+    assert "lift=175.0" in journal, journal
+    assert fields[2] in ("success", "partial", "failure"), fields
+
+
+def test_a_short_run_timeout_ends_the_trial_as_timeout(classes: Path) -> None:
+    server = JavaServer(classes, ServerOptions(duration_s=1.0))
+    try:
+        with LineClient(server.port) as client:
+            client.hello()
+            client.send(run_line(1, timeout_s="0.3"))
+            assert client.line() == "ACCEPTED 1 1"
+            result = ""
+            while not result.startswith("RESULT "):
+                result = client.line(timeout_s=30.0) or ""
+    finally:
+        server.stop()
+    fields, journal = _fields(result)
+    assert fields[2] == "aborted" and fields[8] == "timeout", result
+    assert any(entry.endswith("!") for entry in journal), journal
+    assert "motions left running: none" in result
+
+
+def test_a_failing_lift_is_reported_and_cancelled(classes: Path) -> None:
+    result = _trial(classes, "--lift-throws", "true")
+    fields, _ = _fields(result)
+    # The motions ended; the lift failed: the trial is aborted with break "lift".
+    assert fields[2] == "aborted" and fields[8] == "lift", result
+    assert "lift failed: java.lang.IllegalStateException: dry run: force sensor failed" in result
+    assert "motions left running: none" in result   # the failed lift was cancelled

@@ -35,6 +35,14 @@ public final class DryRunExecutor implements TrialExecutor {
     private final TrialSequence.Step forceAt;
     private final TrialSequence.Step interruptAt;
     private final boolean interruptInPause;
+    /** Force the {@code --force-at} step reaches, N (default: twice the limit). */
+    double injectedForceN = 2.0 * RobotLimits.MAX_FORCE_N;
+    /** The TCP drifts 150 mm in +x during this step (out of the workspace box), null: never. */
+    TrialSequence.Step driftAt;
+    /** How deep the insertion goes, mm. */
+    double insertDepthMm = INSERT_DEPTH_MM;
+    /** Reading the force fails (an unchecked exception) while the lift runs. */
+    boolean liftThrows;
     /** Trials in execute() now, and the most there ever were at once (server side: 1). */
     private final AtomicInteger running = new AtomicInteger();
     private final AtomicInteger maxConcurrent = new AtomicInteger();
@@ -133,7 +141,7 @@ public final class DryRunExecutor implements TrialExecutor {
                     to = alignGoalMm();
                     break;
                 case INSERT:
-                    to[2] -= INSERT_DEPTH_MM;
+                    to[2] -= insertDepthMm;
                     fired = "insert force " + TrialSequence.INSERT_FORCE_N + " N (dry run)";
                     break;
                 case HOLD:
@@ -159,6 +167,9 @@ public final class DryRunExecutor implements TrialExecutor {
 
         @Override
         public double forceN() {
+            if (liftThrows && current != null && current.step == TrialSequence.Step.LIFT) {
+                throw new IllegalStateException("dry run: force sensor failed during the lift");
+            }
             return force;
         }
 
@@ -229,6 +240,7 @@ public final class DryRunExecutor implements TrialExecutor {
             private final String fired;
             private boolean cancelled;
             private String error;
+            private boolean drifted;
 
             DryMotion(TrialSequence.Step step, double[] from, double[] to, long startNs,
                       long lengthNs, String fired) {
@@ -252,8 +264,14 @@ public final class DryRunExecutor implements TrialExecutor {
                 for (int i = 0; i < 3; i++) {
                     tcp[i] = from[i] + s * (to[i] - from[i]);
                 }
-                force = step == forceAt && s >= 0.5 ? 2.0 * RobotLimits.MAX_FORCE_N
-                        : Math.abs(forceZ());
+                if (step == driftAt && s >= 0.5) {
+                    tcp[0] += 150.0;  // pushed sideways, out of the workspace box (and stays)
+                    drifted = true;
+                }
+                if (drifted) {
+                    tcp[0] = Math.max(tcp[0], from[0] + 150.0);
+                }
+                force = step == forceAt && s >= 0.5 ? injectedForceN : Math.abs(forceZ());
                 if (step == failAt && s >= 0.5) {
                     error = "dry run: injected motion error in " + step.name().toLowerCase();
                 }
@@ -357,7 +375,9 @@ public final class DryRunExecutor implements TrialExecutor {
      * trial time), {@code --time-scale X} (0: as fast as possible), {@code --client-timeout S},
      * {@code --handshake-timeout S}, {@code --write-timeout S}, {@code --abort-at STEP},
      * {@code --fail-at STEP}, {@code --force-at STEP}, {@code --interrupt-at STEP} (or {@code pause}:
-     * the contact pause); after a motion
+     * the contact pause), {@code --force-n N} (the force of {@code --force-at}),
+     * {@code --drift-at STEP} (the TCP leaves the workspace box), {@code --insert-depth-mm D}
+     * (20), {@code --lift-throws true} (the force reading fails during the lift); after a motion
      * error the server is halted (as on the robot) until {@code --resume-after-s S} plays the
      * operator's resume S s later ({@code --on-motion-error continue} does not halt;
      * {@code --halted TEXT} starts halted); a simulated FRI session (no UDP) with
@@ -392,6 +412,10 @@ public final class DryRunExecutor implements TrialExecutor {
         String forceAt;
         String interruptAt;
         double resumeAfterS = -1.0;
+        double forceN = 2.0 * RobotLimits.MAX_FORCE_N;
+        String driftAt;
+        double insertDepthMm = INSERT_DEPTH_MM;
+        boolean liftThrows;
         String halted;
         String friIp;
         int friPeriod = 5;
@@ -433,6 +457,14 @@ public final class DryRunExecutor implements TrialExecutor {
                 o.forceAt = value;
             } else if (key.equals("--interrupt-at")) {
                 o.interruptAt = value;
+            } else if (key.equals("--force-n")) {
+                o.forceN = Double.parseDouble(value);
+            } else if (key.equals("--drift-at")) {
+                o.driftAt = value;
+            } else if (key.equals("--insert-depth-mm")) {
+                o.insertDepthMm = Double.parseDouble(value);
+            } else if (key.equals("--lift-throws")) {
+                o.liftThrows = Boolean.parseBoolean(value);
             } else if (key.equals("--resume-after-s")) {
                 o.resumeAfterS = Double.parseDouble(value);
             } else if (key.equals("--on-motion-error")) {
@@ -488,9 +520,13 @@ public final class DryRunExecutor implements TrialExecutor {
                 System.err.flush();
             }
         };
-        final TrialServer server = new TrialServer(config, new DryRunExecutor(o.duration,
-                o.scale, step(o.abortAt), step(o.failAt), step(o.forceAt), o.interruptAt),
-                log);
+        DryRunExecutor executor = new DryRunExecutor(o.duration, o.scale, step(o.abortAt),
+                step(o.failAt), step(o.forceAt), o.interruptAt);
+        executor.injectedForceN = o.forceN;
+        executor.driftAt = step(o.driftAt);
+        executor.insertDepthMm = o.insertDepthMm;
+        executor.liftThrows = o.liftThrows;
+        final TrialServer server = new TrialServer(config, executor, log);
         if (o.halted != null) {
             server.halt(o.halted);
         }

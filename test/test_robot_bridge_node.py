@@ -45,7 +45,10 @@ def robot_side(request):
     from pegimp_ros.robot.sunrise.fake_server import FakeSunriseServer
 
     with FakeSunriseServer(seed=3, time_scale=0.0, wrench_rate_hz=50.0) as server:
-        yield [Parameter("backend", value="sunrise"), Parameter("port", value=server.port)], server
+        # A generous silence limit: the fake server shares this process (and a loaded
+        # machine) with the bridge; losing the link is tested in test_sunrise_faults.py.
+        yield [Parameter("backend", value="sunrise"), Parameter("port", value=server.port),
+               Parameter("read_timeout_s", value=10.0)], server
 
 
 @pytest.fixture

@@ -619,6 +619,7 @@ def test_a_campaign_waits_for_a_halted_robot_and_max_outage_applies(tmp_path: Pa
     bridge reports it: the trial stays pending, the cell waits with the reason in the status,
     and --max-outage ends the run."""
     from pegimp_ros.campaign.config import CampaignConfig
+    from pegimp_ros.campaign.notices import NoticeKind
     from pegimp_ros.campaign.plan import build_plan
     from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
     from pegimp_ros.campaign.store import CampaignStore
@@ -644,6 +645,7 @@ def test_a_campaign_waits_for_a_halted_robot_and_max_outage_applies(tmp_path: Pa
                 now[0] += waiting.retry_in_s + 0.01
                 run.on_tick()
             assert not store.finished   # nothing recorded, least of all a success
-            assert any("--max-outage" in notice for notice in run.notices), run.notices
+            assert any(notice.kind is NoticeKind.OUTAGE_STOP and "--max-outage" in notice.text()
+                           for notice in run.notices), run.notices
     finally:
         server.stop()

@@ -100,14 +100,14 @@ def _trial(classes: Path, *extra: str, time_scale: float = 0.0) -> str:
 
 
 # --- 1. an interrupt while a motion is queued -----------------------------------------------------
-@pytest.mark.parametrize("time_scale", [0.0, 0.2])
-@pytest.mark.parametrize("step", [*STEPS, "pause"])
+@pytest.mark.parametrize(("step", "time_scale"), [
+    *((step, scale) for step in STEPS for scale in (0.0, 0.2)),
+    ("pause", 0.2),   # the contact pause is a real sleep: it runs once, at a non-zero scale
+])
 def test_an_interrupt_cancels_the_queued_motion_and_queues_nothing_after_it(
         classes: Path, step: str, time_scale: float) -> None:
     """Sunrise's sleep turns an interrupt into an unchecked exception (the stub does the same,
     and the dry-run arm sleeps through it): the motion is cancelled, no lift is queued."""
-    if step == "pause" and time_scale == 0.0:
-        pytest.skip("the pause scenario runs once, with real sleeps")
     result = _trial(classes, "--interrupt-at", step, time_scale=time_scale)
     fields = result.split(" ")
     assert fields[0] == "RESULT" and fields[2] == "aborted" and fields[8] == "abort", result

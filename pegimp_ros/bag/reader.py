@@ -14,6 +14,7 @@ from mcap.exceptions import McapError
 from mcap.reader import McapReader, make_reader
 from mcap.records import Channel, Schema
 
+from pegimp_ros.bag.check import ChunkDamage, FileCheck, check_file, damage_hint, read_summary
 from pegimp_ros.bag.errors import NotABagError
 from pegimp_ros.bag.metadata import METADATA_FILE
 from pegimp_ros.bag.msgdef import MessageDefinition
@@ -113,12 +114,18 @@ class BagReader:
                         f"{file} was not closed properly (recording killed?); run "
                         f"`pegimp bag recover {file.parent}` first")
                 stream = self._stack.enter_context(open(file, "rb"))  # noqa: SIM115 - the stack closes it
-                reader = make_reader(stream)
+                reader = make_reader(stream, validate_crcs=True)
                 try:
                     header = reader.get_header()
-                    summary = reader.get_summary()
                 except (McapError, ValueError, EOFError) as error:
                     raise NotABagError(f"{file} is not a readable MCAP file: {error}") from error
+                try:
+                    summary = read_summary(stream)
+                    reader.get_summary()
+                except (ChunkDamage, McapError, ValueError, EOFError) as error:
+                    raise NotABagError(
+                        f"{file}: the summary (index) is damaged: {error}; "
+                        f"{damage_hint(file.parent)}") from error
                 if header.profile != "ros2":
                     raise NotABagError(f"{file} is MCAP with profile {header.profile!r}, not ros2")
                 if summary is None:
@@ -160,8 +167,26 @@ class BagReader:
                 ends.append(summary.statistics.message_end_time)
         return (min(starts), max(ends)) if starts else (0, 0)
 
+    def check(self) -> list[FileCheck]:
+        """Check every chunk of every file (:func:`pegimp_ros.bag.check.check_file`); the files
+        with damage, with each damaged chunk named."""
+        return [check for check in (check_file(f) for f in self.files) if not check.ok]
+
+    def damage_error(self) -> NotABagError | None:
+        """A one-line error naming the first damaged chunk, with what to run; None if sound."""
+        damaged = self.check()
+        if not damaged:
+            return None
+        directory = self.path if self.path.is_dir() else self.path.parent
+        return NotABagError(f"{self.path} is damaged: {damaged[0].describe()}; "
+                            f"{damage_hint(directory)}")
+
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-        """Yield messages of ``topics`` (all by default) in log-time order across files."""
+        """Yield messages of ``topics`` (all by default) in log-time order across files.
+
+        Chunk CRCs are checked as chunks are read; a damaged chunk raises a NotABagError
+        naming it (chunks without a CRC are checked by :meth:`check` only).
+        """
         wanted = list(topics) if topics is not None else None
 
         def one(reader: McapReader) -> Iterator[tuple[int, int, BagMessage]]:
@@ -175,7 +200,8 @@ class BagReader:
                                              key=lambda item: (item[0], item[1])):
                 yield message
         except (McapError, ValueError, EOFError) as error:
-            raise NotABagError(f"{self.path}: damaged data: {error}") from error
+            raise self.damage_error() or NotABagError(
+                f"{self.path}: damaged data: {error}") from error
 
     def close(self) -> None:
         """Close the files; idempotent."""

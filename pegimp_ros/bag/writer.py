@@ -117,7 +117,7 @@ class BagWriter:
             raise BagError(f"cannot create {self.directory / name}: {error.strerror}") from error
         writer = Writer(stream, chunk_size=self._chunk_size, compression=self._compression_type,
                         index_types=IndexType.ALL, use_chunking=True, use_statistics=True,
-                        use_summary_offsets=True, enable_crcs=False)
+                        use_summary_offsets=True, enable_crcs=True)
         writer.start(profile="ros2", library=LIBRARY)
         info = FileInfo(name)
         self._files.append(info)

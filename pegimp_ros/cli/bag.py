@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 from pegimp_ros.cli.main import CommandError, plural
 
 if TYPE_CHECKING:
+    from pegimp_ros.bag.check import FileCheck
     from pegimp_ros.bag.reader import BagReader
 
 
@@ -21,14 +22,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Tools for the project's bags: rosbag2 (Jazzy) MCAP directories.")
     commands = parser.add_subparsers(dest="bag_command", metavar="BAG_COMMAND", required=True)
 
-    info = commands.add_parser("info", help="summarise a bag (the stand-in for ros2 bag info)")
+    info = commands.add_parser(
+        "info", help="summarise a bag (the stand-in for ros2 bag info)",
+        description="Summarise a bag and check every chunk (CRC, index); a damaged chunk is "
+                    "named and the command ends with exit code 2.")
     info.add_argument("bag", type=Path, help="bag directory or .mcap file")
     info.set_defaults(handler=_info)
 
     recover = commands.add_parser(
-        "recover", help="rebuild a bag whose recording was killed",
-        description="Keep every complete message of unfinished MCAP files, write indexed "
-                    "files and metadata.yaml; the originals stay as <file>.mcap.orig.")
+        "recover", help="rebuild a bag whose recording was killed or whose file is damaged",
+        description="Keep every complete message of unfinished MCAP files and every sound "
+                    "chunk of damaged ones (a chunk whose CRC or index check fails is left "
+                    "out and reported), write indexed files and metadata.yaml; the "
+                    "originals stay as <file>.mcap.orig.")
     recover.add_argument("bag", type=Path, help="bag directory (the folder holding the .mcap "
                                                 "files)")
     recover.set_defaults(handler=_recover)
@@ -97,9 +103,26 @@ def _info(args: argparse.Namespace) -> int:
             messages = plural(topic.message_count, "message")
             lines.append(f"  {topic.name} | {topic.type} | {messages} | "
                          f"cdr | offered QoS: {qos}")
-        lines += _fri_lines(reader)
+        damaged = reader.check()
+        lines += _damage_lines(damaged) if damaged else _fri_lines(reader)
     print("\n".join(lines))
+    if damaged:
+        error = reader.damage_error()
+        raise CommandError(str(error))
     return 0
+
+
+def _damage_lines(damaged: list[FileCheck]) -> list[str]:
+    """Each damaged chunk (or summary) of the bag, one line each."""
+    chunks = sum(len(check.damaged) for check in damaged)
+    lines = [f"Damaged:           {plural(chunks, 'chunk')}"
+             + (f", {plural(len(damaged), 'file')} with a damaged summary"
+                if any(c.summary_damage for c in damaged) else "")]
+    for check in damaged:
+        if check.summary_damage:
+            lines.append(f"  {check.describe()}")
+        lines += [f"  {chunk.describe()}" for chunk in check.damaged]
+    return lines
 
 
 #: Topic name endings of the FRI monitor's streams (any namespace).
@@ -148,9 +171,15 @@ def _recover(args: argparse.Namespace) -> int:
         if item.was_complete:
             print(f"{item.path.name}: complete, {plural(item.messages, 'message')} "
                   "(kept as it is)")
-        else:
-            print(f"{item.path.name}: rebuilt with {plural(item.messages, 'message')} "
-                  f"(original kept as {item.backup.name if item.backup else '-'})")
+            continue
+        loss = item.describe_loss()
+        print(f"{item.path.name}: rebuilt with {plural(item.messages, 'message')}"
+              f"{'; ' + loss if loss else ''} "
+              f"(original kept as {item.backup.name if item.backup else '-'})")
+        for chunk in item.lost:
+            print(f"  left out: {chunk.describe()}")
+        if item.stopped_by:
+            print(f"  stopped reading {item.stopped_by}")
     print(f"{args.bag}: {plural(report.messages, 'message')}, metadata.yaml written")
     return 0
 
@@ -178,6 +207,9 @@ def _play(args: argparse.Namespace) -> int:
 
     reader = _open(args.bag)
     with reader:
+        damage = reader.damage_error()
+        if damage is not None:
+            raise CommandError(str(damage))
         names = list(reader.topics) if not args.topics else args.topics
         unknown = [t for t in names if t not in reader.topics]
         if unknown:

@@ -3,7 +3,8 @@
 Types come from the definitions embedded in the bag (the installed ``pegimp_msgs`` for a bag
 without them); messages are taken in the bag's time order (ties keep the recorded order). A
 bag directory without metadata.yaml (left by a killed recording) is read from its finished
-MCAP files; an MCAP file that was never finished is an error naming ``pegimp bag recover``.
+MCAP files; an MCAP file that was never finished, or one with a damaged chunk, is an error
+naming the chunk and ``pegimp bag recover``.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Final, Protocol, cast
 
+from pegimp_ros.bag.check import check_file, damage_hint
 from pegimp_ros.bag.errors import NotABagError
 from pegimp_ros.bag.metadata import METADATA_FILE
 from pegimp_ros.bag.reader import is_complete, storage_files
@@ -75,7 +77,8 @@ def pegimp_typestore() -> Typestore:
 def bag_sources(path: Path) -> list[Path]:
     """What to open for a bag: the directory, or its MCAP files when metadata.yaml is missing.
 
-    :raises RecordsError: for an MCAP file that was never finished, naming the
+    :raises RecordsError: for an MCAP file that was never finished or has a damaged chunk
+        (CRC, decompression, index: :mod:`pegimp_ros.bag.check`), naming the chunk and the
         ``pegimp bag recover`` command that repairs its bag directory.
     """
     try:
@@ -93,6 +96,13 @@ def bag_sources(path: Path) -> list[Path]:
             raise RecordsError(
                 f"{file} was not closed properly (recording killed?); repair it with "
                 f"`pegimp bag recover {file.parent}`, then read {path} again")
+        try:
+            check = check_file(file)
+        except NotABagError as error:
+            raise RecordsError(str(error)) from error
+        if not check.ok:
+            raise RecordsError(f"{path} is damaged: {check.describe()}; "
+                               f"{damage_hint(file.parent)}")
     if path.is_file() or (path / METADATA_FILE).is_file():
         return [path]
     return files

@@ -100,18 +100,20 @@ def test_histogram_fits_use_observed_range_and_find_the_papers_stiffness_trends(
         for column, name in enumerate(PARAMETER_NAMES):
             fit = results["histogram_fits"][peg][name]
             values = trials.x[mask, column]
-            assert fit["edges"][0] == values.min() and fit["edges"][-1] == values.max()
-            assert len(fit["edges"]) == 11
+            if name.startswith("k_"):
+                assert fit["edges"][0] == values.min() and fit["edges"][-1] == values.max()
+                assert len(fit["edges"]) == 11
             assert sum(fit["trials"]) == 5249
             assert sum(fit["successes"]) == DEV_SUCCESSES[peg]
         # The paper: success rises with vertical and rotational-x stiffness for every peg.
         for name in ("k_z", "k_c"):
             fit = results["histogram_fits"][peg][name]
             assert fit["slope"] > 0 and fit["p"] < 0.05, (peg, name, fit["slope"], fit["p"])
-    # Damping takes nine values (0.1 steps) in ten bins: one bin is empty and left out.
+    # Damping takes nine values (0.1 steps): one bin per value, centred on it, none empty.
     zeta = results["histogram_fits"]["square"]["zeta_t"]
-    assert zeta["trials"].count(0) == 1 and zeta["n"] == 9
-    assert None in zeta["rate"]
+    assert zeta["centres"] == pytest.approx([0.1 * i for i in range(1, 10)])
+    assert zeta["trials"].count(0) == 0 and zeta["n"] == 9
+    assert None not in zeta["rate"]
 
 
 def test_pca_vaf_and_random_subset_test(results: dict[str, Any]) -> None:

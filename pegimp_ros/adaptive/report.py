@@ -225,10 +225,17 @@ def write_adaptive_figures(summary: dict[str, Any], out: Path) -> list[Path]:
     return paths
 
 
+#: Marker, fill and label of each outcome on the feasibility map: filled, with a black edge,
+#: so that each shows on dark and on light (yellow) parts of the map alike.
+MAP_MARKERS: Final = ((0.0, "X", "white", "failure"), (1.0, "o", "white", "partial"),
+                      (2.0, "*", "red", "success"))
+
+
 def _map_figure(peg: str, feasibility: dict[str, Any], path: Path) -> Path:
     from pegimp_ros.analysis.figures import _figure, _save
 
-    figure = _figure(5.6, 4.4, right=0.88)
+    # The legend sits below the map: inside it would cover a corner (often the success one).
+    figure = _figure(5.6, 4.6, right=0.88, bottom=0.2)
     axes = figure.add_subplot()
     a, b = feasibility["axes"]
     image = axes.pcolormesh(feasibility["grid"][0], feasibility["grid"][1],
@@ -237,18 +244,17 @@ def _map_figure(peg: str, feasibility: dict[str, Any], path: Path) -> Path:
     figure.colorbar(image, ax=axes, label="predicted success")
     points = np.asarray(feasibility["trials"]["x"]).reshape(-1, 2)
     value = np.asarray(feasibility["trials"]["outcome_value"])
-    for level, marker, label in ((0.0, "x", "failure"), (1.0, "o", "partial"),
-                                 (2.0, "*", "success")):
+    for level, marker, fill, label in MAP_MARKERS:
         chosen = value == level
         if chosen.any():
-            style = ({"c": "white"} if marker == "x" else
-                     {"c": "white" if level < 2 else "red", "edgecolors": "k"})
-            axes.scatter(points[chosen, 0], points[chosen, 1], marker=marker, s=18,
-                         linewidths=0.6, label=label, **style)
+            axes.scatter(points[chosen, 0], points[chosen, 1], marker=marker, s=30 if
+                         marker == "*" else 22, c=fill, edgecolors="black", linewidths=0.7,
+                         label=label)
     axes.set_xlabel(f"{a} ({UNITS[a]})" if UNITS[a] else a)
     axes.set_ylabel(f"{b} ({UNITS[b]})" if UNITS[b] else b)
     axes.set_title(f"{peg}: final feasibility map")
-    axes.legend(loc="upper right", fontsize=7)
+    axes.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, fontsize=7,
+                frameon=False)
     return _save(figure, path)
 
 

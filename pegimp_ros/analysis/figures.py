@@ -14,6 +14,13 @@ from pegimp_ros.core.impedance import PARAMETER_NAMES, UNITS
 DPI = 110
 PEG_COLOURS = {"triangle": "tab:blue", "square": "tab:orange", "hexagon": "tab:green",
                "cylinder": "tab:red", "all": "tab:gray"}
+#: Lines of all pegs together: black and dashed, under the pegs' lines (never hiding one).
+ALL_LINE: Mapping[str, Any] = {"color": "black", "ls": "--", "zorder": 1.5}
+
+
+def _line_style(peg: str) -> dict[str, Any]:
+    """Colour (and for "all" dash and drawing order) of a peg's line."""
+    return dict(ALL_LINE) if peg == "all" else {"color": PEG_COLOURS.get(peg), "zorder": 2}
 
 
 def _figure(width: float, height: float, **adjust: float) -> Any:
@@ -24,6 +31,17 @@ def _figure(width: float, height: float, **adjust: float) -> Any:
     figure.subplots_adjust(**{"left": 0.1, "right": 0.97, "bottom": 0.13, "top": 0.88,
                               **adjust})
     return figure
+
+
+def _keep_ylabel_inside(figure: Any, axes: Any, margin_px: float = 4.0) -> None:
+    """Widen the left margin until the y label (beside tick labels of any width) fits."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(figure).get_renderer()
+    left = axes.yaxis.label.get_window_extent(renderer).x0
+    if left < margin_px:
+        shift = (margin_px - left) / figure.bbox.width
+        figure.subplots_adjust(left=figure.subplotpars.left + shift)
 
 
 def _save(figure: Any, path: Path) -> Path:
@@ -83,7 +101,7 @@ def histogram_fits(peg: str, fits: Mapping[str, HistogramFit], path: Path) -> Pa
         widths = np.diff(fit.edges)
         rate = np.nan_to_num(fit.rate) * 100.0
         axes.bar(fit.centres, rate, widths * 0.9, color=PEG_COLOURS.get(peg, "tab:gray"),
-                 alpha=0.6)
+                 alpha=0.6, zorder=1)
         empty = fit.trials == 0  # no trial in the bin: no rate (unlike a rate of 0%)
         if empty.any():
             axes.plot(fit.centres[empty], np.zeros(int(empty.sum())), "x", color="0.3", ms=5,
@@ -94,8 +112,9 @@ def histogram_fits(peg: str, fits: Mapping[str, HistogramFit], path: Path) -> Pa
             axes.plot(xs, 100.0 * (line.intercept + line.slope * xs), color="black", lw=1.2)
             band = line.band(xs)
             if band is not None:
+                # Under the bars: the band must not grey them out.
                 axes.fill_between(xs, 100.0 * band[0], 100.0 * band[1], color="black",
-                                  alpha=0.15, lw=0)
+                                  alpha=0.15, lw=0, zorder=0.5)
             r2 = "n/a" if line.r2 is None else f"{line.r2:.2f}"
             p = "p n/a" if line.p is None else "p " + format_p(line.p, relation=True)
             axes.set_title(f"{name}: R² = {r2}, {p}", fontsize=9)
@@ -119,8 +138,8 @@ def vaf(pcas: Mapping[str, PcaResult], path: Path) -> Path:
     for peg, result in pcas.items():
         values = result.vaf
         pcs = np.arange(1, values.size + 1)
-        left.plot(pcs, values, marker="o", label=peg, color=PEG_COLOURS.get(peg))
-        right.plot(pcs, np.cumsum(values), marker="o", label=peg, color=PEG_COLOURS.get(peg))
+        left.plot(pcs, values, marker="o", label=peg, **_line_style(peg))
+        right.plot(pcs, np.cumsum(values), marker="o", label=peg, **_line_style(peg))
     left.set_xlabel("principal component")
     left.set_ylabel("VAF (%)")
     left.set_title("VAF per PC (successes, raw units)")
@@ -189,7 +208,8 @@ def random_subsets(tests: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
     for axes, peg in zip(panels, pegs):
         test = tests[peg]
         axes.hist(test["random_slopes"], bins=30, color="lightgray", edgecolor="gray")
-        axes.axvline(test["success_slope"], color=PEG_COLOURS.get(peg, "black"), lw=2)
+        colour = "black" if peg == "all" else PEG_COLOURS.get(peg, "black")
+        axes.axvline(test["success_slope"], color=colour, lw=2)
         p = "n/a" if test["p"] is None else format_p(test["p"], relation=True)
         rank = "" if test.get("rank_p") is None else f", rank p = {test['rank_p']:.2g}"
         axes.set_title(f"{peg}: t-test p {p}{rank}", fontsize=9)
@@ -197,27 +217,28 @@ def random_subsets(tests: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
         axes.set_ylabel("random subsets", fontsize=8)
         axes.xaxis.set_major_locator(MaxNLocator(5))
         axes.tick_params(labelsize=7)
-    figure.suptitle("Successes (coloured line) vs random subsets of equal size (grey)",
-                    fontsize=10)
+    figure.suptitle("Successes (vertical line; black for all pegs) vs random subsets of equal "
+                    "size (grey bars)", fontsize=10)
     return _save(figure, path)
 
 
 def silhouettes(kmeans: Mapping[str, Mapping[str, Any]], path: Path) -> Path:
     """Mean silhouette (squared Euclidean) against k, per peg; the best k marked."""
-    figure = _figure(6.5, 4.0)
+    figure = _figure(6.5, 4.0, left=0.13)
     axes = figure.add_subplot()
     for peg, result in kmeans.items():
         ks = [int(k) for k in result["silhouette"]]
         values = [result["silhouette"][str(k)] for k in ks]
-        axes.plot(ks, values, marker="o", label=f"{peg} (k={result['best_k']})",
-                  color=PEG_COLOURS.get(peg))
+        style = _line_style(peg)
+        axes.plot(ks, values, marker="o", label=f"{peg} (k={result['best_k']})", **style)
         if result["best_k"] is not None:
             axes.plot([result["best_k"]], [result["silhouette"][str(result["best_k"])]],
-                      marker="*", ms=14, color=PEG_COLOURS.get(peg))
+                      marker="*", ms=14, color=style["color"], zorder=style["zorder"])
     axes.set_xlabel("k")
-    axes.set_ylabel("mean silhouette (squared Euclidean)")
+    axes.set_ylabel("mean silhouette\n(squared Euclidean)")
     axes.set_title("K-means on successful trials")
     axes.legend(fontsize=8)
+    _keep_ylabel_inside(figure, axes)
     return _save(figure, path)
 
 

@@ -6,10 +6,10 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, TextIO, TypeVar
 
 import numpy as np
 
@@ -27,6 +27,7 @@ RESULTS_FORMAT = "pegimp-analysis/2"
 DEFAULT_PREDICTED_SAMPLES = 1000
 #: Seed offsets so that each peg's random draws are independent of the others.
 _PEG_STREAM = {name: index for index, name in enumerate((*PEGS, "all"))}
+_Value = TypeVar("_Value")
 
 
 @dataclass(frozen=True)
@@ -307,26 +308,36 @@ def _p(value: float | None) -> str:
     return "n/a" if value is None else figures.format_p(value, digits=3)
 
 
+def shown(groups: Mapping[str, _Value]) -> dict[str, _Value]:
+    """The groups a reader is shown: without ``all`` when it would only repeat the one peg
+    (``results.json`` keeps it)."""
+    if sum(1 for name in groups if name != "all") == 1:
+        return {name: value for name, value in groups.items() if name != "all"}
+    return dict(groups)
+
+
 def write_figures(results: dict[str, Any], extra: dict[str, Any], out: Path,
                   seed: int) -> list[Path]:
     """Draw every figure into ``out``; return their paths."""
-    paths = [figures.success_rates(results["success_rate"], out / "success_rates.png")]
-    for peg, fits in extra["hist"].items():
+    paths = [figures.success_rates(shown(results["success_rate"]), out / "success_rates.png")]
+    for peg, fits in shown(extra["hist"]).items():
         paths.append(figures.histogram_fits(peg, fits, out / f"histograms_{peg}.png"))
-    if extra["pca"]:
-        paths.append(figures.vaf(extra["pca"], out / "pca_vaf.png"))
-    for peg, result in extra["pca"].items():
+    pcas = shown(extra["pca"])
+    if pcas:
+        paths.append(figures.vaf(pcas, out / "pca_vaf.png"))
+    for peg, result in pcas.items():
         part: TrialTable = extra["groups"][peg]
         paths.append(figures.projection(peg, result, part.x[part.success],
                                         part.x[~part.success], out / f"pca_projection_{peg}.png",
                                         seed=seed))
-    if any(t["success_slope"] is not None for t in results["random_subset"].values()):
-        paths.append(figures.random_subsets(results["random_subset"], out / "random_subsets.png"))
-    clustered = {p: k for p, k in results["kmeans"].items() if k["best_k"] is not None}
+    subsets = shown(results["random_subset"])
+    if any(t["success_slope"] is not None for t in subsets.values()):
+        paths.append(figures.random_subsets(subsets, out / "random_subsets.png"))
+    clustered = {p: k for p, k in shown(results["kmeans"]).items() if k["best_k"] is not None}
     if clustered:
         paths.append(figures.silhouettes(clustered, out / "kmeans_silhouette.png"))
-    for peg, labels in extra["labels"].items():
-        if peg in extra["pca"]:
+    for peg, labels in shown(extra["labels"]).items():
+        if peg in pcas:
             part = extra["groups"][peg]
             paths.append(figures.clusters(peg, extra["pca"][peg], part.x[part.success], labels,
                                           out / f"kmeans_clusters_{peg}.png"))
@@ -351,6 +362,10 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
              f"with {settings['kmeans_replicates']} replicates. "
              f"Runtime {elapsed_s:.1f} s. Every number is in `results.json` "
              "(null = undefined for these data).", ""]
+    pegs = [name for name in results["success_rate"] if name != "all"]
+    if len(pegs) == 1:
+        lines += [f"One peg only ({pegs[0]}): the tables and figures leave out the `all` rows, "
+                  "which would repeat it (`results.json` keeps them).", ""]
     lines += _success_rate_section(results, figure_names)
     lines += _histogram_section(results, figure_names)
     lines += _pca_section(results, figure_names)
@@ -366,7 +381,7 @@ def _success_rate_section(results: dict[str, Any], figure_names: list[str]) -> l
              "| peg | trials | successes | partials | failures | success rate | "
              "success-or-partial rate | aborted | rejected |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for peg, row in results["success_rate"].items():
+    for peg, row in shown(results["success_rate"]).items():
         excluded = results["excluded"].get(peg, {"aborted": 0, "rejected": 0})
         lines.append(f"| {peg} | {row['trials']} | {row['successes']} | {row['partials']} | "
                      f"{row['failures']} | {_fmt(row['rate'], percent=True)} | "
@@ -389,12 +404,13 @@ def _success_rate_section(results: dict[str, Any], figure_names: list[str]) -> l
     lines += [""]
     if "success_rates.png" in figure_names:
         lines += ["![success rates](success_rates.png)", ""]
+    categories = shown(results["category_successes"])
     lines += ["Successes per design category (small/medium/large, the paper's bins):", "",
-              "| parameter | " + " | ".join(results["category_successes"]) + " |",
-              "|---|" + "---|" * len(results["category_successes"])]
+              "| parameter | " + " | ".join(categories) + " |",
+              "|---|" + "---|" * len(categories)]
     for name in PARAMETER_NAMES:
         cells = ["/".join(map(str, c[name])) if c[name] is not None else "n/a"
-                 for c in results["category_successes"].values()]
+                 for c in categories.values()]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines + [""]
 
@@ -405,7 +421,7 @@ def _histogram_section(results: dict[str, Any], figure_names: list[str]) -> list
              f"{results['settings']['bins']} equal-width bins between each parameter's "
              "observed min and max; rate = successes / trials per bin (fraction); the line is "
              "fitted to (bin centre in the parameter's units, rate); p tests a zero slope.", ""]
-    for peg, fits in results["histogram_fits"].items():
+    for peg, fits in shown(results["histogram_fits"]).items():
         lines += [f"### {peg}", "", "| parameter | R² | slope (1/unit) | p |", "|---|---|---|---|"]
         for name in PARAMETER_NAMES:
             fit = fits[name]
@@ -422,7 +438,7 @@ def _pca_section(results: dict[str, Any], figure_names: list[str]) -> list[str]:
     lines = ["## 3. PCA of the successful trials (raw units, mean-centred)", "",
              "| peg | successes | VAF PC1..PC8 (%) | VAF3 (%) | success slope | random slope "
              "(mean ± sd) | t | p | rank p |", "|---|---|---|---|---|---|---|---|---|"]
-    for peg, result in results["pca"].items():
+    for peg, result in shown(results["pca"]).items():
         test = results["random_subset"][peg]
         vaf = " / ".join(f"{v:.1f}" for v in result["vaf"]) if result["vaf"] else "n/a"
         random_slope = ("n/a" if test["random_slope_mean"] is None else
@@ -445,7 +461,7 @@ def _kmeans_section(results: dict[str, Any], figure_names: list[str]) -> list[st
     """Section 4: the k-means clusters of the successes."""
     lines = ["", "## 4. K-means clusters of the successful trials", "",
              "| peg | best k | mean silhouette at best k | cluster sizes |", "|---|---|---|---|"]
-    for peg, result in results["kmeans"].items():
+    for peg, result in shown(results["kmeans"]).items():
         best = result["best_k"]
         score = result["silhouette"].get(str(best)) if best is not None else None
         lines.append(f"| {peg} | {best if best is not None else 'n/a'} | {_fmt(score)} | "
@@ -458,7 +474,8 @@ def _manova_section(results: dict[str, Any]) -> list[str]:
     """Section 5: the MANOVA dimension test of the clusters."""
     lines = ["", "## 5. One-way MANOVA of the clusters (MATLAB manova1 dimension test)", "",
              "| peg | d | Wilks' Λ | chi² | dof | p |", "|---|---|---|---|---|---|"]
-    for peg, result in results["manova"].items():
+    manova = shown(results["manova"])
+    for peg, result in manova.items():
         if not result.get("dimensions"):
             lines.append(f"| {peg} | n/a | n/a | n/a | n/a | {result.get('note', 'n/a')} |")
         for row in result.get("dimensions", []):
@@ -466,7 +483,7 @@ def _manova_section(results: dict[str, Any]) -> list[str]:
                          f"{_fmt(row['chi2'], 1)} | {row['dof']} | {_p(row['p'])} |")
     return lines + [
         "", "Estimated dimension of the cluster means (smallest d not rejected at 5%): " +
-        ", ".join(f"{peg} {r.get('dimension')}" for peg, r in results["manova"].items()), ""]
+        ", ".join(f"{peg} {r.get('dimension')}" for peg, r in manova.items()), ""]
 
 
 def _predicted_section(results: dict[str, Any], figure_names: list[str]) -> list[str]:

@@ -101,10 +101,29 @@ class HistogramFit:
                 "successes": [int(s) for s in self.successes], "rate": rate}
 
 
+def level_edges(values: np.ndarray, bins: int) -> np.ndarray | None:
+    """Edges of one bin per level, centred on it, for values on an evenly spaced grid of
+    fewer than ``bins`` levels from their min to their max (the damping ratios' 0.1 steps;
+    a level without trials keeps its empty bin); None for any other values."""
+    levels = np.unique(values)
+    if levels.size < 2:
+        return None
+    steps = np.diff(levels)
+    step = float(steps.min())
+    multiples = steps / step
+    count = int(round((levels[-1] - levels[0]) / step)) + 1
+    if count >= bins or not np.allclose(multiples, np.round(multiples), rtol=0.0, atol=1e-6):
+        return None
+    return levels[0] + step * (np.arange(count + 1) - 0.5)
+
+
 def histogram_fit(values: np.ndarray, success: np.ndarray, bins: int = 10) -> HistogramFit:
     """Bin ``values`` into ``bins`` equal-width bins between their min and max; fit the rate.
 
-    The rate of a bin is successes / trials in it (the last bin includes the maximum, as in
+    Values on an evenly spaced grid of fewer than ``bins`` levels (the design's nine damping
+    ratios; see :func:`level_edges`) get one bin per level, centred on it, instead:
+    equal-width bins would leave some bins empty and put centres between the levels. The rate
+    of a bin is successes / trials in it (the last bin includes the maximum, as in
     :func:`numpy.histogram`). The line is fitted to (bin centre in the parameter's units,
     rate as a fraction), over bins that hold at least one trial.
 
@@ -121,8 +140,12 @@ def histogram_fit(values: np.ndarray, success: np.ndarray, bins: int = 10) -> Hi
         zeros = np.zeros(bins, dtype=np.int64)
         return HistogramFit(edges, zeros, zeros, LinearFit(None, None, None, None, None, 0))
     low, high = float(values.min()), float(values.max())
-    edges = np.linspace(low, high, bins + 1) if high > low else np.linspace(low - 0.5, low + 0.5,
-                                                                            bins + 1)
+    levels = level_edges(values, bins)
+    if levels is not None:
+        edges = levels
+    else:
+        edges = np.linspace(low, high, bins + 1) if high > low else np.linspace(
+            low - 0.5, low + 0.5, bins + 1)
     trials, _ = np.histogram(values, bins=edges)
     successes, _ = np.histogram(values[success], bins=edges)
     result = HistogramFit(edges, trials.astype(np.int64), successes.astype(np.int64),

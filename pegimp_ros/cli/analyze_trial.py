@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from pegimp_ros.cli.main import CommandError, plural
@@ -24,7 +25,10 @@ def plot_one_trial(source: Path, trial_id: int, out: Path) -> int:
     out.mkdir(parents=True, exist_ok=True)
     path = plot_trial(streams, out / f"trial_{trial_id}.png")
     span = (streams.end_ns - streams.start_ns) / 1e9
-    print(f"trial {trial_id} ({span:.2f} s): {plural(len(streams.external), 'external torque')}"
+    robot = (f"{streams.duration_s:.2f} s on the robot, " if math.isfinite(streams.duration_s)
+             else "")
+    print(f"trial {trial_id} ({robot}{span:.2f} s recorded): "
+          f"{plural(len(streams.external), 'external torque')}"
           f", {plural(len(streams.bridge_wrench), 'bridge wrench sample')}, "
           f"{plural(len(streams.fri_wrench), 'FRI wrench sample')}; figure: {path}")
     return 0

@@ -419,8 +419,10 @@ def _histogram_section(results: dict[str, Any], figure_names: list[str]) -> list
     """Section 2: the histogram fits of each peg (Fig. 4)."""
     lines = ["## 2. Success-rate histograms with linear fits (Fig. 4, appendix tables)", "",
              f"{results['settings']['bins']} equal-width bins between each parameter's "
-             "observed min and max; rate = successes / trials per bin (fraction); the line is "
-             "fitted to (bin centre in the parameter's units, rate); p tests a zero slope.", ""]
+             "observed min and max (a parameter on an evenly spaced grid of fewer levels, such "
+             "as the damping ratios, gets one bin per level, centred on it); rate = successes / "
+             "trials per bin (fraction); the line is fitted to (bin centre in the parameter's "
+             "units, rate); p tests a zero slope.", ""]
     for peg, fits in shown(results["histogram_fits"]).items():
         lines += [f"### {peg}", "", "| parameter | R² | slope (1/unit) | p |", "|---|---|---|---|"]
         for name in PARAMETER_NAMES:

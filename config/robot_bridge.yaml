@@ -1,12 +1,12 @@
 # robot_bridge parameters (ros__parameters format).
 #   ros2 run pegimp_ros robot_bridge --ros-args --params-file config/robot_bridge.yaml
-#   pegimp run robot_bridge --ros-args --params-file config/robot_bridge.yaml
+#   pegimp run robot_bridge --ros-args --params-file $(pegimp config-path robot_bridge)
 # For several cells start one bridge per namespace: --ros-args -r __ns:=/cell1 ...
 # (the "/**" key applies these values in any namespace).
 # The parameters are the registry's (pegimp_ros/robot/registry.py): `backend`, then the options
 # each backend class declares (its `options`), then the bridge's own. `pegimp run robot_bridge
 # --help` lists them all with the backends that take each; the bridge ignores the options of
-# the backends not chosen.
+# the backends not chosen, and refuses a name it does not declare.
 /**:
   ros__parameters:
     backend: sim            # a name in robot/registry.py BACKENDS: sim | sunrise | replay | physics

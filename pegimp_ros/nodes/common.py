@@ -2,22 +2,28 @@
 
 from __future__ import annotations
 
+import difflib
 import os
+import re
 import signal
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Final
 
 import rclpy
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
 )
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -128,7 +134,44 @@ def declare_parameters(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, 
             raise NodeParameterError(
                 f"parameter {spec.name} = {value!r} is not one of {', '.join(spec.choices)}")
         values[spec.name] = value
+    refuse_unknown_overrides(node)
     return values
+
+
+def parameter_overrides(node: Node) -> list[str]:
+    """The names of the parameter overrides that apply to ``node``, as rcl matched them.
+
+    ``-p NAME:=VALUE`` and the ``--params-file`` sections of the node's name (its full name,
+    ``/**`` and the other wildcards), plus the ``parameter_overrides`` given to the node.
+    rclpy (Jazzy) keeps them in ``Node._parameter_overrides`` and has no public accessor for
+    them (rclcpp's is ``get_parameter_overrides()``).
+    """
+    return sorted(getattr(node, "_parameter_overrides", {}))
+
+
+def refuse_unknown_overrides(node: Node) -> None:
+    """Refuse overrides of parameters that ``node`` has not declared (a typo would otherwise
+    be ignored silently and the node start on its defaults).
+
+    Declared means by the node's parameter table or by rclpy itself (``use_sim_time``,
+    ``start_type_description_service``).
+
+    :raises NodeParameterError: naming each unknown parameter and the nearest declared one.
+    """
+    known = sorted(node.get_parameters_by_prefix(""))
+    unknown = [name for name in parameter_overrides(node) if not node.has_parameter(name)]
+    if not unknown:
+        return
+
+    def described(name: str) -> str:
+        nearest = difflib.get_close_matches(name, known, n=1)
+        return f"{name!r}" + (f" (did you mean {nearest[0]!r}?)" if nearest else "")
+
+    hint = ("" if all(difflib.get_close_matches(n, known, n=1) for n in unknown)
+            else f" (known: {', '.join(known)})")
+    raise NodeParameterError(
+        f"{node.get_name()}: unknown parameter{'s' if len(unknown) > 1 else ''} "
+        f"{', '.join(described(n) for n in unknown)}{hint}")
 
 
 HELP_FLAGS: Final = ("-h", "--help")
@@ -255,6 +298,85 @@ def _install_stop_signals() -> dict[int, Any]:
     return previous
 
 
+def params_files(args: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths among the ROS arguments (``--ros-args`` ... ``--``)."""
+    words, files, ros = list(args), [], False
+    for index, word in enumerate(words):
+        if word == "--ros-args":
+            ros = True
+        elif word == "--":
+            ros = False
+        elif ros and word == "--params-file" and index + 1 < len(words):
+            files.append(words[index + 1])
+    return files
+
+
+def check_params_file(path: str) -> None:
+    """Refuse a params file that cannot be read or is not YAML, naming the file and why.
+
+    :raises NodeParameterError: in one line.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as error:
+        raise NodeParameterError(f"params file {path}: {error.strerror or error}") from error
+    except UnicodeDecodeError as error:
+        raise NodeParameterError(f"params file {path}: not UTF-8 text ({error})") from error
+    try:
+        yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        mark = getattr(error, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        raise NodeParameterError(f"params file {path}: not valid YAML: {problem}{where}") \
+            from error
+
+
+_RCL_PARAMS_FILE: Final = re.compile(r"Couldn't parse params file: '--params-file (.*)'\. "
+                                     r"Error: (.*)")
+
+
+def _rcl_reason(error: Exception) -> str:
+    """rcl's reason for refusing the ROS arguments, without its source locations."""
+    text = str(error).removeprefix("failed to initialize rcl: ")
+    text = re.sub(r", at /\S+:\d+", "", text).strip()
+    match = _RCL_PARAMS_FILE.match(text)
+    if match:
+        return f"params file {match.group(1)}: {match.group(2)}"
+    return f"bad ROS arguments: {text}"
+
+
+def init_ros(args: Sequence[str] | None) -> None:
+    """``rclpy.init`` with the node's arguments; refused arguments are one line.
+
+    Each ``--params-file`` is checked first (readable, YAML); what rcl still refuses (a file
+    that is not in the ``ros__parameters`` layout, a bad ``-p`` rule) it also logs to stderr,
+    so stderr is held while it parses and that log line dropped when it refuses.
+
+    :raises NodeParameterError: naming the file (or argument) and why.
+    """
+    words = list(args) if args is not None else list(sys.argv)
+    for path in params_files(words):
+        check_params_file(path)
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            # rclpy's own SIGINT handler would shut the context down before the node can report
+            # what it was doing (an aborted trial); KeyboardInterrupt lets destroy_node() publish.
+            rclpy.init(args=words, signal_handler_options=SignalHandlerOptions.NO)
+        except _rclpy.RCLError as error:
+            raise NodeParameterError(_rcl_reason(error)) from error
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        held.seek(0)
+        logged = held.read()
+    if logged:
+        os.write(2, logged)
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
@@ -279,10 +401,11 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         executable = os.path.basename((list(args) if args is not None else sys.argv)[0] or "node")
         sys.stdout.write(format_parameters(executable, summary, parameters))
         return 0
-    # rclpy's own SIGINT handler would shut the context down before the node can report what
-    # it was doing (e.g. an aborted trial); KeyboardInterrupt lets destroy_node() publish first.
-    rclpy.init(args=list(args) if args is not None else None,
-               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        init_ros(args)
+    except NodeParameterError as error:
+        print(f"[ERROR] {error}", file=sys.stderr)
+        return exit_now_if_child(2)
     node: Node | None = None
     previous = _install_stop_signals()
     watch_parent()

@@ -97,6 +97,19 @@ def test_file_designs_csv_yaml_and_authors_txt(tmp_path):
     assert np.allclose(x, rows) and pegs == ["hexagon", "hexagon"]
 
 
+def test_a_design_csv_with_a_bom_reads_as_without(tmp_path):
+    """Excel's "CSV UTF-8" starts with a byte order mark; its first column is still k_x."""
+    text = "k_x,k_y,k_z,k_a,k_b,k_c,zeta_t,zeta_r\n100,200,900,10,100,150,0.2,0.8\n"
+    plain, excel = tmp_path / "plain.csv", tmp_path / "excel.csv"
+    plain.write_text(text, encoding="utf-8")
+    excel.write_text(text, encoding="utf-8-sig")
+    assert excel.read_bytes().startswith(b"\xef\xbb\xbf")
+    x, pegs = read_design_file(excel)
+    assert np.array_equal(x, read_design_file(plain)[0]) and pegs is None
+    plan = build_plan(config(tmp_path, design="file", design_file=str(excel)))
+    assert [trial.parameters.k_x for trial in plan] == [100.0]
+
+
 def test_file_design_plan_checks_pegs_and_ranges(tmp_path):
     path = tmp_path / "sets.csv"
     path.write_text("peg,k_x,k_y,k_z,k_a,k_b,k_c,zeta_t,zeta_r\n"

@@ -27,9 +27,10 @@ def run_cli(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[s
                           env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
 
 
-def write_design(path: Path, rows: int, bad_row: int | None = None) -> Path:
+def write_design(path: Path, rows: int, bad_row: int | None = None,
+                 encoding: str = "utf-8") -> Path:
     low, high = renderable_bounds()
-    with open(path, "w", newline="") as handle:
+    with open(path, "w", encoding=encoding, newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(PARAMETER_NAMES)
         for index in range(rows):
@@ -47,7 +48,7 @@ def snapshot(directory: Path) -> dict[str, bytes]:
 
 def test_bad_design_creates_nothing_and_a_rerun_records_into_bag(tmp_path: Path) -> None:
     bad = write_design(tmp_path / "bad.csv", 4, bad_row=2)
-    good = write_design(tmp_path / "good.csv", 4)
+    good = write_design(tmp_path / "good.csv", 4, encoding="utf-8-sig")  # as Excel saves it
     out = tmp_path / "new_campaign"
     base = ["campaign", "--peg", "square", "--design", "file", "--out", str(out),
             "--no-progress", "--no-predictor"]

@@ -223,6 +223,21 @@ def test_a_torn_last_line_of_results_csv_is_skipped(tmp_path: Path) -> None:
     assert path.read_text().endswith("\n"), "repair cuts the torn line off"
 
 
+def test_files_saved_with_a_bom_read_as_without(tmp_path: Path) -> None:
+    """Excel saves CSV (and re-saves the authors' txt files) as UTF-8 with a byte order mark."""
+    results = [Result(0, "square", 0, Outcome.SUCCESS), Result(1, "square", 1, Outcome.FAILURE)]
+    plain = write_ledger(tmp_path / "plain", results)
+    excel = write_ledger(tmp_path / "excel", results)
+    excel.write_bytes(b"\xef\xbb\xbf" + excel.read_bytes())
+    assert read_results(excel) == read_results(plain)
+    assert_same(read_table(excel.parent), read_table(plain.parent))
+    txt = tmp_path / "parameters_square.txt"
+    write_paper_file(txt, SETS, np.array([True, False] * 2 + [True]), np.ones(5, dtype=bool))
+    expected = read_table(txt)
+    txt.write_bytes(b"\xef\xbb\xbf" + txt.read_bytes())
+    assert_same(read_table(txt), expected)
+
+
 @pytest.mark.parametrize("make, message", [
     (lambda p: p / "missing", "does not exist"),
     (lambda p: p, "holds neither parameters_<peg>.txt files, a results.csv nor a rosbag2 bag"),

@@ -241,7 +241,7 @@ def read_runs(directory: Path) -> list[dict[str, int | str]]:
     if not path.is_file():
         return []
     runs: list[dict[str, int | str]] = []
-    with open(path, encoding="utf-8", newline="") as handle:
+    with open(path, encoding="utf-8-sig", newline="") as handle:
         for row in csv.DictReader(handle):
             try:
                 runs.append({"started_at": row["started_at"],

@@ -96,7 +96,7 @@ def read_design_file(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str
                 raise DesignError(f"{path}: expected a list of mappings (optionally under "
                                   "'trials:') with the 8 parameters")
         elif suffix == ".csv":
-            with open(path, encoding="utf-8", newline="") as handle:
+            with open(path, encoding="utf-8-sig", newline="") as handle:  # Excel writes a BOM
                 rows = list(csv.DictReader(handle))
         else:
             raise DesignError(f"design file {path}: unknown format {suffix!r} "

@@ -283,7 +283,7 @@ def _header(path: Path) -> tuple[str, ...]:
     """The column names in the first line of a CSV file (empty when it has none)."""
     if not path.exists():
         return ()
-    with open(path, encoding="utf-8", newline="") as handle:
+    with open(path, encoding="utf-8-sig", newline="") as handle:
         first = handle.readline()
     return tuple(next(csv.reader([first]), [])) if first.endswith("\n") else ()
 

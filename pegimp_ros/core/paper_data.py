@@ -111,7 +111,7 @@ def read_paper_file(path: str | os.PathLike[str], peg: str | None = None) -> Pap
     path = Path(path)
     peg = validate_peg(peg) if peg is not None else peg_from_filename(path)
     try:
-        lines = path.read_text(encoding="ascii").splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()
     except (OSError, UnicodeDecodeError) as error:
         raise PaperDataError(f"cannot read {path}: {error}") from error
     if not lines:

@@ -87,7 +87,7 @@ def read_complete_lines(path: Path, repair: bool = False) -> str:
             with open(path, "r+b") as handle:
                 handle.truncate(cut)
         data = data[:cut]
-    return data.decode("utf-8", errors="replace")
+    return data.decode("utf-8-sig", errors="replace")  # a BOM (Excel) is no column name
 
 
 def _ledger(path: Path, repair: bool = False) -> csv.DictReader:

@@ -168,6 +168,32 @@ def test_bad_campaign_configs_fail_fast(tmp_path, args, message):
     assert not (tmp_path / "bad" / "logs").exists()  # failed before any node was started
 
 
+def test_a_garbled_results_row_on_resume_is_one_line_and_frees_the_directory(tmp_path):
+    from pegimp_ros.campaign.lock import CampaignLock
+
+    out = tmp_path / "garbled"
+    base = ["campaign", "--peg", "square", "--design", "uniform", "--count", "4",
+            "--out", str(out), "--no-progress", "--no-predictor", "--no-record"]
+    assert run_cli(*base, "--limit", "2").returncode == 0
+    path = out / RESULTS_FILE
+    good = path.read_text()
+    lines = good.splitlines(keepends=True)
+    fields = lines[2].split(",")
+    fields[11] = "two"  # the attempts column of the second trial (line 3)
+    path.write_text("".join([*lines[:2], ",".join(fields), *lines[3:]]))
+    logs = sorted((out / "logs").iterdir())
+    completed = run_cli(*base, "--resume", timeout=60.0)
+    assert completed.returncode == 2, completed.stdout + completed.stderr
+    assert completed.stderr.strip().splitlines() == [
+        f"pegimp campaign: error: {path}: unreadable row 3: invalid literal for int() with "
+        "base 10: 'two'"]
+    assert sorted((out / "logs").iterdir()) == logs  # refused before any node started
+    CampaignLock.acquire(out, wait_s=0.0, use_inherited=False).release()
+    path.write_text(good)
+    assert run_cli(*base, "--resume").returncode == 0
+    assert sorted(results(out)) == [0, 1, 2, 3]
+
+
 def test_mismatched_resume_is_refused(tmp_path):
     out = tmp_path / "mismatch"
     base = ["campaign", "--peg", "square", "--design", "uniform", "--out", str(out),

@@ -320,14 +320,22 @@ def read_attempts(path: Path, repair: bool = False) -> dict[int, int]:
 
 
 def check_resumable(config: CampaignConfig) -> None:
-    """Check, without changing anything, that ``config`` may resume its directory.
+    """Check, without changing anything, that ``config`` may resume its directory: the same
+    configuration, and a plan, ledger and attempts log that read back.
 
-    :raises CampaignConfigError: the directory holds another configuration's campaign.
+    :raises CampaignConfigError: the directory holds another configuration's campaign, or a
+        file of it cannot be read (naming the file and row).
     """
     directory = Path(config.output_dir)
     campaign_file = directory / CAMPAIGN_FILE
     if campaign_file.exists():
         _check_same_campaign(_read_campaign_file(campaign_file), config, directory)
+        read_plan(directory / TRIALS_FILE)
+        try:
+            read_results(directory / RESULTS_FILE)
+        except RecordsError as error:
+            raise CampaignConfigError(str(error)) from error
+        read_attempt_rows(directory / ATTEMPTS_FILE)
     elif (directory / RESULTS_FILE).exists():
         raise CampaignConfigError(
             f"{directory / RESULTS_FILE} exists without {CAMPAIGN_FILE}: it belongs to another "

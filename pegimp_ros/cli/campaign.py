@@ -152,6 +152,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     from pegimp_ros.campaign.lock import CampaignLockedError
     from pegimp_ros.campaign.run import check_can_start, lock_directory
     from pegimp_ros.campaign.run import run_campaign as run
+    from pegimp_ros.records.errors import RecordsError
 
     config = _config_from_args(args)
     _check_options(args)
@@ -165,7 +166,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     try:
         settings = _run_settings(args, config)
         return run(config, settings, lock, _open_monitor)
-    except CellProcessError as error:
+    except (CellProcessError, RecordsError) as error:
         raise CommandError(str(error)) from error
     finally:
         lock.release()

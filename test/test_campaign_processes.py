@@ -168,6 +168,33 @@ def test_bad_campaign_configs_fail_fast(tmp_path, args, message):
     assert not (tmp_path / "bad" / "logs").exists()  # failed before any node was started
 
 
+def test_resume_dir_alone_continues_a_renamed_copy_as_configured(tmp_path):
+    import shutil
+
+    import yaml
+
+    first = tmp_path / "first"
+    created = run_cli("campaign", "--peg", "cylinder", "--design", "uniform", "--count", "6",
+                      "--seed", "3", "--wrench-rate-hz", "20", "--max-retries", "4",
+                      "--out", str(first), "--limit", "2", "--no-progress", "--no-predictor",
+                      "--no-record")
+    assert created.returncode == 0, created.stderr
+    copy = tmp_path / "copied_elsewhere"
+    shutil.copytree(first, copy)
+    refused = run_cli("campaign", "--resume", str(copy), "--count", "7", timeout=60.0)
+    assert refused.returncode == 2
+    assert "(count: 6 there, 7 now)" in refused.stderr
+    resumed = run_cli("campaign", "--resume", str(copy), "--no-progress")
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    assert "campaign first: 6 trials recorded" in resumed.stdout  # the id of campaign.yaml
+    assert sorted(results(copy)) == list(range(6)) and sorted(results(first)) == [0, 1]
+    # The options beyond the configuration are the first run's (options.yaml), not defaults.
+    bridge = yaml.safe_load((copy / "params" / "robot_bridge.yaml").read_text())
+    assert bridge["/robot_bridge"]["ros__parameters"]["wrench_rate_hz"] == 20.0
+    scheduler = yaml.safe_load((copy / "params" / "trial_scheduler.yaml").read_text())
+    assert scheduler["/trial_scheduler"]["ros__parameters"]["max_retries"] == 4
+
+
 def test_a_garbled_results_row_on_resume_is_one_line_and_frees_the_directory(tmp_path):
     from pegimp_ros.campaign.lock import CampaignLock
 

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pegimp_ros.cli import campaign_fri, campaign_remote
+from pegimp_ros.cli import campaign_fri, campaign_remote, campaign_resume
 from pegimp_ros.cli._arguments import add_backend_arguments, backend_values
 from pegimp_ros.cli.campaign_adaptive import (
     adaptive_config_fields,
@@ -52,14 +52,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_adaptive_options(parser)
     campaign_remote.add_options(parser)
     campaign_fri.add_options(parser)
+    campaign_resume.track_given(parser)
     parser.set_defaults(handler=run_campaign)
 
 
 def _add_design_options(parser: argparse.ArgumentParser) -> None:
     """What runs: pegs, design, sets, repeats, limit and seed."""
-    parser.add_argument("--peg", action="append", required=True,
+    parser.add_argument("--peg", action="append",
                         help="peg to run (repeat for several): triangle square hexagon cylinder "
-                             "(required)")
+                             "(required, but by --resume DIR; default: none)")
     parser.add_argument("--design", default="paper",
                         help="paper | uniform | file | suggested | adaptive (default paper)")
     parser.add_argument("--count", type=int, default=0,
@@ -106,12 +107,17 @@ def _add_trial_options(parser: argparse.ArgumentParser) -> None:
 def _add_output_options(parser: argparse.ArgumentParser) -> None:
     """Where results go, resuming, and the optional nodes (recorder, predictor) and display."""
     parser.add_argument("--campaign-id", default="",
-                        help="name of the campaign (default: the name of --out)")
-    parser.add_argument("--out", required=True,
+                        help="name of the campaign (default: the name of --out; resumed: the "
+                             "one in campaign.yaml)")
+    parser.add_argument("--out",
                         help="campaign directory: results.csv, attempts.csv, bag/ (bag_1/ ... "
-                             "after --resume), logs/, params/ (required)")
-    parser.add_argument("--resume", action="store_true",
-                        help="continue the campaign in --out (same configuration)")
+                             "after --resume), logs/, params/ (required, but by --resume DIR; "
+                             "default: none)")
+    parser.add_argument("--resume", nargs="?", const="", default=None, metavar="DIR",
+                        help="continue the campaign in DIR (or --out): its configuration and "
+                             "id from DIR/campaign.yaml, the last run's other options from "
+                             "DIR/options.yaml; an option given again must agree with the "
+                             "configuration (default: a new campaign)")
     parser.add_argument("--no-record", action="store_true",
                         help="do not record a bag (default: record)")
     parser.add_argument("--no-predictor", action="store_true",
@@ -154,6 +160,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     from pegimp_ros.campaign.run import run_campaign as run
     from pegimp_ros.records.errors import RecordsError
 
+    campaign_resume.resolve(args)
     config = _config_from_args(args)
     _check_options(args)
     try:
@@ -164,6 +171,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     except (CampaignConfigError, CampaignLockedError) as error:
         raise CommandError(str(error)) from error
     try:
+        campaign_resume.write_options(args, Path(config.output_dir))
         settings = _run_settings(args, config)
         return run(config, settings, lock, _open_monitor)
     except (CellProcessError, RecordsError) as error:

@@ -60,7 +60,7 @@ def _add_design_options(parser: argparse.ArgumentParser) -> None:
     """What runs: pegs, design, sets, repeats, limit and seed."""
     parser.add_argument("--peg", action="append",
                         help="peg to run (repeat for several): triangle square hexagon cylinder "
-                             "(required, but by --resume DIR; default: none)")
+                             "(required unless --resume DIR; default: none)")
     parser.add_argument("--design", default="paper",
                         help="paper | uniform | file | suggested | adaptive (default paper)")
     parser.add_argument("--count", type=int, default=0,
@@ -111,7 +111,7 @@ def _add_output_options(parser: argparse.ArgumentParser) -> None:
                              "one in campaign.yaml)")
     parser.add_argument("--out",
                         help="campaign directory: results.csv, attempts.csv, bag/ (bag_1/ ... "
-                             "after --resume), logs/, params/ (required, but by --resume DIR; "
+                             "after --resume), logs/, params/ (required unless --resume DIR; "
                              "default: none)")
     parser.add_argument("--resume", nargs="?", const="", default=None, metavar="DIR",
                         help="continue the campaign in DIR (or --out): its configuration and "

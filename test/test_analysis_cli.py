@@ -198,7 +198,7 @@ def test_bags_left_by_a_killed_recording(txt_dir: Path, tmp_path: Path,
     import shutil
 
     bag = tmp_path / "bag"
-    assert main(["bag", "import-paper", str(txt_dir), str(bag)]) == 0
+    assert main(["bag", "import-paper", str(txt_dir), "--out", str(bag)]) == 0
     assert main(["analyze", str(bag), "--out", str(tmp_path / "whole"), "--repetitions", "20",
                  "--no-progress", "--no-figures"]) == 0
     expected = json.loads((tmp_path / "whole" / "results.json").read_text())["success_rate"]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -85,3 +87,45 @@ def test_import_published_data(paper_data_dir: Path, tmp_path: Path) -> None:
     assert (outcomes == SUCCESS).sum() == trials.success.sum()
     assert (outcomes == PARTIAL).sum() == (trials.partial & ~trials.success).sum()
     assert [r.trial_id for r in results] == list(range(len(trials)))
+
+
+def _pegimp(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "pegimp_ros.cli.main", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def _small_data(directory: Path) -> Path:
+    directory.mkdir()
+    write_paper_file(directory / "parameters_square.txt",
+                     np.array([[100.0, 200.0, 300.0, 10.0, 20.0, 30.0, 0.3, 0.5]]),
+                     np.array([True]), np.array([True]))
+    return directory
+
+
+def test_import_paper_writes_the_bag_given_with_out(tmp_path: Path) -> None:
+    data = _small_data(tmp_path / "txt")
+    done = _pegimp("bag", "import-paper", str(data), "--out", str(tmp_path / "paper"))
+    assert done.returncode == 0 and done.stdout == f"wrote {tmp_path / 'paper'}\n", done.stderr
+    assert [m.trial_id for _, m in _read(tmp_path / "paper")[RESULT_TOPIC]] == [0]
+    # The old form still works, with one line saying to use --out.
+    old = _pegimp("bag", "import-paper", str(data), str(tmp_path / "old"))
+    assert old.returncode == 0, old.stderr
+    assert old.stderr == ("pegimp bag import-paper: warning: the bag directory as a second "
+                          f"argument is deprecated; use --out {tmp_path / 'old'}\n")
+    assert (tmp_path / "old" / "metadata.yaml").exists()
+
+
+def test_import_paper_says_what_a_data_directory_is(tmp_path: Path) -> None:
+    good = tmp_path / "good.csv"
+    good.write_text("k_x,k_y\n1,2\n")
+    expected = ("expected the authors' data directory, a folder with any of "
+                "parameters_triangle.txt, parameters_square.txt, parameters_hex.txt, "
+                "parameters_cylinder.txt")
+    for source, what in ((good, "is not a directory"), (tmp_path / "nowhere", "does not exist")):
+        done = _pegimp("bag", "import-paper", str(source), "--out", str(tmp_path / "bag"))
+        assert done.returncode == 2
+        assert done.stderr == f"pegimp bag import-paper: error: {source} {what}: {expected}\n"
+    missing = _pegimp("bag", "import-paper", str(_small_data(tmp_path / "txt")))
+    assert missing.returncode == 2 and missing.stderr == (
+        "pegimp bag import-paper: error: --out DIR is required: the bag directory to create\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.csv", "txt"]

@@ -134,9 +134,9 @@ def test_bad_inputs_give_one_line_errors(tmp_path: Path,
         (["bag", "recover", str(tmp_path / "junk")], "not an MCAP file"),
         (["bag", "play", str(tmp_path / "good"), "--topics", "/nope"], "not in the bag"),
         (["bag", "play", str(tmp_path / "good"), "--rate", "0"], "--rate must be positive"),
-        (["bag", "import-paper", str(tmp_path / "empty"), str(tmp_path / "out")],
+        (["bag", "import-paper", str(tmp_path / "empty"), "--out", str(tmp_path / "out")],
          "no parameters_<peg>.txt"),
-        (["bag", "import-paper", str(tmp_path / "empty"), str(tmp_path / "good")],
+        (["bag", "import-paper", str(tmp_path / "empty"), "--out", str(tmp_path / "good")],
          "no parameters_<peg>.txt"),
     ]
     for argv, text in cases:

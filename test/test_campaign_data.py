@@ -69,9 +69,27 @@ def test_bad_design_creates_nothing_and_a_rerun_records_into_bag(tmp_path: Path)
 
     completed = run_cli(*base, "--design-file", str(good))
     assert completed.returncode == 0, completed.stderr
+    summary = next(line for line in completed.stdout.splitlines()
+                   if line.startswith("campaign "))
+    assert summary.startswith(f"campaign new_campaign (design file {good}, backend sim): 4 "
+                              "trials recorded")
     assert sorted(p.name for p in out.iterdir() if p.name.startswith("bag")) == ["bag"]
     assert sorted(read_results(out / RESULTS_FILE)) == [0, 1, 2, 3]
     assert "bag check: every trial of this run is in the bag (4 results)" in completed.stdout
+
+
+def test_a_design_file_that_is_no_text_file_is_one_line(tmp_path: Path) -> None:
+    binary = tmp_path / "design.csv"
+    binary.write_bytes(bytes(range(128, 256)))
+    out = tmp_path / "campaign"
+    base = ["campaign", "--peg", "square", "--design", "file", "--out", str(out),
+            "--no-progress", "--no-predictor"]
+    for design, message in ((binary, f"cannot read design file {binary}: not a text file"),
+                            (tmp_path, f"design file {tmp_path} is not a file")):
+        refused = run_cli(*base, "--design-file", str(design), timeout=120.0)
+        assert refused.returncode == 2, refused.stderr
+        assert message in refused.stderr and refused.stderr.count("\n") == 1, refused.stderr
+    assert not out.exists()
 
 
 def test_analyze_campaign_directory_uses_every_bag(tmp_path: Path) -> None:

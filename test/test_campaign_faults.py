@@ -121,6 +121,9 @@ def test_whole_campaign_with_the_robot_unreachable_then_resume(tmp_path, ros_con
         server.send_signal(signal.SIGINT)
         server.wait(timeout=10)
     assert up.returncode == 0, up.stdout + up.stderr
+    summary = next(line for line in up.stdout.splitlines() if line.startswith("campaign "))
+    assert summary.startswith(f"campaign outage (design uniform, backend sunrise at "
+                              f"127.0.0.1:{port}): 8 trials recorded"), summary
     rows = read_results(out / RESULTS_FILE)
     assert sorted(result_ids(out)) == list(range(8))
     truth = sim_truth(out, seed=5, rate_hz=50.0)

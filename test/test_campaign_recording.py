@@ -7,6 +7,10 @@ what a subscriber received from the same publishers during the campaign.
 from __future__ import annotations
 
 import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -99,3 +103,62 @@ def test_campaign_bag_holds_what_was_published(tmp_path, ros_context):
             for axis in "xyz":
                 assert getattr(getattr(got.wrench, part), axis) == \
                     getattr(getattr(sent.wrench, part), axis)
+
+
+def _pegimp(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "pegimp_ros.cli.main", *args],
+                          capture_output=True, text=True, timeout=240,
+                          env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+
+
+def _tree(directory: Path) -> dict[str, float]:
+    """Every path under ``directory`` with its modification time."""
+    return {str(p.relative_to(directory)): p.stat().st_mtime for p in directory.rglob("*")}
+
+
+def test_a_finished_campaign_resumed_says_so_and_creates_nothing(tmp_path):
+    out = tmp_path / "done"
+    base = ["campaign", "--peg", "square", "--design", "uniform", "--count", "3", "--out",
+            str(out), "--no-progress", "--no-predictor", "--time-scale", "0.01"]
+    first = _pegimp(*base)
+    assert first.returncode == 0, first.stderr
+    summary = next(line for line in first.stdout.splitlines() if line.startswith("campaign "))
+    assert summary.startswith("campaign done (design uniform, backend sim): 3 trials recorded")
+    before = _tree(out)
+    again = _pegimp(*base, "--resume")
+    assert again.returncode == 0, again.stderr
+    assert again.stdout.splitlines() == [
+        f"campaign done is finished: all 3 trials in {out} have an outcome, nothing to run; "
+        f"analyse it with `pegimp analyze {out} --out DIR`"]
+    assert _tree(out) == before  # no bag_1, no new log or parameter file
+
+
+def test_a_start_that_fails_leaves_no_empty_bag(tmp_path):
+    """A bridge that dies at its start (the command line refuses this one up front; the run
+    still must not leave the bag its recorder had opened)."""
+    from pegimp_ros.campaign.cell import CellProcessError
+    from pegimp_ros.campaign.config import CampaignConfig
+    from pegimp_ros.campaign.run import RunSettings, check_can_start, lock_directory, run_campaign
+    from pegimp_ros.nodes.campaign_monitor import CampaignMonitorNode
+
+    directory = tmp_path / "failed"
+    config = CampaignConfig(campaign_id="failed", pegs=("square",), design="uniform",
+                            output_dir=str(directory), count=3)
+    check_can_start(config, resume=False, predictor=False, check_adaptive=lambda _: None)
+    settings = RunSettings(
+        bridges=(("", {"backend": "replay", "replay_data": str(tmp_path / "nowhere")}),),
+        scheduler={}, record=True, progress=False)
+
+    def open_monitor(campaign_id: str) -> CampaignMonitorNode:
+        # The recorder has opened its bag before the run sees the bridge die.
+        assert wait_until(lambda: (directory / "bag" / "metadata.yaml").exists()
+                          or any((directory / "bag").glob("*.mcap")), 60.0)
+        return CampaignMonitorNode(campaign_id)
+
+    lock = lock_directory(directory)
+    try:
+        with pytest.raises(CellProcessError, match="robot_bridge exited"):
+            run_campaign(config, settings, lock, open_monitor)
+    finally:
+        lock.release()
+    assert sorted(p.name for p in directory.iterdir()) == [".lock", "logs", "params"]

@@ -171,7 +171,7 @@ def test_bag_source_replays_its_trial_results(authors_dir: Path, tmp_path: Path)
     from pegimp_ros.cli.main import main
 
     bag = tmp_path / "bag"
-    assert main(["bag", "import-paper", str(authors_dir), str(bag)]) == 0
+    assert main(["bag", "import-paper", str(authors_dir), "--out", str(bag)]) == 0
     with ReplayBackend(bag) as backend:
         assert len(backend.data) == len(ROWS)
         assert [backend.run_trial(request(i, ROWS[0])).outcome for i in range(2)] == [

@@ -73,7 +73,9 @@ def import_paper(txt_dir: str | Path, out_dir: str | Path, compression: str = "z
 def _read_trials(source: Path) -> list[tuple[str, PaperTrials]]:
     """The trials of each peg with a data file in ``source``, in the order of ``PEGS``."""
     if not source.is_dir():
-        raise BagError(f"data directory {source} does not exist")
+        expected = ", ".join(paper_file(Path(), peg).name for peg in PEGS)
+        raise BagError(f"{source} {'is not a directory' if source.exists() else 'does not exist'}"
+                       f": expected the authors' data directory, a folder with any of {expected}")
     files = [(peg, paper_file(source, peg)) for peg in PEGS]
     files = [(peg, path) for peg, path in files if path.is_file()]
     if not files:

@@ -103,6 +103,9 @@ def read_design_file(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str
                               "(use .csv, .yaml or the authors' .txt)")
     except (OSError, yaml.YAMLError, PaperDataError) as error:
         raise DesignError(f"cannot read design file {path}: {error}") from error
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise DesignError(f"cannot read design file {path}: not a text file of the 8 "
+                          f"parameters ({error})") from error
     if not rows:
         raise DesignError(f"design file {path} holds no parameter sets")
     x = np.empty((len(rows), len(PARAMETER_NAMES)))

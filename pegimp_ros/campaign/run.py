@@ -16,6 +16,7 @@ every node is stopped, the recorder last.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import sys
 import time
@@ -32,8 +33,10 @@ from pegimp_ros.campaign.store import (
     ATTEMPTS_FILE,
     CAMPAIGN_FILE,
     RESULTS_FILE,
+    TRIALS_FILE,
     check_resumable,
     read_attempt_rows,
+    read_plan,
     read_results,
 )
 from pegimp_ros.campaign.summary import SCHEDULER_LABEL, print_stop_times, summarise
@@ -47,6 +50,8 @@ if TYPE_CHECKING:
 #: the scheduler ended) to have every result of the run on disk.
 READY_TIMEOUT_S: Final = 60.0
 RECORDER_WAIT_S: Final = 20.0
+#: The nodes' status messages: a bag with nothing else recorded no trial.
+_DIAGNOSTICS_TYPE: Final = "diagnostic_msgs/msg/DiagnosticArray"
 _POLL_S: Final = 0.2
 
 
@@ -98,6 +103,8 @@ class RunSettings:
     #: Declares the FRI processes of the run (``--fri``), and reports what they recorded.
     add_fri: Callable[[LocalCell], list[NodeProcess]] | None = None
     report_fri: Callable[[list[Path]], None] | None = None
+    #: What plays the robot, for the summary's first line (``backend sim``).
+    robot: str = ""
 
 
 @dataclass
@@ -136,7 +143,9 @@ def check_can_start(config: CampaignConfig, resume: bool, predictor: bool,
     elif resume:
         raise CampaignConfigError(f"--resume: no campaign in {directory} to continue")
     if config.design == "file" and not Path(config.design_file).is_file():
-        raise CampaignConfigError(f"design file {config.design_file} not found")
+        raise CampaignConfigError(
+            f"design file {config.design_file} "
+            + ("is not a file" if Path(config.design_file).exists() else "not found"))
     if config.design == "suggested" and not predictor:
         raise CampaignConfigError("the suggested design needs the predictor; drop "
                                   "--no-predictor")
@@ -146,6 +155,24 @@ def check_can_start(config: CampaignConfig, resume: bool, predictor: bool,
         # The whole plan, as the scheduler will build it. The suggested one needs the predictor.
         build_plan(config)
     check_output_dir(directory)
+
+
+def finished_trials(config: CampaignConfig) -> int:
+    """How many trials the campaign in ``config``'s directory has when every one of them has
+    an outcome: its resume has nothing to run. 0 when trials are left (or the files cannot
+    tell: the scheduler reports or repairs them), and for the adaptive design, whose plan
+    grows as it runs and whose stop rules a resume may raise."""
+    from pegimp_ros.records import RecordsError
+
+    directory = Path(config.output_dir)
+    if config.design == "adaptive" or not (directory / CAMPAIGN_FILE).exists():
+        return 0
+    try:
+        plan = read_plan(directory / TRIALS_FILE)
+        done = read_results(directory / RESULTS_FILE)
+    except (CampaignConfigError, RecordsError):
+        return 0
+    return len(plan) if plan and all(trial.trial_id in done for trial in plan) else 0
 
 
 def lock_directory(directory: Path) -> CampaignLock:
@@ -240,11 +267,57 @@ def run_campaign(config: CampaignConfig, settings: RunSettings, lock: CampaignLo
             signal.signal(signum, handler)
         if monitor is not None:
             monitor.close()
+        if not _results_since(directory, before):
+            nodes.bag_dirs[:] = drop_unwritten_bags(nodes.bag_dirs)
     print_stop_times(cell.stop_times())
     if nodes.fri and nodes.bag_dirs and settings.report_fri is not None:
         settings.report_fri(nodes.bag_dirs)
     return summarise(config, directory, nodes.bag_dirs, codes, interrupted.is_set(), before,
-                     cell.slow_stops())
+                     cell.slow_stops(), robot=settings.robot)
+
+
+def _results_since(directory: Path, before: set[int]) -> bool:
+    """True when results.csv has a trial that ``before`` has not (or cannot be read)."""
+    from pegimp_ros.records import RecordsError
+
+    try:
+        return not set(read_results(directory / RESULTS_FILE)) <= before
+    except RecordsError:
+        return True
+
+
+def drop_unwritten_bags(bag_dirs: Sequence[Path]) -> list[Path]:
+    """Remove the bags of a run without results that recorded nothing but the nodes'
+    ``/diagnostics`` (its start failed, or it ended before the first trial), so that no empty
+    ``bag_N`` is left; returns the bags that remain."""
+    kept = []
+    for bag in bag_dirs:
+        if not bag.is_dir():
+            continue
+        if _never_written(bag):
+            shutil.rmtree(bag, ignore_errors=True)
+        else:
+            kept.append(bag)
+    return kept
+
+
+def _never_written(bag: Path) -> bool:
+    """True for a bag directory of the recorder's files only, holding no message but
+    diagnostics."""
+    from pegimp_ros.bag.errors import BagError
+    from pegimp_ros.bag.reader import BagReader
+
+    if any(not (entry.name == "metadata.yaml" or entry.suffix == ".mcap") or entry.is_dir()
+           for entry in bag.iterdir()):
+        return False
+    if not has_data(bag):
+        return True
+    try:
+        with BagReader(bag) as reader:
+            return all(topic.message_count == 0 for topic in reader.topics.values()
+                       if topic.type != _DIAGNOSTICS_TYPE)
+    except BagError:
+        return False  # an unfinished file may hold messages: `pegimp bag recover` finds them
 
 
 def _warn(text: str) -> None:

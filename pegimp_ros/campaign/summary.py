@@ -42,14 +42,16 @@ def print_stop_times(times: Mapping[str, float]) -> None:
 def summarise(config: CampaignConfig, directory: Path, bag_dirs: list[Path],
               codes: Mapping[str, int | None], interrupted: bool,
               before: AbstractSet[int] = frozenset(),
-              slow: Mapping[str, float] | None = None) -> ExitCode:
+              slow: Mapping[str, float] | None = None, robot: str = "") -> ExitCode:
     """Print what the run left (counts, files, checks) and return the command's exit code.
 
     ``codes`` are the nodes' exit codes by label, ``before`` the trial ids that had results
-    before this run, ``slow`` the nodes that took longer than the stop goal (seconds).
+    before this run, ``slow`` the nodes that took longer than the stop goal (seconds),
+    ``robot`` what played the robot (``backend sunrise at 172.31.1.147:30001``), named with
+    the design in the first line.
     """
     rows = read_results(directory / RESULTS_FILE)
-    _print_counts(config, directory, rows, bag_dirs, this_run_only=bool(before))
+    _print_counts(config, directory, rows, bag_dirs, this_run_only=bool(before), robot=robot)
     status = ExitCode.OK
     incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
                      and not row.samples_complete)
@@ -66,14 +68,23 @@ def summarise(config: CampaignConfig, directory: Path, bag_dirs: list[Path],
     return exit_code(directory, rows, codes, interrupted, status)
 
 
+def design_text(config: CampaignConfig) -> str:
+    """The design as the summary names it: ``design paper``, ``design file F.csv``."""
+    if config.design == "file":
+        return f"design file {config.design_file}"
+    return f"design {config.design}"
+
+
 def _print_counts(config: CampaignConfig, directory: Path, rows: dict[int, ResultRow],
-                  bag_dirs: list[Path], this_run_only: bool) -> None:
-    """Outcome counts (per cell when several) and where results, bags and logs are."""
+                  bag_dirs: list[Path], this_run_only: bool, robot: str = "") -> None:
+    """What ran (design, backend) with the outcome counts (per cell when several), and where
+    results, bags and logs are."""
     counts = collections.Counter(row.outcome for row in rows.values())
     per_cell = collections.Counter(row.cell for row in rows.values())
     done = len(rows)
     success = counts.get(Outcome.SUCCESS.name, 0)
-    print(f"campaign {config.campaign_id}: {done} trials recorded"
+    what = ", ".join(part for part in (design_text(config), robot) if part)
+    print(f"campaign {config.campaign_id} ({what}): {done} trials recorded"
           + (f", {success} succeeded ({100 * success / done:.2f}%)" if done else "")
           + "".join(f", {plural(counts[o.name], o.name.lower())}"
                     for o in (Outcome.PARTIAL, Outcome.FAILURE, Outcome.ABORTED, Outcome.REJECTED)

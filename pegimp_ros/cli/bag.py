@@ -50,9 +50,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     play.set_defaults(handler=_play)
 
     imp = commands.add_parser(
-        "import-paper", help="convert the authors' parameters_<peg>.txt files into a bag")
-    imp.add_argument("txt_dir", type=Path, help="folder with parameters_<peg>.txt")
-    imp.add_argument("out", type=Path, help="bag directory to create (must not exist)")
+        "import-paper", help="convert the authors' parameters_<peg>.txt files into a bag",
+        description="Write the trials of the authors' data directory (parameters_triangle.txt, "
+                    "parameters_square.txt, parameters_hex.txt, parameters_cylinder.txt; any "
+                    "of them) as one bag of TrialCommand and TrialResult messages.")
+    imp.add_argument("txt_dir", type=Path,
+                     help="the authors' data directory, the folder with parameters_<peg>.txt")
+    imp.add_argument("--out", type=Path, default=None,
+                     help="bag directory to create; must not exist (required, no default)")
+    imp.add_argument("old_out", type=Path, nargs="?", default=None, metavar="OUT",
+                     help="deprecated: the bag directory as a second argument; use --out")
     imp.set_defaults(handler=_import_paper)
 
 
@@ -159,8 +166,18 @@ def _import_paper(args: argparse.Namespace) -> int:
     from pegimp_ros.bag.errors import BagError
     from pegimp_ros.bag.import_paper import import_paper
 
+    out = args.out
+    if args.old_out is not None:
+        if out is not None:
+            raise CommandError(f"two bag directories given ({args.old_out} and --out {out}); "
+                               "give only --out")
+        print("pegimp bag import-paper: warning: the bag directory as a second argument is "
+              f"deprecated; use --out {args.old_out}", file=sys.stderr)
+        out = args.old_out
+    if out is None:
+        raise CommandError("--out DIR is required: the bag directory to create")
     try:
-        out = import_paper(args.txt_dir, args.out)
+        out = import_paper(args.txt_dir, out)
     except BagError as error:
         raise CommandError(str(error)) from error
     print(f"wrote {out}")

@@ -19,11 +19,24 @@ import argparse
 import importlib.util
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pegimp_ros.cli import campaign_fri, campaign_remote
-from pegimp_ros.cli._arguments import add_backend_arguments, backend_values
+from pegimp_ros.cli._arguments import (
+    GivenStore,
+    add_backend_arguments,
+    backend_values,
+    check_backend_options,
+    check_replay_data,
+    check_ros_domain_id,
+    check_sunrise_secret,
+    given_options,
+    int_at_least,
+    node_parameter,
+    not_yours,
+)
 from pegimp_ros.cli.campaign_adaptive import (
     adaptive_config_fields,
     adaptive_scheduler_parameters,
@@ -31,9 +44,14 @@ from pegimp_ros.cli.campaign_adaptive import (
     check_adaptive,
 )
 from pegimp_ros.cli.main import CommandError
-from pegimp_ros.robot.registry import BACKENDS, backend_help
+from pegimp_ros.robot.registry import BACKENDS, all_backend_options, backend_class, backend_help
 
 __all__ = ["register", "run_campaign"]
+
+#: Options of some designs only, with the designs that take them.
+_DESIGN_OPTIONS: dict[str, tuple[str, ...]] = {
+    "count": ("paper", "uniform", "suggested"), "design_file": ("file",),
+    "min_probability": ("suggested",)}
 
 if TYPE_CHECKING:
     from pegimp_ros.campaign.config import CampaignConfig
@@ -60,29 +78,36 @@ def _add_design_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--peg", action="append", required=True,
                         help="peg to run (repeat for several): triangle square hexagon cylinder "
                              "(required)")
-    parser.add_argument("--design", default="paper",
+    parser.add_argument("--design", default="paper", action=GivenStore,
                         help="paper | uniform | file | suggested | adaptive (default paper)")
-    parser.add_argument("--count", type=int, default=0,
+    parser.add_argument("--count", type=_scheduler("count"), default=0, action=GivenStore,
                         help="sets per peg: needed by the uniform and suggested designs; for the "
                              "paper design a seeded random subset of its 6561 rows (default 0: "
                              "all 6561, about 40 h a peg on a real robot)")
-    parser.add_argument("--design-file", default="",
+    parser.add_argument("--design-file", default="", action=GivenStore,
                         help="CSV/YAML/txt file for --design file (default: none)")
-    parser.add_argument("--min-probability", type=float, default=0.5,
+    parser.add_argument("--min-probability", type=_scheduler("min_probability"), default=0.5,
+                        action=GivenStore,
                         help="suggested design: minimum predicted success (default 0.5)")
-    parser.add_argument("--repeats", type=int, default=1, help="runs of each set (default 1)")
-    parser.add_argument("--limit", type=int, default=0,
+    parser.add_argument("--repeats", type=_scheduler("repeats"), default=1,
+                        help="runs of each set (default 1)")
+    parser.add_argument("--limit", type=_scheduler("limit"), default=0,
                         help="stop after this many trials; --resume continues (default 0: "
                              "no limit)")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=_scheduler("seed"), default=0,
                         help="design and simulation seed (default 0)")
+
+
+def _scheduler(name: str) -> Callable[[str], int | float]:
+    """The check of a value the trial scheduler takes as its parameter ``name``."""
+    return node_parameter("trial_scheduler", name)
 
 
 def _add_robot_options(parser: argparse.ArgumentParser) -> None:
     """Which robots: cells, backend and the backends' settings."""
-    parser.add_argument("--cells", type=int, default=1,
+    parser.add_argument("--cells", type=int_at_least(1), default=1,
                         help="robots working in parallel, one bridge each (default 1)")
-    parser.add_argument("--backend", default="sim", choices=tuple(BACKENDS),
+    parser.add_argument("--backend", default="sim", choices=tuple(BACKENDS), action=GivenStore,
                         help=f"{backend_help()} (default sim)")
     add_backend_arguments(
         parser, defaults={"time_scale": 0.0, "wrench_rate_hz": 10.0},
@@ -92,13 +117,14 @@ def _add_robot_options(parser: argparse.ArgumentParser) -> None:
 
 def _add_trial_options(parser: argparse.ArgumentParser) -> None:
     """How long trials and outages may last, and how often a trial is retried."""
-    parser.add_argument("--trial-timeout", type=float, default=60.0,
+    parser.add_argument("--trial-timeout", type=_scheduler("trial_timeout_s"), default=60.0,
                         help="seconds a trial may take before it is aborted and retried "
                              "(default 60)")
-    parser.add_argument("--max-retries", type=int, default=2,
+    parser.add_argument("--max-retries", type=_scheduler("max_retries"), default=2,
                         help="retries of a trial that aborted on the robot (default 2); after "
                              "that it is left for --resume")
-    parser.add_argument("--max-outage", type=float, default=0.0, metavar="SECONDS",
+    parser.add_argument("--max-outage", type=_scheduler("max_outage_s"), default=0.0,
+                        metavar="SECONDS",
                         help="end the campaign when every cell's robot has been unreachable or "
                              "failing for this long (default 0: wait for it to come back)")
 
@@ -118,8 +144,8 @@ def _add_output_options(parser: argparse.ArgumentParser) -> None:
                         help="do not start the predictor (the suggested design needs it; "
                              "default: start it)")
     parser.add_argument("--model", default="",
-                        help="predictor model directory or authors' .pth (default: the shipped "
-                             "model)")
+                        help="predictor model directory or authors' .pth, loaded once before "
+                             "anything starts (default: the shipped model)")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar on stderr (default: a bar on a terminal, a line "
                              "every few seconds otherwise)")
@@ -129,8 +155,6 @@ def _config_from_args(args: argparse.Namespace) -> CampaignConfig:
     from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 
     out = Path(args.out)
-    if args.cells < 1:
-        raise CommandError(f"--cells must be at least 1, got {args.cells}")
     cells = ("",) if args.cells == 1 else tuple(f"/cell{i}" for i in range(1, args.cells + 1))
     cells = campaign_remote.remote_cells(args) or cells
     try:
@@ -150,14 +174,23 @@ def run_campaign(args: argparse.Namespace) -> int:
     from pegimp_ros.campaign.cell import CellProcessError
     from pegimp_ros.campaign.config import CampaignConfigError
     from pegimp_ros.campaign.lock import CampaignLockedError
-    from pegimp_ros.campaign.run import check_can_start, lock_directory
+    from pegimp_ros.campaign.run import check_can_start, finished_trials, lock_directory
     from pegimp_ros.campaign.run import run_campaign as run
+    from pegimp_ros.campaign.supervisor import ExitCode
 
     config = _config_from_args(args)
     _check_options(args)
+    campaign_fri.check_ports(args, len(config.cells))
+    _check_model(args)
     try:
         check_can_start(config, resume=args.resume, predictor=not args.no_predictor,
                         check_adaptive=check_adaptive)
+        finished = finished_trials(config) if args.resume else 0
+        if finished:
+            print(f"campaign {config.campaign_id} is finished: all {finished} trials in "
+                  f"{config.output_dir} have an outcome, nothing to run; analyse it with "
+                  f"`pegimp analyze {config.output_dir} --out DIR`")
+            return ExitCode.OK
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         lock = lock_directory(Path(config.output_dir))
     except (CampaignConfigError, CampaignLockedError) as error:
@@ -172,16 +205,51 @@ def run_campaign(args: argparse.Namespace) -> int:
 
 
 def _check_options(args: argparse.Namespace) -> None:
-    """Options that only make sense together."""
+    """Refuse, before anything exists, options that cannot run together: the ROS domain, an
+    option of another backend or design, and replay data that does not load.
+
+    :raises CommandError: in one line, naming the option.
+    """
+    check_ros_domain_id()
+    campaign_remote.check_options(args, frozenset(o.name for o, _ in all_backend_options()))
+    check_backend_options(args)
+    given = given_options(args)
+    for name, designs in _DESIGN_OPTIONS.items():
+        if name in given and args.design not in designs:
+            raise CommandError(not_yours(name, designs, "design", args.design,
+                                         "design" in given))
+    campaign_fri.check_options(args)
+    if args.model and args.no_predictor:
+        raise CommandError("--model is the predictor's model; drop --no-predictor")
     if args.backend == "replay":
-        if not args.replay_data:
-            raise CommandError("--backend replay needs --replay-data PATH")
-        if not Path(args.replay_data).exists():
-            raise CommandError(f"--replay-data {args.replay_data}: no such file or directory")
-    elif args.replay_data:
-        raise CommandError("--replay-data is only for --backend replay")
-    if not (args.max_outage >= 0.0):
-        raise CommandError(f"--max-outage must be >= 0 seconds, got {args.max_outage}")
+        check_replay_data(args.replay_data)
+    if args.backend == "sunrise" and not campaign_remote.remote_cells(args):
+        check_sunrise_secret(args.secret_file)
+        _check_robot_ports(args)
+
+
+def _check_robot_ports(args: argparse.Namespace) -> None:
+    """Cell k's robot port, ``--port`` + k - 1, within the sunrise backend's range."""
+    high = next(o.max_value for o in backend_class("sunrise").options if o.name == "port")
+    last = args.port + args.cells - 1
+    if high is not None and last > high:
+        raise CommandError(f"--port {args.port}: {args.cells} cells need TCP ports "
+                           f"{args.port}..{last}, the last above {high:g}")
+
+
+def _check_model(args: argparse.Namespace) -> None:
+    """``--model`` loads, with the predictor's own loader (torch: a few seconds).
+
+    :raises CommandError: a model that is missing or does not load.
+    """
+    if not args.model:
+        return
+    from pegimp_ros.learning.service import FeasibilityModel
+
+    try:
+        FeasibilityModel.load(args.model)
+    except (OSError, ValueError) as error:
+        raise CommandError(f"--model {args.model}: {error}") from error
 
 
 def _open_monitor(campaign_id: str) -> CampaignMonitor:
@@ -229,7 +297,21 @@ def _run_settings(args: argparse.Namespace, config: CampaignConfig) -> RunSettin
         progress=not args.no_progress,
         extra_subscribers=campaign_fri.extra_subscribers(args),
         add_fri=lambda cell: campaign_fri.add_processes(cell, args, config),
-        report_fri=lambda bag_dirs: campaign_fri.print_recorded(bag_dirs, config.cells))
+        report_fri=lambda bag_dirs: campaign_fri.print_recorded(bag_dirs, config.cells),
+        robot=_robot_text(args, config))
+
+
+def _robot_text(args: argparse.Namespace, config: CampaignConfig) -> str:
+    """What plays the robot, as the summary names it: ``backend sunrise at HOST:PORT``
+    (a port range for several cells), or the remote cells."""
+    remote = campaign_remote.remote_cells(args)
+    if remote:
+        return f"backend {args.backend} on the cell PCs {', '.join(remote)}"
+    if args.backend != "sunrise":
+        return f"backend {args.backend}"
+    last = args.port + len(config.cells) - 1
+    return f"backend sunrise at {args.host}:{args.port}" + (f"-{last}" if last > args.port
+                                                             else "")
 
 
 def _scheduler_parameters(args: argparse.Namespace, config: CampaignConfig) -> dict[str, Any]:

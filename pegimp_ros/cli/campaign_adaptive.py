@@ -8,10 +8,12 @@ when a peg is done.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pegimp_ros.campaign.goals import ADAPTIVE_GOALS
+from pegimp_ros.cli._arguments import node_parameter, not_yours
 from pegimp_ros.cli.main import CommandError
 
 if TYPE_CHECKING:
@@ -26,13 +28,14 @@ def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
     """The options of ``--design adaptive``."""
     group = parser.add_argument_group(
         "adaptive design", "--design adaptive: learn from each trial, propose the next sets")
-    group.add_argument("--target-successes", type=int, default=None, metavar="K",
+    group.add_argument("--target-successes", type=_at_least_one("target_successes"),
+                       default=None, metavar="K",
                        help="stop a peg once K trials succeeded on the robot (default: no target)")
-    group.add_argument("--budget", type=int, default=None, metavar="N",
+    group.add_argument("--budget", type=_at_least_one("budget"), default=None, metavar="N",
                        help="at most N trials per peg (sets the robot side rejects do not "
                             "count; default: no budget); at least one of --target-successes and "
                             "--budget")
-    group.add_argument("--batch", type=int, default=None, metavar="B",
+    group.add_argument("--batch", type=_at_least_one("batch"), default=None, metavar="B",
                        help="B proposals per model update (default: one set per idle cell)")
     group.add_argument("--pool", default=None, metavar="replay|FILE",
                        help="candidates: 'replay' (the --replay-data sets of the peg) or a "
@@ -46,21 +49,22 @@ def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
                             "budget on the feasibility map")
 
 
+def _at_least_one(name: str) -> Callable[[str], int | float]:
+    """The check of a count of the adaptive design: 1 or more, within the scheduler's range."""
+    return node_parameter("trial_scheduler", name, at_least=1)
+
+
 def adaptive_config_fields(args: argparse.Namespace) -> dict[str, Any]:
     """The campaign configuration's adaptive fields from the command line.
 
-    :raises CommandError: adaptive options with another design, or negative numbers.
+    :raises CommandError: adaptive options with another design, or no stop rule.
     """
     given = [name for name in _DEFAULTS if getattr(args, name, None) is not None]
     if args.design != "adaptive":
         if given:
-            flags = ", ".join("--" + name.replace("_", "-") for name in given)
-            raise CommandError(f"{flags}: only for --design adaptive")
+            raise CommandError(not_yours(given[0], ("adaptive",), "design", args.design,
+                                         False))
         return {}
-    for name in ("target_successes", "budget", "batch"):
-        value = getattr(args, name)
-        if value is not None and value <= 0:
-            raise CommandError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
     if args.target_successes is None and args.budget is None:
         raise CommandError("--design adaptive needs --target-successes K and/or --budget N")
     pool = args.pool or ""

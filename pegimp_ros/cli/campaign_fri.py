@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pegimp_ros.cli._arguments import GivenStore, flag, given_options, node_parameter
 from pegimp_ros.cli.main import CommandError, plural
 
 if TYPE_CHECKING:
@@ -22,12 +23,44 @@ def add_options(parser: argparse.ArgumentParser) -> None:
                             "and record joint states, torques and FRI state; with a simulated "
                             "backend a fake FRI controller per cell moves with the trials "
                             "(default off)")
-    group.add_argument("--fri-port", type=int, default=30200,
+    group.add_argument("--fri-port", type=node_parameter("fri_monitor", "port", at_least=1),
+                       default=30200, action=GivenStore,
                        help="FRI UDP port of cell 1 (default 30200)")
     group.add_argument("--fri-version", choices=("1.x", "2.5", "2.7"), default="2.7",
+                       action=GivenStore,
                        help="fake controller's FRI version (simulated backends; default 2.7)")
     group.add_argument("--fri-send-period-ms", type=int, choices=(1, 2, 5, 10), default=5,
+                       action=GivenStore,
                        help="fake controller's send period (simulated backends; default 5)")
+
+
+#: The options of ``--fri``.
+_FRI_OPTIONS = ("fri_port", "fri_version", "fri_send_period_ms")
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Refuse an FRI setting without ``--fri`` (it would be ignored).
+
+    :raises CommandError: naming the setting.
+    """
+    given = given_options(args)
+    for name in _FRI_OPTIONS:
+        if name in given and not args.fri:
+            raise CommandError(f"{flag(name)} is an option of --fri; add --fri")
+
+
+def check_ports(args: argparse.Namespace, cells: int) -> None:
+    """With ``--fri``: the cells' UDP ports exist and are free, before anything starts.
+
+    :raises CommandError: naming the port.
+    """
+    if not args.fri:
+        return
+    last = args.fri_port + cells - 1
+    if last > 65535:
+        raise CommandError(f"--fri-port {args.fri_port}: cells need UDP ports "
+                           f"{args.fri_port}..{last}")
+    _check_ports_free(args.fri_port, last)
 
 
 def add_processes(cell: LocalCell, args: argparse.Namespace,
@@ -37,11 +70,6 @@ def add_processes(cell: LocalCell, args: argparse.Namespace,
         return []
     from pegimp_ros.campaign.fri import SIMULATED_BACKENDS, FriOptions, add_fri_processes
 
-    last = args.fri_port + len(config.cells) - 1
-    if args.fri_port < 1 or last > 65535:
-        raise CommandError(f"--fri-port {args.fri_port}: cells need UDP ports "
-                           f"{args.fri_port}..{last}")
-    _check_ports_free(args.fri_port, last)
     options = FriOptions(base_port=args.fri_port, version=args.fri_version,
                          send_period_ms=args.fri_send_period_ms,
                          fake_robot=args.backend in SIMULATED_BACKENDS,

@@ -14,7 +14,7 @@ import re
 from typing import Any
 
 from pegimp_ros.campaign.remote import DEFAULT_SKEW_WARN_S
-from pegimp_ros.cli._arguments import non_negative_float
+from pegimp_ros.cli._arguments import GivenStore, flag, given_options, node_parameter
 from pegimp_ros.cli.main import CommandError
 
 _NAMESPACE = re.compile(r"^/[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
@@ -26,8 +26,9 @@ def add_options(parser: argparse.ArgumentParser) -> None:
                        help="comma-separated namespaces of cells whose bridges run on other "
                             "PCs (`pegimp cell --namespace NS`); this PC starts no bridge "
                             "(default: none, the cells run here)")
-    group.add_argument("--clock-skew-warn", type=non_negative_float,
-                       default=DEFAULT_SKEW_WARN_S, metavar="SECONDS",
+    group.add_argument("--clock-skew-warn",
+                       type=node_parameter("trial_scheduler", "clock_skew_warn_s"),
+                       default=DEFAULT_SKEW_WARN_S, metavar="SECONDS", action=GivenStore,
                        help="warn when a remote cell's clock is off by more than this "
                             f"(default {DEFAULT_SKEW_WARN_S:g}; 0: never)")
 
@@ -46,6 +47,24 @@ def remote_cells(args: argparse.Namespace) -> tuple[str, ...]:
     if args.cells != 1:
         raise CommandError("--remote-cells names the cells; drop --cells")
     return cells
+
+
+def check_options(args: argparse.Namespace, bridge_options: frozenset[str]) -> None:
+    """Refuse what would be ignored: ``--clock-skew-warn`` without ``--remote-cells``, and a
+    bridge's setting (one of ``bridge_options``) when the bridges run on other PCs.
+
+    :raises CommandError: naming the option.
+    """
+    given = given_options(args)
+    if not remote_cells(args):
+        if "clock_skew_warn" in given:
+            raise CommandError("--clock-skew-warn is an option of --remote-cells; add "
+                               "--remote-cells NS,NS")
+        return
+    bridge_given = sorted(given & bridge_options)
+    if bridge_given:
+        raise CommandError(f"{flag(bridge_given[0])} sets a bridge, and with --remote-cells "
+                           "the bridges run on the cell PCs: give it to `pegimp cell` there")
 
 
 def scheduler_parameters(args: argparse.Namespace) -> dict[str, Any]:

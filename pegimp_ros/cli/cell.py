@@ -16,14 +16,21 @@ import argparse
 import os
 import re
 import signal
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pegimp_ros.cli._arguments import (
+    GivenStore,
     add_backend_arguments,
     backend_values,
-    int_at_least,
-    positive_float,
+    check_backend_options,
+    check_replay_data,
+    check_ros_domain_id,
+    check_sunrise_secret,
+    flag,
+    given_options,
+    node_parameter,
 )
 from pegimp_ros.cli.main import CommandError
 from pegimp_ros.core.processes import StopFlag
@@ -47,20 +54,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--namespace", required=True,
                         help="the cell's namespace, e.g. /cell1 (required)")
     parser.add_argument("--backend", default="sunrise", choices=tuple(BACKENDS),
-                        help=f"{backend_help()} (default sunrise)")
-    parser.add_argument("--seed", type=int_at_least(0), default=0,
+                        action=GivenStore, help=f"{backend_help()} (default sunrise)")
+    parser.add_argument("--seed", type=_bridge("seed"), default=0, action=GivenStore,
                         help="sim seed (sim, replay, physics; default 0)")
     add_backend_arguments(parser)
-    parser.add_argument("--trial-timeout", type=positive_float, default=60.0,
+    parser.add_argument("--trial-timeout", type=_bridge("default_trial_timeout_s"),
+                        default=60.0,
                         help="time limit of a trial whose command gives none (default 60)")
-    parser.add_argument("--result-history", type=int_at_least(1), default=10,
+    parser.add_argument("--result-history", type=_bridge("result_history", at_least=1),
+                        default=10,
                         help="results the bridge keeps for subscribers that come back after a "
                              "network cut (default 10)")
     parser.add_argument("--fri", action="store_true",
                         help="also run the FRI monitor node in the cell's namespace")
-    parser.add_argument("--fri-host", default="127.0.0.1",
+    parser.add_argument("--fri-host", default="127.0.0.1", action=GivenStore,
                         help="address the FRI monitor binds (default 127.0.0.1)")
-    parser.add_argument("--fri-port", type=int_at_least(0), default=30200,
+    parser.add_argument("--fri-port", type=node_parameter("fri_monitor", "port"),
+                        default=30200, action=GivenStore,
                         help="UDP port of the FRI monitor (default 30200)")
     parser.add_argument("--log-dir", default="",
                         help="directory for the nodes' logs and parameter files (default: "
@@ -68,14 +78,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=run_cell)
 
 
+def _bridge(name: str, at_least: float | None = None) -> Callable[[str], int | float]:
+    """The check of a value the robot bridge takes as its parameter ``name``."""
+    return node_parameter("robot_bridge", name, at_least)
+
+
 def _check(args: argparse.Namespace) -> None:
+    """Refuse, before anything starts, what the cell cannot run or would ignore."""
+    check_ros_domain_id()
     if not _NAMESPACE.match(args.namespace):
         raise CommandError(f"--namespace must look like /cell1 (letters, digits, _), got "
                            f"{args.namespace!r}")
-    if args.backend == "replay" and not args.replay_data:
-        raise CommandError("--backend replay needs --replay-data PATH")
-    if args.replay_data and not Path(args.replay_data).exists():
-        raise CommandError(f"--replay-data {args.replay_data}: no such file or directory")
+    check_backend_options(args)
+    for name in ("fri_host", "fri_port"):
+        if name in given_options(args) and not args.fri:
+            raise CommandError(f"{flag(name)} is an option of --fri; add --fri")
+    if args.backend == "replay":
+        check_replay_data(args.replay_data)
+    if args.backend == "sunrise":
+        check_sunrise_secret(args.secret_file)
 
 
 def _bridge_parameters(args: argparse.Namespace) -> dict[str, Any]:

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from pegimp_ros.cli._arguments import add_data_option
+from pegimp_ros.cli._arguments import GivenStore, add_data_option, flag, given_options
 from pegimp_ros.cli.main import CommandError
 
 
@@ -18,26 +18,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "HistGradientBoosting with the peg as input, and the pegimp ensemble, on the "
                     "same folds; or, with --model, score one model on the given data.")
     add_data_option(parser)
-    parser.add_argument("--folds", type=int, default=5,
+    parser.add_argument("--folds", type=int, default=5, action=GivenStore,
                         help="cross-validation folds, at least 2 (default 5)")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=int, default=0, action=GivenStore,
                         help="seed of the fold split and of the training runs (default 0)")
-    parser.add_argument("--paper-epochs", type=int, default=8192,
+    parser.add_argument("--paper-epochs", type=int, default=8192, action=GivenStore,
                         help="epochs of the paper recipe in each fold (default 8192, as published)")
-    parser.add_argument("--methods", default="paper,boosting,pegimp",
+    parser.add_argument("--methods", default="paper,boosting,pegimp", action=GivenStore,
                         help="comma-separated subset of paper,boosting,pegimp (default: all)")
     parser.add_argument("--model", default=None,
                         help="score this model directory (or authors' .pth) instead of running "
                              "CV; refused when the model's card shows it was trained on --data "
                              "(default: none, run CV)")
     parser.add_argument("--allow-training-data", action="store_true",
-                        help="with --model: score it even on data it was trained on (training "
-                             "scores, not held-out ones; marked so in the report)")
+                        help="with --model (needs it): score it even on data it was trained on "
+                             "(training scores, not held-out ones; marked so in the report)")
     parser.add_argument("--out", default=None,
                         help="write the report as JSON here (default: print the table only)")
     parser.add_argument("--no-progress", action="store_true",
                         help="no per-fold lines and progress bars on stderr")
     parser.set_defaults(handler=_evaluate)
+
+
+#: Options of the cross-validation, which ``--model`` replaces.
+_CV_OPTIONS = ("folds", "seed", "paper_epochs", "methods")
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Refuse options the chosen mode would ignore, before any data is read.
+
+    :raises CommandError: naming the option.
+    """
+    if args.model is None and args.allow_training_data:
+        raise CommandError("--allow-training-data is an option of --model; add --model MODEL")
+    if args.model is not None:
+        given = [name for name in _CV_OPTIONS if name in given_options(args)]
+        if given:
+            raise CommandError(f"{flag(given[0])} is an option of the cross-validation, which "
+                               "--model replaces; drop one of them")
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -48,6 +66,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from pegimp_ros.learning.datasets import load_trials
     from pegimp_ros.learning.evaluation import METHODS, cross_validate, format_table, report_metrics
 
+    _check_options(args)
     try:
         trials = load_trials(args.data)
     except (PaperDataError, ValueError) as error:

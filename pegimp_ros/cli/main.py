@@ -13,6 +13,7 @@ import importlib
 import pkgutil
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 import pegimp_ros.cli as cli_package
 from pegimp_ros.campaign.supervisor import ExitCode
@@ -24,8 +25,16 @@ class CommandError(PegimpError):
     """A user error: printed as one line without a traceback, exit code 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """A parser whose usage errors are one line (``pegimp campaign: error: argument --port:
+    must be within [1, 65535], got 70000``), exit code 2; ``--help`` shows the usage."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(ExitCode.USAGE, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="pegimp",
         description="Impedance-parameter campaigns for peg-in-hole assembly on a KUKA LBR.")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)

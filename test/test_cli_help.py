@@ -67,7 +67,7 @@ def test_plural() -> None:
 
 # --- refusals before anything starts (the real command, as a user runs it) ------------------------
 def pegimp(*args: str, env: dict[str, str] | None = None,
-           timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+           timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "pegimp_ros.cli.main", *args],
                           capture_output=True, text=True, timeout=timeout,
                           env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",

@@ -10,7 +10,8 @@ is started again (the scheduler retries the bridge's trial); a recorder that die
 recovered and records into the next bag directory; the predictor is needed by the suggested
 design only (elsewhere its death is a warning). When the scheduler has ended, the bridges stay
 up (to resend) until the recorder has every result of this run on disk, for up to 20 s; then
-every node is stopped, the recorder last.
+every node is stopped, the recorder last. A run that got no result (its start failed) removes
+the bags it opened that hold nothing but ``/diagnostics``.
 """
 
 from __future__ import annotations

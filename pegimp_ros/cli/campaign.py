@@ -62,7 +62,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "campaign", help="run a campaign on a local cell (fake or real robot)",
         description="Run an impedance campaign: starts the trial scheduler, one robot bridge "
-                    "per cell, the recorder and the predictor, and stops them at the end.")
+                    "per cell, the recorder and the predictor, and stops them at the end. "
+                    "Before anything starts, every value is checked against the range of the "
+                    "node or backend that takes it, an option of another backend or design is "
+                    "refused, and the model, replay data, design file and Sunrise secret are "
+                    "loaded once (docs/campaigns.md).")
     _add_design_options(parser)
     _add_robot_options(parser)
     _add_trial_options(parser)

@@ -50,7 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run the robot bridge of one cell (namespace --namespace) on this PC, "
                     "restart it when it dies, stop it with Ctrl-C or SIGTERM. The lab PC runs "
                     "`pegimp campaign --remote-cells NS,...`; see docs/deployment.md "
-                    "'Several PCs'.")
+                    "'Several PCs'. An option of another backend, or an FRI setting without "
+                    "--fri, is refused before anything starts.")
     parser.add_argument("--namespace", required=True,
                         help="the cell's namespace, e.g. /cell1 (required)")
     parser.add_argument("--backend", default="sunrise", choices=tuple(BACKENDS),

@@ -19,11 +19,19 @@ import argparse
 import importlib.util
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pegimp_ros.cli import campaign_fri, campaign_remote, campaign_resume
-from pegimp_ros.cli._arguments import add_backend_arguments, backend_values
+from pegimp_ros.cli import campaign_checks, campaign_fri, campaign_remote, campaign_resume
+from pegimp_ros.cli._arguments import (
+    GivenStore,
+    add_backend_arguments,
+    backend_values,
+    int_at_least,
+    node_parameter,
+    track_given,
+)
 from pegimp_ros.cli.campaign_adaptive import (
     adaptive_config_fields,
     adaptive_scheduler_parameters,
@@ -44,7 +52,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "campaign", help="run a campaign on a local cell (fake or real robot)",
         description="Run an impedance campaign: starts the trial scheduler, one robot bridge "
-                    "per cell, the recorder and the predictor, and stops them at the end.")
+                    "per cell, the recorder and the predictor, and stops them at the end. "
+                    "Before anything starts, every value is checked against the range of the "
+                    "node or backend that takes it, an option of another backend or design is "
+                    "refused, and the model, replay data, design file and Sunrise secret are "
+                    "loaded once (docs/campaigns.md).")
     _add_design_options(parser)
     _add_robot_options(parser)
     _add_trial_options(parser)
@@ -52,7 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_adaptive_options(parser)
     campaign_remote.add_options(parser)
     campaign_fri.add_options(parser)
-    campaign_resume.track_given(parser)
+    track_given(parser)
     parser.set_defaults(handler=run_campaign)
 
 
@@ -61,29 +73,36 @@ def _add_design_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--peg", action="append",
                         help="peg to run (repeat for several): triangle square hexagon cylinder "
                              "(required unless --resume DIR; default: none)")
-    parser.add_argument("--design", default="paper",
+    parser.add_argument("--design", default="paper", action=GivenStore,
                         help="paper | uniform | file | suggested | adaptive (default paper)")
-    parser.add_argument("--count", type=int, default=0,
+    parser.add_argument("--count", type=_scheduler("count"), default=0, action=GivenStore,
                         help="sets per peg: needed by the uniform and suggested designs; for the "
                              "paper design a seeded random subset of its 6561 rows (default 0: "
                              "all 6561, about 40 h a peg on a real robot)")
-    parser.add_argument("--design-file", default="",
+    parser.add_argument("--design-file", default="", action=GivenStore,
                         help="CSV/YAML/txt file for --design file (default: none)")
-    parser.add_argument("--min-probability", type=float, default=0.5,
+    parser.add_argument("--min-probability", type=_scheduler("min_probability"), default=0.5,
+                        action=GivenStore,
                         help="suggested design: minimum predicted success (default 0.5)")
-    parser.add_argument("--repeats", type=int, default=1, help="runs of each set (default 1)")
-    parser.add_argument("--limit", type=int, default=0,
+    parser.add_argument("--repeats", type=_scheduler("repeats"), default=1,
+                        help="runs of each set (default 1)")
+    parser.add_argument("--limit", type=_scheduler("limit"), default=0,
                         help="stop after this many trials; --resume continues (default 0: "
                              "no limit)")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=_scheduler("seed"), default=0,
                         help="design and simulation seed (default 0)")
+
+
+def _scheduler(name: str) -> Callable[[str], int | float]:
+    """The check of a value the trial scheduler takes as its parameter ``name``."""
+    return node_parameter("trial_scheduler", name)
 
 
 def _add_robot_options(parser: argparse.ArgumentParser) -> None:
     """Which robots: cells, backend and the backends' settings."""
-    parser.add_argument("--cells", type=int, default=1,
+    parser.add_argument("--cells", type=int_at_least(1), default=1,
                         help="robots working in parallel, one bridge each (default 1)")
-    parser.add_argument("--backend", default="sim", choices=tuple(BACKENDS),
+    parser.add_argument("--backend", default="sim", choices=tuple(BACKENDS), action=GivenStore,
                         help=f"{backend_help()} (default sim)")
     add_backend_arguments(
         parser, defaults={"time_scale": 0.0, "wrench_rate_hz": 10.0},
@@ -93,13 +112,14 @@ def _add_robot_options(parser: argparse.ArgumentParser) -> None:
 
 def _add_trial_options(parser: argparse.ArgumentParser) -> None:
     """How long trials and outages may last, and how often a trial is retried."""
-    parser.add_argument("--trial-timeout", type=float, default=60.0,
+    parser.add_argument("--trial-timeout", type=_scheduler("trial_timeout_s"), default=60.0,
                         help="seconds a trial may take before it is aborted and retried "
                              "(default 60)")
-    parser.add_argument("--max-retries", type=int, default=2,
+    parser.add_argument("--max-retries", type=_scheduler("max_retries"), default=2,
                         help="retries of a trial that aborted on the robot (default 2); after "
                              "that it is left for --resume")
-    parser.add_argument("--max-outage", type=float, default=0.0, metavar="SECONDS",
+    parser.add_argument("--max-outage", type=_scheduler("max_outage_s"), default=0.0,
+                        metavar="SECONDS",
                         help="end the campaign when every cell's robot has been unreachable or "
                              "failing for this long (default 0: wait for it to come back)")
 
@@ -124,8 +144,8 @@ def _add_output_options(parser: argparse.ArgumentParser) -> None:
                         help="do not start the predictor (the suggested design needs it; "
                              "default: start it)")
     parser.add_argument("--model", default="",
-                        help="predictor model directory or authors' .pth (default: the shipped "
-                             "model)")
+                        help="predictor model directory or authors' .pth, loaded once before "
+                             "anything starts (default: the shipped model)")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar on stderr (default: a bar on a terminal, a line "
                              "every few seconds otherwise)")
@@ -135,8 +155,6 @@ def _config_from_args(args: argparse.Namespace) -> CampaignConfig:
     from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 
     out = Path(args.out)
-    if args.cells < 1:
-        raise CommandError(f"--cells must be at least 1, got {args.cells}")
     cells = ("",) if args.cells == 1 else tuple(f"/cell{i}" for i in range(1, args.cells + 1))
     cells = campaign_remote.remote_cells(args) or cells
     try:
@@ -156,16 +174,23 @@ def run_campaign(args: argparse.Namespace) -> int:
     from pegimp_ros.campaign.cell import CellProcessError
     from pegimp_ros.campaign.config import CampaignConfigError
     from pegimp_ros.campaign.lock import CampaignLockedError
-    from pegimp_ros.campaign.run import check_can_start, lock_directory
+    from pegimp_ros.campaign.run import check_can_start, finished_trials, lock_directory
     from pegimp_ros.campaign.run import run_campaign as run
+    from pegimp_ros.campaign.supervisor import ExitCode
     from pegimp_ros.records.errors import RecordsError
 
     campaign_resume.resolve(args)
     config = _config_from_args(args)
-    _check_options(args)
+    campaign_checks.check_before_start(args, len(config.cells))
     try:
         check_can_start(config, resume=args.resume, predictor=not args.no_predictor,
                         check_adaptive=check_adaptive)
+        finished = finished_trials(config) if args.resume else 0
+        if finished:
+            print(f"campaign {config.campaign_id} is finished: all {finished} trials in "
+                  f"{config.output_dir} have an outcome, nothing to run; analyse it with "
+                  f"`pegimp analyze {config.output_dir} --out DIR`")
+            return ExitCode.OK
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         lock = lock_directory(Path(config.output_dir))
     except (CampaignConfigError, CampaignLockedError) as error:
@@ -178,19 +203,6 @@ def run_campaign(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from error
     finally:
         lock.release()
-
-
-def _check_options(args: argparse.Namespace) -> None:
-    """Options that only make sense together."""
-    if args.backend == "replay":
-        if not args.replay_data:
-            raise CommandError("--backend replay needs --replay-data PATH")
-        if not Path(args.replay_data).exists():
-            raise CommandError(f"--replay-data {args.replay_data}: no such file or directory")
-    elif args.replay_data:
-        raise CommandError("--replay-data is only for --backend replay")
-    if not (args.max_outage >= 0.0):
-        raise CommandError(f"--max-outage must be >= 0 seconds, got {args.max_outage}")
 
 
 def _open_monitor(campaign_id: str) -> CampaignMonitor:
@@ -238,7 +250,21 @@ def _run_settings(args: argparse.Namespace, config: CampaignConfig) -> RunSettin
         progress=not args.no_progress,
         extra_subscribers=campaign_fri.extra_subscribers(args),
         add_fri=lambda cell: campaign_fri.add_processes(cell, args, config),
-        report_fri=lambda bag_dirs: campaign_fri.print_recorded(bag_dirs, config.cells))
+        report_fri=lambda bag_dirs: campaign_fri.print_recorded(bag_dirs, config.cells),
+        robot=_robot_text(args, config))
+
+
+def _robot_text(args: argparse.Namespace, config: CampaignConfig) -> str:
+    """What plays the robot, as the summary names it: ``backend sunrise at HOST:PORT``
+    (a port range for several cells), or the remote cells."""
+    remote = campaign_remote.remote_cells(args)
+    if remote:
+        return f"backend {args.backend} on the cell PCs {', '.join(remote)}"
+    if args.backend != "sunrise":
+        return f"backend {args.backend}"
+    last = args.port + len(config.cells) - 1
+    return f"backend sunrise at {args.host}:{args.port}" + (f"-{last}" if last > args.port
+                                                             else "")
 
 
 def _scheduler_parameters(args: argparse.Namespace, config: CampaignConfig) -> dict[str, Any]:

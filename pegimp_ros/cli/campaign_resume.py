@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 import yaml
 
+from pegimp_ros.cli._arguments import GIVEN_ATTRIBUTE, given_options
 from pegimp_ros.cli.main import CommandError
 
 if TYPE_CHECKING:
@@ -26,11 +27,9 @@ if TYPE_CHECKING:
 
 #: The last run's options beyond the configuration, in the campaign directory.
 OPTIONS_FILE: Final = "options.yaml"
-#: Where the parsed arguments keep the destinations of the options given on the command line.
-_GIVEN: Final = "given_options"
 #: Options of one run only, and what is not an option.
 _NOT_KEPT: Final = frozenset({"resume", "out", "limit", "no_progress", "handler", "command",
-                              _GIVEN})
+                              GIVEN_ATTRIBUTE})
 #: Options that make up the configuration (campaign.yaml has them).
 _CONFIG_OPTIONS: Final = frozenset({
     "campaign_id", "peg", "design", "count", "seed", "repeats", "trial_timeout", "max_retries",
@@ -38,28 +37,6 @@ _CONFIG_OPTIONS: Final = frozenset({
     "prior", "goal"})
 #: Options naming files, kept as absolute paths (a resume may run from another directory).
 _PATH_OPTIONS: Final = frozenset({"replay_data", "model", "secret_file"})
-
-
-def track_given(parser: argparse.ArgumentParser) -> None:
-    """Make every option of ``parser`` note on the parsed arguments that it was given."""
-    for action in parser._actions:
-        if action.option_strings and not isinstance(action, argparse._HelpAction):
-            action.__class__ = _noting(type(action))
-
-
-def _noting(action_class: type[argparse.Action]) -> type[argparse.Action]:
-    def __call__(self: argparse.Action, parser: argparse.ArgumentParser,
-                 namespace: argparse.Namespace, values: Any,
-                 option_string: str | None = None) -> None:
-        setattr(namespace, _GIVEN, given(namespace) | {self.dest})
-        action_class.__call__(self, parser, namespace, values, option_string)
-
-    return type(action_class.__name__, (action_class,), {"__call__": __call__})
-
-
-def given(args: argparse.Namespace) -> frozenset[str]:
-    """The destinations of the options given on the command line."""
-    return frozenset(getattr(args, _GIVEN, frozenset()))
 
 
 def resolve(args: argparse.Namespace) -> None:
@@ -93,7 +70,7 @@ def resolve(args: argparse.Namespace) -> None:
 
 def _take_over(args: argparse.Namespace, values: Mapping[str, Any]) -> None:
     for name, value in values.items():
-        if name not in given(args):
+        if name not in given_options(args):
             setattr(args, name, value)
 
 

@@ -1,0 +1,86 @@
+"""What ``pegimp campaign`` checks before anything starts: options that cannot run together
+(one of another backend or design), the ROS domain, ports, the secret, replay data and the
+predictor's model. Each refusal is one line naming the option (:class:`CommandError`, exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Final
+
+from pegimp_ros.cli import campaign_fri, campaign_remote
+from pegimp_ros.cli._arguments import (
+    check_backend_options,
+    check_replay_data,
+    check_ros_domain_id,
+    check_sunrise_secret,
+    given_options,
+    not_yours,
+)
+from pegimp_ros.cli.main import CommandError
+from pegimp_ros.robot.registry import all_backend_options, backend_class
+
+__all__ = ["check_before_start"]
+
+#: Options of some designs only, with the designs that take them.
+_DESIGN_OPTIONS: Final[dict[str, tuple[str, ...]]] = {
+    "count": ("paper", "uniform", "suggested"), "design_file": ("file",),
+    "min_probability": ("suggested",)}
+
+
+def check_before_start(args: argparse.Namespace, cells: int) -> None:
+    """Every check of the options that needs no node: before a directory, bag or node exists.
+
+    :raises CommandError: in one line, naming the option.
+    """
+    _check_options(args)
+    campaign_fri.check_ports(args, cells)
+    _check_model(args)
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Refuse, before anything exists, options that cannot run together: the ROS domain, an
+    option of another backend or design, and replay data that does not load.
+
+    :raises CommandError: in one line, naming the option.
+    """
+    check_ros_domain_id()
+    campaign_remote.check_options(args, frozenset(o.name for o, _ in all_backend_options()))
+    check_backend_options(args)
+    given = given_options(args)
+    for name, designs in _DESIGN_OPTIONS.items():
+        if name in given and args.design not in designs:
+            raise CommandError(not_yours(name, designs, "design", args.design,
+                                         "design" in given))
+    campaign_fri.check_options(args)
+    if args.model and args.no_predictor:
+        raise CommandError("--model is the predictor's model; drop --no-predictor")
+    if args.backend == "replay":
+        check_replay_data(args.replay_data)
+    if args.backend == "sunrise" and not campaign_remote.remote_cells(args):
+        check_sunrise_secret(args.secret_file)
+        _check_robot_ports(args)
+
+
+def _check_robot_ports(args: argparse.Namespace) -> None:
+    """Cell k's robot port, ``--port`` + k - 1, within the sunrise backend's range."""
+    high = next(o.max_value for o in backend_class("sunrise").options if o.name == "port")
+    last = args.port + args.cells - 1
+    if high is not None and last > high:
+        raise CommandError(f"--port {args.port}: {args.cells} cells need TCP ports "
+                           f"{args.port}..{last}, the last above {high:g}")
+
+
+def _check_model(args: argparse.Namespace) -> None:
+    """``--model`` loads, with the predictor's own loader (torch: a few seconds).
+
+    :raises CommandError: a model that is missing or does not load.
+    """
+    if not args.model:
+        return
+    from pegimp_ros.learning.service import FeasibilityModel
+
+    try:
+        FeasibilityModel.load(args.model)
+    except (OSError, ValueError) as error:
+        raise CommandError(f"--model {args.model}: {error}") from error

@@ -186,7 +186,8 @@ def test_resume_dir_alone_continues_a_renamed_copy_as_configured(tmp_path):
     assert "(count: 6 there, 7 now)" in refused.stderr
     resumed = run_cli("campaign", "--resume", str(copy), "--no-progress")
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
-    assert "campaign first: 6 trials recorded" in resumed.stdout  # the id of campaign.yaml
+    # the id of campaign.yaml, and the backend of the first run (options.yaml)
+    assert "campaign first (design uniform, backend sim): 6 trials recorded" in resumed.stdout
     assert sorted(results(copy)) == list(range(6)) and sorted(results(first)) == [0, 1]
     # The options beyond the configuration are the first run's (options.yaml), not defaults.
     bridge = yaml.safe_load((copy / "params" / "robot_bridge.yaml").read_text())

@@ -8,6 +8,7 @@ speaks raw lines to either over a real loopback socket.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -218,6 +219,38 @@ class FakeProcessServer(Server):
         except subprocess.TimeoutExpired:
             self.process.kill()
             self.process.wait(timeout=20)
+
+
+class VersionRefusingServer:
+    """A robot side of another protocol version: answers every HELLO with ``ERROR 0 version``."""
+
+    def __init__(self, version: int) -> None:
+        self.answer = f"ERROR 0 version this server speaks pegimp protocol {version}\n".encode()
+        self.listener = socket.create_server(("127.0.0.1", 0))
+        self.listener.settimeout(0.1)
+        self.port = int(self.listener.getsockname()[1])
+        self.connections = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            try:
+                client, _ = self.listener.accept()
+            except TimeoutError:
+                continue
+            self.connections += 1
+            with client:
+                client.settimeout(2.0)
+                with contextlib.suppress(OSError):
+                    client.recv(1024)
+                    client.sendall(self.answer)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.listener.close()
 
 
 def start_server(kind: str, classes: Path | None, options: ServerOptions | None = None,

@@ -8,6 +8,7 @@ connections, identical answers to a 2,000-line fuzz and a server killed mid-tria
 
 from __future__ import annotations
 
+import logging
 import os
 import random
 import re
@@ -32,12 +33,13 @@ from sunrise_servers import (
     greeted,
     run_line,
     start_server,
+    wait_until,
 )
 
 from pegimp_ros.core.impedance import ImpedanceParameters
 from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.base import TrialRequest
-from pegimp_ros.robot.errors import RobotConnectionError
+from pegimp_ros.robot.errors import RobotConfigurationError
 from pegimp_ros.robot.sunrise import protocol as p
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
 
@@ -147,16 +149,41 @@ def test_a_refused_handshake_gets_one_error_line_and_nothing_runs(
         assert client.line() == "ACCEPTED 2 1", "the slot was free: nothing ran before"
 
 
-def test_pc_side_with_a_wrong_secret_fails_without_showing_it(
+def _refusals(server: Server) -> int:
+    """Handshakes the server refused for the secret, by its own count or log."""
+    if isinstance(server, FakeServer):
+        return server.server.refused_handshakes
+    log = server.log  # type: ignore[attr-defined]
+    return sum("refused client" in line and "wrong or missing secret" in line for line in log)
+
+
+def test_pc_side_with_a_wrong_secret_stops_at_once_naming_the_source_not_the_secret(
         server: Server, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    """A refused secret is final, not an outage: one handshake, no retry however short the
+    back-off, every trial refused with the one line naming where the secret came from."""
     wrong = "not-the-secret-0123456789"
     monkeypatch.setenv("PEGIMP_SUNRISE_SECRET", wrong)
+    caplog.set_level(logging.INFO)
     with SunriseBackend(port=server.port, connect_timeout_s=5.0,
-                        reconnect_backoff_s=(5.0, 5.0)) as backend:
-        with pytest.raises(RobotConnectionError, match="refused the handshake: auth") as info:
+                        reconnect_backoff_s=(0.05, 0.05)) as backend:
+        with pytest.raises(RobotConfigurationError) as info:
             backend.connect(timeout_s=5.0)
+        assert str(info.value).startswith(
+            "the robot refused the shared secret from $PEGIMP_SUNRISE_SECRET (the Sunrise app "
+            f"at 127.0.0.1:{server.port}"), str(info.value)
         assert wrong not in str(info.value) and TEST_SECRET not in str(info.value)
+        # Twenty back-offs later still one refused handshake: the backend does not retry.
+        assert not wait_until(lambda: _refusals(server) > 1, 1.0), _refusals(server)
+        with pytest.raises(RobotConfigurationError, match="refused the shared secret"):
+            backend.run_trial(TrialRequest(1, "square", PARAMS))
+    assert _refusals(server) == 1
     assert wrong not in caplog.text and TEST_SECRET not in caplog.text
+    if isinstance(server, FakeServer):
+        # The fake logs the refusal: one warning, the client's address and the reason.
+        refused = [r.getMessage() for r in caplog.records
+                   if r.name.endswith("fake_server") and r.levelno >= logging.WARNING]
+        assert len(refused) == 1 and refused[0].startswith(
+            "refused the handshake of 127.0.0.1:") and "auth" in refused[0], refused
 
 
 # --- concurrent connections, connect-and-hang ---------------------------------------------------

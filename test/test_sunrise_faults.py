@@ -25,7 +25,11 @@ from pegimp_ros.core.impedance import (
 )
 from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.base import ConnectionState, TrialRequest, WrenchSample
-from pegimp_ros.robot.errors import RobotConnectionError, RobotTimeoutError
+from pegimp_ros.robot.errors import (
+    RobotConfigurationError,
+    RobotConnectionError,
+    RobotTimeoutError,
+)
 from pegimp_ros.robot.sim.backend import SimBackend
 from pegimp_ros.robot.sunrise import protocol as p
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
@@ -168,12 +172,18 @@ def test_server_that_never_answers_the_handshake_times_out() -> None:
         assert not report.started and fake.received_trials == 0
 
 
-def test_wrong_answer_to_hello_is_a_connection_error() -> None:
+def test_a_version_refusal_is_a_final_configuration_error() -> None:
     raw = RawServer(b"ERROR 0 version this server speaks pegimp protocol 7\n")
     try:
-        with (backend_for(raw.port, reconnect_backoff_s=(5.0, 5.0)) as backend,
-              pytest.raises(RobotConnectionError, match="refused the handshake: version")):
-            backend.connect(timeout_s=3.0)
+        with backend_for(raw.port, reconnect_backoff_s=(5.0, 5.0)) as backend:
+            with pytest.raises(RobotConfigurationError,
+                               match="refused the handshake: version: this server speaks pegimp "
+                                     f"protocol 7 \\(this PC speaks protocol {p.PROTOCOL_VERSION}"):
+                backend.connect(timeout_s=3.0)
+            assert backend.configuration_error is not None
+            # No trial reaches a robot that speaks another protocol: it raises, not ABORTED.
+            with pytest.raises(RobotConfigurationError):
+                backend.run_trial(TrialRequest(1, "square", PARAMS))
     finally:
         raw.close()
 

@@ -32,7 +32,7 @@ from sunrise_servers import (
 from pegimp_ros.core.impedance import ImpedanceParameters
 from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.base import TrialRequest
-from pegimp_ros.robot.errors import RobotConnectionError
+from pegimp_ros.robot.errors import RobotConfigurationError
 from pegimp_ros.robot.fri.monitor import FriMonitor
 from pegimp_ros.robot.sunrise import protocol as p
 from pegimp_ros.robot.sunrise.backend import SunriseBackend
@@ -238,7 +238,7 @@ def test_this_pc_against_a_version_2_robot_fails_at_once_with_one_line(
     with SunriseBackend(port=old.port, connect_timeout_s=5.0,
                         reconnect_backoff_s=(5.0, 5.0)) as backend:
         started = time.monotonic()
-        with pytest.raises(RobotConnectionError) as info:
+        with pytest.raises(RobotConfigurationError) as info:
             backend.connect(timeout_s=5.0)
         # One refused handshake ends it: no second try after the 5 s backoff.
         assert time.monotonic() - started < 5.0

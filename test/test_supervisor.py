@@ -70,6 +70,29 @@ def test_campaign_policy_restarts_a_dying_node_until_its_third_quick_death(tmp_p
     assert said == ["warning: bridge exited with code 7; restarting it; its trial is retried"] * 2
 
 
+#: A child that prints its one-line reason and a ROS log line after it (not the reason), and
+#: exits as a node whose configuration the robot refused.
+REFUSED = ("print('[ERROR] the robot refused the shared secret from $X', flush=True); "
+           "print('[ERROR] [1.5] [robot_bridge]: a ROS log line', flush=True); "
+           f"raise SystemExit({int(ExitCode.CONFIGURATION)})")
+
+
+@pytest.mark.parametrize("policy", [CAMPAIGN_POLICY, CELL_POLICY], ids=["campaign", "cell"])
+def test_a_refused_configuration_is_never_restarted_and_ends_with_its_line(tmp_path, policy):
+    said: list[str] = []
+    with LocalCell(tmp_path) as cell:
+        supervisor = Supervisor(cell, policy, say=said.append)
+        bridge = supervisor.watch(add_script(cell, "bridge", REFUSED))
+        cell.start(bridge)
+        first = pid_of(bridge)
+        assert ended(bridge)
+        with pytest.raises(CellProcessError) as error:
+            supervisor.check()
+        assert pid_of(bridge) == first and not bridge.running  # not started again
+    assert str(error.value) == "the robot refused the shared secret from $X"
+    assert said == []
+
+
 def test_a_node_that_ran_long_before_it_died_starts_the_count_again(tmp_path):
     said: list[str] = []
     with LocalCell(tmp_path) as cell:
@@ -173,5 +196,6 @@ def test_exit_codes_keep_their_numbers():
     from pegimp_ros.nodes.trial_scheduler import EXIT_NOT_RUN
 
     assert {code.name: int(code) for code in ExitCode} == {
-        "OK": 0, "FAILED": 1, "USAGE": 2, "TRIALS_LEFT": 3, "INTERRUPTED": 130}
+        "OK": 0, "FAILED": 1, "USAGE": 2, "TRIALS_LEFT": 3, "INTERRUPTED": 130,
+        "CONFIGURATION": 78}
     assert ExitCode.TRIALS_LEFT == EXIT_NOT_RUN

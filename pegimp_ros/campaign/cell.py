@@ -34,6 +34,8 @@ _STOP_TIMEOUT_S: Final = 15.0
 STOP_GOAL_S: Final = 2.0
 #: Environment variable naming the PID whose death ends a node.
 PARENT_PID_ENV: Final = "PEGIMP_PARENT_PID"
+#: How a node prints the one-line error it ends with (``nodes.common.run_node``).
+FATAL_LINE_PREFIX: Final = "[ERROR] "
 
 
 class CellProcessError(PegimpError, RuntimeError):
@@ -131,6 +133,18 @@ class NodeProcess:
             self.stop_seconds = time.monotonic() - signalled_at
         self._close_log()
         return self.process.returncode
+
+    def fatal_line(self) -> str:
+        """The last one-line error the node printed (:data:`FATAL_LINE_PREFIX` removed; a
+        ROS log line is not one); empty when there is none."""
+        try:
+            text = self.log_file.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        for line in reversed(text):
+            if line.startswith(FATAL_LINE_PREFIX) and not line.startswith(FATAL_LINE_PREFIX + "["):
+                return line[len(FATAL_LINE_PREFIX):].strip()
+        return ""
 
     def log_tail(self, lines: int = 15) -> str:
         try:

@@ -296,7 +296,7 @@ def _run_scheduler(supervisor: Supervisor, nodes: RunNodes, config: CampaignConf
                 and config.design == "suggested" else [])
     recorder = [] if nodes.recorder is None else [nodes.recorder]
     if nodes.bridges:  # remote cells: the scheduler waits for each bridge itself
-        _wait_ready(cell, monitor, config.cells, required + nodes.bridges + recorder,
+        _wait_ready(supervisor, monitor, config.cells, required + nodes.bridges + recorder,
                     bool(recorder), interrupted)
     if not interrupted.is_set():
         cell.start(nodes.scheduler)
@@ -304,13 +304,14 @@ def _run_scheduler(supervisor: Supervisor, nodes: RunNodes, config: CampaignConf
                 _progress_bar(config.campaign_id) if progress else None)
 
 
-def _wait_ready(cell: LocalCell, monitor: CampaignMonitor, cells: Sequence[str],
+def _wait_ready(supervisor: Supervisor, monitor: CampaignMonitor, cells: Sequence[str],
                 processes: list[NodeProcess], recording: bool, interrupted: StopFlag,
                 timeout_s: float = READY_TIMEOUT_S) -> None:
     """Wait until each bridge listens for commands and the recorder listens for results."""
+    cell = supervisor.cell
     deadline = time.monotonic() + timeout_s
     while not interrupted.is_set():
-        cell.check_alive(*processes)
+        supervisor.check_alive(*processes)
         if monitor.listening(cells, results_too=recording):
             return
         if time.monotonic() > deadline:

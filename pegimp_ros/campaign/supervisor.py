@@ -10,6 +10,9 @@ follows a crash loop (:class:`RestartPolicy`): ``pegimp campaign`` ends (the nod
 its log tail is the error), ``pegimp cell`` starts the node again after 5 s, every time (it
 runs unattended on the cell PC).
 
+**Configuration refused**: a node that exits with :attr:`ExitCode.CONFIGURATION` is never
+started again (restarting cannot fix a wrong secret); the command ends with its one line.
+
 **Stop order**: SIGINT to every node at once, except the ones watched with ``stop_last`` (the
 recorder), which get it once the others have ended, so that they keep everything the others
 sent; a node still running 15 s after its SIGINT is killed.
@@ -23,6 +26,8 @@ from dataclasses import dataclass
 from enum import Enum, IntEnum
 from typing import TYPE_CHECKING, Final
 
+from pegimp_ros.campaign.cell import CellProcessError
+
 if TYPE_CHECKING:
     from pegimp_ros.campaign.cell import LocalCell, NodeProcess
 
@@ -35,13 +40,19 @@ class ExitCode(IntEnum):
     #: A node failed, the bag does not match results.csv, or a node did not stop within 2 s.
     FAILED = 1
     #: Refused with one line on stderr (``CommandError``): a bad option, a locked campaign
-    #: directory, nodes that did not get ready or that crash-loop.
+    #: directory, nodes that did not get ready or that crash-loop, a node that exited with
+    #: :attr:`CONFIGURATION` (the robot refused the shared secret or the protocol version).
     USAGE = 2
     #: Trials were left without an outcome (every robot out longer than ``--max-outage``, or
     #: they kept aborting): continue with ``--resume``. The trial scheduler exits with it too.
     TRIALS_LEFT = 3
     #: Stopped by SIGINT or SIGTERM (128 + SIGINT); ``--resume`` continues.
     INTERRUPTED = 130
+    #: Of a node: its configuration was refused for good (the robot refused the shared secret
+    #: or speaks another protocol version; ``EX_CONFIG`` of sysexits.h). Its output ends with
+    #: the one-line reason; the supervisor does not start it again and the command ends with
+    #: :attr:`USAGE` and that line.
+    CONFIGURATION = 78
 
 
 @dataclass(frozen=True)
@@ -133,14 +144,16 @@ class Supervisor:
     def check(self, now: float | None = None) -> None:
         """Act on every watched node that has ended since it was last started.
 
-        :raises CellProcessError: a FATAL node ended, or a node crash-loops under a policy that
-            gives up.
+        :raises CellProcessError: a FATAL node ended, a node's configuration was refused
+            (:attr:`ExitCode.CONFIGURATION`: the message is the node's one line), or a node
+            crash-loops under a policy that gives up.
         """
         now = time.monotonic() if now is None else now
         for watched in self._watched:
             process = watched.process
             if process.process is None or process.returncode is None:
                 continue
+            _raise_if_refused(process)
             if watched.on_exit is OnExit.FATAL:
                 self.cell.check_alive(process)
             elif watched.on_exit is OnExit.TOLERATE:
@@ -150,6 +163,16 @@ class Supervisor:
                               f"(see {process.log_file}); the campaign goes on without it")
             else:
                 self._restart(watched, now)
+
+    def check_alive(self, *processes: NodeProcess) -> None:
+        """Raise if one of ``processes`` has ended (while they must all run, e.g. at start).
+
+        :raises CellProcessError: with the node's one line when its configuration was refused,
+            else with its log tail.
+        """
+        for process in processes:
+            _raise_if_refused(process)
+        self.cell.check_alive(*processes)
 
     def _restart(self, watched: _Watched, now: float) -> None:
         process = watched.process
@@ -183,3 +206,12 @@ class Supervisor:
 
     def __exit__(self, *exc_info: object) -> None:
         self.stop()
+
+
+def _raise_if_refused(process: NodeProcess) -> None:
+    """:raises CellProcessError: ``process`` exited with :attr:`ExitCode.CONFIGURATION`; the
+        message is its one line (else its log tail)."""
+    if process.process is not None and process.returncode == ExitCode.CONFIGURATION:
+        raise CellProcessError(process.fatal_line() or (
+            f"{process.label} refused its configuration; its log ({process.log_file}) ends "
+            f"with:\n{process.log_tail()}"))

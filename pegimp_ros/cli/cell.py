@@ -3,11 +3,12 @@
 Runs the cell's ``robot_bridge`` (and, with ``--fri``, its ``fri_monitor``) in the cell's
 namespace as child processes (:class:`pegimp_ros.campaign.cell.LocalCell`) under the supervisor
 that ``pegimp campaign`` uses too (:mod:`pegimp_ros.campaign.supervisor`, ``CELL_POLICY``): a
-node that dies is started again (5 s later when it crash-loops); SIGINT or SIGTERM stops every
-node; no node outlives this command. The campaign runs on the lab PC with
-``pegimp campaign --remote-cells /cell1,...``. The bridge keeps its last results for late
-subscribers (transient-local), so that a result finished while the lab was cut off reaches the
-lab's scheduler and recorder once the network is back.
+node that dies is started again (5 s later when it crash-loops), except a bridge whose robot
+refused the shared secret or the protocol version (this command then ends with that one line,
+exit code 2); SIGINT or SIGTERM stops every node; no node outlives this command. The campaign
+runs on the lab PC with ``pegimp campaign --remote-cells /cell1,...``. The bridge keeps its last
+results for late subscribers (transient-local), so that a result finished while the lab was cut
+off reaches the lab's scheduler and recorder once the network is back.
 """
 
 from __future__ import annotations

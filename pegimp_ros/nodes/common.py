@@ -29,6 +29,8 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
+from pegimp_ros.campaign.cell import FATAL_LINE_PREFIX
+from pegimp_ros.campaign.supervisor import ExitCode
 from pegimp_ros.core.errors import PegimpError
 
 # Relative names: a node started in namespace /cell1 uses /cell1/pegimp/...
@@ -260,7 +262,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
              fatal_errors: tuple[type[Exception], ...] = (), drain_s: float = 0.0,
              exit_code: Callable[[], int] | None = None,
-             parameters: Sequence[ParameterSpec] = (), summary: str = "") -> int:
+             parameters: Sequence[ParameterSpec] = (), summary: str = "",
+             refusals: tuple[type[Exception], ...] = ()) -> int:
     """Run a node with the Jazzy ``main`` shape; SIGINT and SIGTERM finish it cleanly.
 
     With ``until``, spinning ends once it returns True (after ``linger_s`` more, so that last
@@ -268,7 +271,10 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     that much more spinning, so that messages already delivered are handled (a recorder
     writes them); a node with a ``drain_progress()`` counter stops draining once it is still.
     A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while spinning) is
-    printed as one line and gives exit code 2; a clean stop gives 0.
+    printed as one line and gives exit code 2; one of ``refusals`` (a configuration the robot
+    refused for good) is printed as one line, the last of the node's output, and gives
+    :attr:`ExitCode.CONFIGURATION`, which the campaign's supervisor does not restart; a clean
+    stop gives 0.
     ``destroy_node()`` runs in every case, while the context is still valid. ``exit_code()``
     gives the code of a clean stop (default 0). When started by ``pegimp campaign``, the node
     ends when that process dies (:func:`watch_parent`) and exits without interpreter teardown
@@ -283,33 +289,46 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     # it was doing (e.g. an aborted trial); KeyboardInterrupt lets destroy_node() publish first.
     rclpy.init(args=list(args) if args is not None else None,
                signal_handler_options=SignalHandlerOptions.NO)
-    node: Node | None = None
+    made: list[Node] = []
     previous = _install_stop_signals()
     watch_parent()
     fatal: tuple[type[Exception], ...] = (NodeParameterError, *fatal_errors)
     code: int | None = None
+    refused: Exception | None = None
     try:
-        node = make_node()
-        spinner = make_executor() if make_executor is not None else SingleThreadedExecutor()
-        spinner.add_node(node)
-        try:
-            _spin(spinner, node, until, linger_s, drain_s)
-        finally:
-            spinner.shutdown(timeout_sec=1.0)
+        _make_and_spin(make_node, make_executor, until, linger_s, drain_s, made)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except refusals as error:
+        refused, code = error, ExitCode.CONFIGURATION
     except fatal as error:
-        print(f"[ERROR] {error}", file=sys.stderr)
+        print(f"{FATAL_LINE_PREFIX}{error}", file=sys.stderr)
         code = 2
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-        if node is not None:
+        for node in made:
             node.destroy_node()
         rclpy.try_shutdown()
+    if refused is not None:
+        print(f"{FATAL_LINE_PREFIX}{refused}", file=sys.stderr)
     if code is None:
         code = exit_code() if exit_code is not None else 0
     return exit_now_if_child(code)
+
+
+def _make_and_spin(make_node: Callable[[], Node], make_executor: Callable[[], Executor] | None,
+                   until: Callable[[], bool] | None, linger_s: float, drain_s: float,
+                   made: list[Node]) -> None:
+    """Make the node (appended to ``made``, for destroying it) and spin it until it ends."""
+    node = make_node()
+    made.append(node)
+    spinner = make_executor() if make_executor is not None else SingleThreadedExecutor()
+    spinner.add_node(node)
+    try:
+        _spin(spinner, node, until, linger_s, drain_s)
+    finally:
+        spinner.shutdown(timeout_sec=1.0)
 
 
 def exit_now_if_child(code: int) -> int:

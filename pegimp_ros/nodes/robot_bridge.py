@@ -11,6 +11,11 @@ each registered backend's declared options (:func:`bridge_parameters`).
 Whatever goes wrong, each command gets exactly one result: REJECTED when it cannot run (invalid
 set, peg or time limit, busy, shutting down), ABORTED when the backend failed while running it.
 The trial worker never dies; ``/diagnostics`` goes ERROR while the bridge cannot work.
+
+A configuration the robot refused for good (the shared secret, the protocol version:
+:class:`~pegimp_ros.robot.errors.RobotConfigurationError`) is no outage: the bridge publishes
+it in ``/diagnostics`` (``configuration_error``), prints it as its last line and exits with
+``ExitCode.CONFIGURATION`` (78), which ``pegimp campaign`` does not restart.
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ from pegimp_ros.robot.errors import (
     BackendOptionError,
     InvalidRequestError,
     RobotBusyError,
+    RobotConfigurationError,
     RobotError,
 )
 from pegimp_ros.robot.registry import (
@@ -99,6 +105,8 @@ BRIDGE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = bridge_parameters()
 
 _JOIN_TIMEOUT_S: Final = 10.0
 _ACK_TIMEOUT_S: Final = 0.7
+#: How often the bridge looks for a refused configuration (it then exits).
+_REFUSAL_CHECK_S: Final = 0.2
 
 
 @dataclass(frozen=True)
@@ -166,6 +174,7 @@ class RobotBridge(Node):
             callback_group=MutuallyExclusiveCallbackGroup())
         self._diagnostics_timer = self.create_timer(self.config.diagnostics_period_s,
                                                     self._publish_diagnostics)
+        self._refusal_timer = self.create_timer(_REFUSAL_CHECK_S, self._end_if_refused)
         self._worker = threading.Thread(target=self._work_loop, name="robot_bridge-trials",
                                         daemon=True)
         self._worker.start()
@@ -299,6 +308,14 @@ class RobotBridge(Node):
                 f"{report.wrench_samples} of {report.expected_samples} received")
         return trial_result(command, report, self.config.backend, stamp)
 
+    def _end_if_refused(self) -> None:
+        """Raise the backend's refused configuration, after saying so in ``/diagnostics``
+        (:func:`main` turns it into the bridge's one last line and exit code)."""
+        refused = self._backend.configuration_error
+        if refused is not None:
+            self._publish_diagnostics()
+            raise refused
+
     # --- diagnostics ----------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         state = self._backend.connection_state
@@ -323,6 +340,10 @@ class RobotBridge(Node):
             level, message = DiagnosticStatus.ERROR, "trial worker stopped; no trial can run"
         elif failing:
             level, message = DiagnosticStatus.ERROR, f"bridge error: {values['last_error']}"
+        refused = self._backend.configuration_error
+        if refused is not None:
+            values["configuration_error"] = str(refused)
+            level, message = DiagnosticStatus.ERROR, f"configuration refused: {refused}"
         fri = self._robot_fri()
         if fri is not None:
             values.update(fri.diagnostic_values())
@@ -391,6 +412,7 @@ class RobotBridge(Node):
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run pegimp_ros robot_bridge``."""
     return run_node(RobotBridge, args, parameters=bridge_parameters(),
+                    refusals=(RobotConfigurationError,),
                     summary=f"Runs each TrialCommand on a robot backend ({', '.join(BACKENDS)}) "
                             f"and publishes its TrialResult and wrench stream.")
 

@@ -30,7 +30,9 @@ from pegimp_ros.robot.errors import (
     BackendClosedError,
     InvalidRequestError,
     RobotBusyError,
+    RobotConfigurationError,
     RobotConnectionError,
+    RobotHaltedError,
     RobotTimeoutError,
     RobotUnreachableError,
 )
@@ -295,6 +297,8 @@ class RobotBackend(ABC):
 
         :raises RobotBusyError: a trial is already running.
         :raises BackendClosedError: the backend was closed.
+        :raises RobotConfigurationError: the robot refused this PC's configuration for good
+            (:attr:`configuration_error`); the trial never started.
         """
         self._claim()
         peaks = _PeakTracker()
@@ -340,6 +344,9 @@ class RobotBackend(ABC):
         started = time.monotonic()
         try:
             return self._run_trial(request, emit, self._abort_event, started + request.timeout_s)
+        except RobotHaltedError as error:  # it says so itself: "robot halted: <reason> ..."
+            return RobotSideResult(Outcome.ABORTED, str(error), time.monotonic() - started,
+                                   math.nan, math.nan, started=False)
         except RobotUnreachableError as error:
             return RobotSideResult(Outcome.ABORTED, f"robot unreachable: {error}",
                                    time.monotonic() - started, math.nan, math.nan, started=False)
@@ -363,6 +370,13 @@ class RobotBackend(ABC):
     @property
     def closed(self) -> bool:
         return self._closed
+
+    @property
+    def configuration_error(self) -> RobotConfigurationError | None:
+        """The robot's final refusal of this PC's configuration (e.g. the shared secret), once
+        it came: no trial can run until a person fixes it. None for backends without a robot
+        link, and while there is none."""
+        return None
 
     @property
     def connection_state(self) -> ConnectionState:

@@ -41,8 +41,20 @@ class RobotUnreachableError(RobotConnectionError):
     """No connection to the robot side: the trial never reached the robot."""
 
 
+class RobotHaltedError(RobotUnreachableError):
+    """The robot application is halted after a motion error: it refuses every trial until a
+    person resumes it on the smartPAD. Like an unreachable robot, the trial never started and
+    the campaign waits (its status says ``robot halted: <reason>``; ``--max-outage`` applies)."""
+
+
 class RobotUnreachableTimeoutError(RobotUnreachableError, RobotTimeoutError):
     """No connection to the robot side in time: the trial never reached the robot."""
+
+
+class RobotConfigurationError(RobotError):
+    """The robot refused this PC's configuration for good (a wrong shared secret, another
+    protocol version): not an outage. No trial can run and retrying cannot help; a person must
+    fix the configuration. The message is one line naming what was refused."""
 
 
 class BackendOptionError(RobotError, ValueError):

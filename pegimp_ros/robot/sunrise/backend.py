@@ -33,8 +33,10 @@ from pegimp_ros.robot.base import (
     WrenchCallback,
 )
 from pegimp_ros.robot.errors import (
+    RobotConfigurationError,
     RobotConnectionError,
     RobotError,
+    RobotHaltedError,
     RobotTimeoutError,
     RobotUnreachableError,
     RobotUnreachableTimeoutError,
@@ -58,18 +60,14 @@ class _Lost:
 _ABORT_WAKE: Final = object()
 
 
-class RobotHaltedError(RobotUnreachableError):
-    """The robot application is halted after a motion error: it refuses every trial until a
-    person resumes it on the smartPAD. Like an unreachable robot, the trial never started and
-    the campaign waits (its status says ``robot halted: <reason>``; ``--max-outage`` applies)."""
-
-
 class SunriseBackend(RobotBackend):
     """Runs trials on the KUKA Sunrise application over its TCP command channel.
 
     The connection is opened in the background at construction and whenever it is lost
     (exponential backoff between ``reconnect_backoff_s[0]`` and ``[1]``); a trial started while
     disconnected triggers an immediate attempt and ends as ABORTED with the reason when it fails.
+    A handshake refused for the secret (``auth``) or the protocol version is final: no more
+    attempts, :attr:`configuration_error` holds it and every trial raises it.
 
     :param host: address of the Sunrise cabinet (the Java application listens there).
     :param port: TCP port of the Java application.
@@ -118,7 +116,8 @@ class SunriseBackend(RobotBackend):
                              f"got {reconnect_backoff_s}")
         if not (isinstance(port, int) and 0 < port < 65536):
             raise ValueError(f"port must be an integer in 1..65535, got {port!r}")
-        self._secret = p.load_secret(secret_file)
+        #: Where the shared secret came from (a file, an environment variable; never the value).
+        self._secret, self.secret_source = p.resolve_secret(secret_file)
         self.host = str(host)
         self.port = port
         self.connect_timeout_s = float(connect_timeout_s)
@@ -145,6 +144,7 @@ class SunriseBackend(RobotBackend):
         self._sock: socket.socket | None = None
         self._attempts = 0
         self._last_error: RobotError | None = None
+        self._refused: RobotConfigurationError | None = None
         self._send_lock = threading.Lock()
         self._id_lock = threading.Lock()
         self._next_id = 0
@@ -169,9 +169,15 @@ class SunriseBackend(RobotBackend):
             return ConnectionState.CLOSED
         return self._state
 
+    @property
+    def configuration_error(self) -> RobotConfigurationError | None:
+        """The robot's refusal of the secret or the protocol version (final), if any."""
+        return self._refused
+
     def connect(self, timeout_s: float | None = None) -> None:
         """Wait until connected, triggering an immediate attempt if needed.
 
+        :raises RobotConfigurationError: the robot refused the secret or the protocol version.
         :raises RobotConnectionError: the robot side cannot be reached or refused the handshake.
         :raises RobotTimeoutError: no connection or no ``WELCOME`` in time.
         """
@@ -314,6 +320,7 @@ class SunriseBackend(RobotBackend):
         """Return once connected; the trial has not reached the robot if this raises.
 
         :raises RobotUnreachableError: no connection in time, or the attempt failed.
+        :raises RobotConfigurationError: the robot refused the secret or the protocol version.
         """
         limit = min(deadline, time.monotonic() + self.connect_timeout_s + 1.0)
         with self._cond:
@@ -321,7 +328,8 @@ class SunriseBackend(RobotBackend):
                 return
             attempts = self._attempts
             self._wake.set()
-            while self._attempts == attempts and not self._stop.is_set():
+            while self._attempts == attempts and not self._stop.is_set() \
+                    and self._refused is None:
                 remaining = limit - time.monotonic()
                 if remaining <= 0.0:
                     raise RobotUnreachableTimeoutError(
@@ -329,6 +337,8 @@ class SunriseBackend(RobotBackend):
                 self._cond.wait(remaining)
             if self._connected():
                 return
+            if self._refused is not None:
+                raise RobotConfigurationError(str(self._refused)) from self._refused
             if self._stop.is_set():
                 raise RobotUnreachableError(f"sunrise backend for {self.address} is closing")
             error = self._last_error
@@ -367,6 +377,9 @@ class SunriseBackend(RobotBackend):
                 self._state = ConnectionState.CONNECTING
             try:
                 sock, reader = self._open()
+            except RobotConfigurationError as error:
+                self._note_refused(error)
+                return
             except RobotError as error:
                 failures += 1
                 log = _LOG.warning if failures == 1 else _LOG.debug
@@ -407,6 +420,16 @@ class SunriseBackend(RobotBackend):
                     self._wake.wait()
         with self._cond:
             self._state = ConnectionState.CLOSED
+            self._cond.notify_all()
+
+    def _note_refused(self, error: RobotConfigurationError) -> None:
+        """Keep a final refusal; no attempt follows. The caller reports it (the bridge exits
+        with it), so it is not logged here as well."""
+        _LOG.debug("%s; not connecting again", error)
+        with self._cond:
+            self._refused = error
+            self._attempts += 1
+            self._state = ConnectionState.DISCONNECTED
             self._cond.notify_all()
 
     def _open(self) -> tuple[socket.socket, p.LineReader]:
@@ -469,18 +492,27 @@ class SunriseBackend(RobotBackend):
         """The server's WELCOME of this protocol version (anything else is refused)."""
         message = p.decode(line)
         if isinstance(message, p.Error):
-            hint = (f" (this PC speaks protocol {p.PROTOCOL_VERSION}: install the matching "
-                    f"robot application, sunrise/README.md)" if message.code == "version" else "")
+            if message.code == "auth":
+                raise RobotConfigurationError(
+                    f"the robot refused the shared secret from {self.secret_source} (the "
+                    f"Sunrise app at {self.address}; both sides need the same secret, "
+                    f"docs/sunrise_protocol.md 4.1)")
+            if message.code == "version":
+                raise RobotConfigurationError(
+                    f"the Sunrise app at {self.address} refused the handshake: version: "
+                    f"{message.text} (this PC speaks protocol {p.PROTOCOL_VERSION}: install "
+                    f"the matching robot application, sunrise/README.md)")
             raise RobotConnectionError(
                 f"the Sunrise app at {self.address} refused the handshake: "
-                f"{message.code}: {message.text}{hint}")
+                f"{message.code}: {message.text}")
         if not isinstance(message, p.Welcome):
             raise RobotConnectionError(
                 f"the Sunrise app at {self.address} answered HELLO with {line[:80]!r}")
         if message.version != p.PROTOCOL_VERSION:
-            raise RobotConnectionError(
+            raise RobotConfigurationError(
                 f"the Sunrise app at {self.address} speaks protocol {message.version}, "
-                f"this client {p.PROTOCOL_VERSION}")
+                f"this client {p.PROTOCOL_VERSION} (install the matching robot application, "
+                f"sunrise/README.md)")
         return message
 
     def _note_fri(self, fri: p.FriStatus) -> None:

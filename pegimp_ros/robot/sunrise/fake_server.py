@@ -47,8 +47,9 @@ class FakeSunriseServer:
     Counters (read them from tests): ``received_trials`` (valid ``RUN`` lines that started a
     trial), ``received_invalid`` (``RUN`` lines refused ``invalid_parameters`` or
     ``bad_request``: not run), ``completed_trials``, ``aborts_received``, ``connections``
-    (greeted clients), ``refused_handshakes``, ``dropped_connections``, ``protocol_errors``
-    (bad lines from the client), ``pings``, ``max_concurrent_trials``.
+    (greeted clients), ``refused_handshakes`` (each logged as one warning: the client's address
+    and the reason, never the secret), ``dropped_connections``, ``protocol_errors`` (bad lines
+    from the client), ``pings``, ``max_concurrent_trials``.
 
     :param host: address to bind (loopback by default).
     :param port: port to bind; 0 picks a free one (see :attr:`port`).
@@ -259,14 +260,14 @@ class FakeSunriseServer:
             if not readable:
                 continue
             try:
-                incoming, _ = listener.accept()
+                incoming, peer = listener.accept()
             except OSError:
                 continue
             current = self._session
             if current is not None and not (current.closed or current.ending):
                 self._reject_second_client(incoming)
                 continue
-            self._session = _Session(self, incoming)
+            self._session = _Session(self, incoming, f"{peer[0]}:{peer[1]}")
             self._session.start()
 
     def _reject_second_client(self, incoming: socket.socket) -> None:
@@ -440,9 +441,11 @@ class _Trial:
 class _Session:
     """One connected client: a reader thread (this object) and a writer thread."""
 
-    def __init__(self, server: FakeSunriseServer, sock: socket.socket) -> None:
+    def __init__(self, server: FakeSunriseServer, sock: socket.socket, peer: str) -> None:
         self.server = server
         self.sock = sock
+        #: The client's address, ``host:port``.
+        self.peer = peer
         self.closed = False
         #: Set before a handshake refusal is written: the server takes the next client at once.
         self.ending = False
@@ -604,10 +607,7 @@ class _Session:
             try:
                 line = reader.next_line()
             except p.MalformedLineError as error:
-                self.ending = True
-                self.send(p.encode(p.Error(0, "handshake", str(error))),
-                          wait_s=server.write_timeout_s)
-                server.refused_handshakes += 1
+                self._refuse_handshake(p.Error(0, "handshake", str(error)))
                 raise _SessionEnd("bad first line") from error
             if line is None:
                 return None
@@ -615,9 +615,7 @@ class _Session:
                 continue
             refusal = server._check_hello(line)
             if refusal is not None:
-                self.ending = True
-                self.send(p.encode(refusal), wait_s=server.write_timeout_s)
-                server.refused_handshakes += 1
+                self._refuse_handshake(refusal)
                 raise _SessionEnd(f"handshake refused: {refusal.code}")
             server.connections += 1
             greeted_at = time.monotonic()
@@ -625,6 +623,16 @@ class _Session:
                                          server.fri.status(), server.robot_state)))
             return greeted_at
         return None
+
+    def _refuse_handshake(self, refusal: p.Error) -> None:
+        """Send the one refusal line and log it (the client's address and the reason; never
+        what the client sent, which may be a secret)."""
+        server = self.server
+        self.ending = True
+        _LOG.warning("refused the handshake of %s: %s: %s", self.peer, refusal.code,
+                     refusal.text)
+        self.send(p.encode(refusal), wait_s=server.write_timeout_s)
+        server.refused_handshakes += 1
 
     def _read_requests(self, reader: p.LineReader) -> float | None:
         """Answer the complete lines received so far: when the last valid one was handled, or
@@ -653,10 +661,8 @@ class _Session:
         server = self.server
         now = time.monotonic()
         if not greeted and now - started > server.handshake_timeout_s:
-            self.ending = True
-            self.send(p.encode(p.Error(
-                0, "handshake", f"no HELLO within {server.handshake_timeout_s:g} s")),
-                wait_s=server.write_timeout_s)
+            self._refuse_handshake(p.Error(
+                0, "handshake", f"no HELLO within {server.handshake_timeout_s:g} s"))
             raise _SessionEnd("no HELLO in time")
         if greeted and now - last_valid > server.client_timeout_s:
             reason = f"no valid line from the client for {server.client_timeout_s:g} s"

@@ -134,6 +134,16 @@ def load_secret(secret_file: str | os.PathLike[str] | None = None,
 
     :raises SecretError: none configured, the file cannot be read, or the value is unusable.
     """
+    return resolve_secret(secret_file, environ)[0]
+
+
+def resolve_secret(secret_file: str | os.PathLike[str] | None = None,
+                   environ: Mapping[str, str] | None = None) -> tuple[str, str]:
+    """The shared secret as :func:`load_secret` finds it, and where it came from, for messages
+    (e.g. ``the file /etc/pegimp/sunrise.secret (secret_file)``, ``$PEGIMP_SUNRISE_SECRET``).
+
+    :raises SecretError: as :func:`load_secret`.
+    """
     env = os.environ if environ is None else environ
     path = secret_file if secret_file else env.get(SECRET_FILE_ENV) or None
     if path:
@@ -143,12 +153,14 @@ def load_secret(secret_file: str | os.PathLike[str] | None = None,
             raise SecretError(f"cannot read the Sunrise secret file {os.fspath(path)}: "
                               f"{getattr(error, 'strerror', None) or error}") from error
         first = text.splitlines()[0].strip() if text.strip() else ""
-        return check_secret(first, f"the secret in {os.fspath(path)}")
+        named_by = "secret_file" if secret_file else f"${SECRET_FILE_ENV}"
+        return (check_secret(first, f"the secret in {os.fspath(path)}"),
+                f"the file {os.fspath(path)} ({named_by})")
     value = env.get(SECRET_ENV)
     if value is None or not value.strip():
         raise SecretError(f"no Sunrise secret: set {SECRET_FILE_ENV} to a file holding it (or "
                           f"{SECRET_ENV}), or give a secret file")
-    return check_secret(value.strip(), f"${SECRET_ENV}")
+    return check_secret(value.strip(), f"${SECRET_ENV}"), f"${SECRET_ENV}"
 
 
 # --- messages -----------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 from rosutil import wait_until
+from sunrise_servers import TEST_SECRET, VersionRefusingServer
 
 from pegimp_ros.campaign.store import (
     ATTEMPTS_FILE,
@@ -27,6 +28,7 @@ from pegimp_ros.campaign.store import (
 )
 from pegimp_ros.robot.base import TrialRequest
 from pegimp_ros.robot.sim.backend import SimBackend
+from pegimp_ros.robot.sunrise import protocol as p
 
 pytestmark = pytest.mark.slow
 ENV = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -102,6 +104,9 @@ def test_whole_campaign_with_the_robot_unreachable_then_resume(tmp_path, ros_con
         waiting[-1].waiting_reasons[0] and waiting[-1].waiting_retry_in_s[0] > 0
     assert statuses.messages[-1].finished and statuses.messages[-1].trials_not_run == 8
     assert "8 trials not run; continue with --resume" in down.stderr
+    # --no-progress: the cause is said too, not only the count.
+    assert (f"cell /, last failed attempt: robot unreachable: cannot reach the Sunrise app at "
+            f"127.0.0.1:{port}: Connection refused") in down.stderr, down.stderr
     assert time.monotonic() - started < 120
     assert read_results(out / RESULTS_FILE) == {}  # an aborted attempt is not an outcome
     attempts = read_attempt_rows(out / ATTEMPTS_FILE)
@@ -130,6 +135,86 @@ def test_whole_campaign_with_the_robot_unreachable_then_resume(tmp_path, ros_con
     by_trial = collections.Counter((a.trial_id, a.attempt)
                                    for a in read_attempt_rows(out / ATTEMPTS_FILE))
     assert max(by_trial.values()) == 1
+
+
+def fake_sunrise(port: int, *args: str, secret: str = TEST_SECRET) -> subprocess.Popen[str]:
+    """``pegimp fake-sunrise`` on ``port`` with ``secret``, once it listens."""
+    env = {k: v for k, v in ENV.items() if not k.startswith("PEGIMP_SUNRISE_SECRET")}
+    server = subprocess.Popen(cli("fake-sunrise", "--port", str(port), "--time-scale", "0",
+                                  *args),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env={**env, "PEGIMP_SUNRISE_SECRET": secret})
+    assert server.stdout is not None and "listening" in server.stdout.readline()
+    return server
+
+
+def stop_server(server: subprocess.Popen[str]) -> str:
+    """Stop a :func:`fake_sunrise` server; its stderr."""
+    server.send_signal(signal.SIGINT)
+    _, stderr = server.communicate(timeout=20)
+    return stderr
+
+
+def test_max_outage_with_a_halted_robot_names_the_halt(tmp_path):
+    port = free_port()
+    server = fake_sunrise(port, "--halted", "collision at joint 4")
+    try:
+        out = tmp_path / "halted"
+        done = run_cli("campaign", "--peg", "square", "--design", "uniform", "--count", "3",
+                       "--out", str(out), "--no-progress", "--no-predictor", "--backend",
+                       "sunrise", "--port", str(port), "--max-outage", "3", timeout=120)
+    finally:
+        stop_server(server)
+    assert done.returncode == 3, done.stdout + done.stderr
+    assert "cell /, last failed attempt: robot halted: collision at joint 4" in done.stderr, \
+        done.stderr
+    assert "3 trials not run; continue with --resume" in done.stderr
+
+
+@pytest.mark.parametrize("refusal", ["secret", "version"])
+def test_a_refused_secret_or_version_ends_the_campaign_at_once_with_one_line(tmp_path, refusal):
+    """Final, not an outage: no --max-outage needed, no retries, exit code 2, one line."""
+    port = free_port()
+    wrong = "the-wrong-secret-0123456789"
+    secret_file = tmp_path / "pc.secret"
+    secret_file.write_text(wrong + "\n", encoding="ascii")
+    server: subprocess.Popen[str] | VersionRefusingServer
+    if refusal == "secret":
+        server = fake_sunrise(port)
+    else:
+        server = VersionRefusingServer(3)
+        port = server.port
+    out = tmp_path / "refused"
+    try:
+        done = run_cli("campaign", "--peg", "square", "--design", "uniform", "--count", "4",
+                       "--out", str(out), "--no-progress", "--no-predictor", "--backend",
+                       "sunrise", "--port", str(port), "--secret-file", str(secret_file),
+                       timeout=120)
+    finally:
+        if isinstance(server, VersionRefusingServer):
+            server.close()
+            log = ""
+        else:
+            log = stop_server(server)
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    if refusal == "secret":
+        assert lines[0].startswith(
+            f"pegimp campaign: error: the robot refused the shared secret from the file "
+            f"{secret_file} (secret_file) (the Sunrise app at 127.0.0.1:{port}"), lines
+        # The fake logged the one refusal: who and why, never a secret.
+        refused = [line for line in log.splitlines() if "refused the handshake" in line]
+        assert len(refused) == 1 and refused[0].startswith("refused the handshake of "
+                                                           "127.0.0.1:"), log
+        assert "auth" in refused[0]
+        assert wrong not in log + done.stdout + done.stderr and TEST_SECRET not in log
+    else:
+        assert "speaks pegimp protocol 3" in lines[0] and \
+            f"this PC speaks protocol {p.PROTOCOL_VERSION}" in lines[0], lines
+        assert server.connections == 1
+    # No trial was tried: a refusal is no outage to wait out.
+    assert read_attempt_rows(out / ATTEMPTS_FILE) == []
 
 
 def test_sigkill_of_the_cli_ends_every_node_and_resume_is_exact(tmp_path):

@@ -268,6 +268,54 @@ def test_ctrl_c_stops_every_node_and_resume_finishes(tmp_path):
     assert (out / "bag").is_dir() and (out / "bag_1").is_dir()  # the first bag is kept
 
 
+def test_ctrl_c_names_the_results_in_flight_and_they_run_again_on_resume(tmp_path, capsys):
+    """After a clean stop, outcomes in the bag but not yet in results.csv (held for the
+    recorder's confirmation) are no bag error; in a run that was not stopped they are."""
+    from pegimp_ros.campaign.bag_check import bag_results
+    from pegimp_ros.campaign.config import CampaignConfig
+    from pegimp_ros.campaign.summary import summarise
+    from pegimp_ros.campaign.supervisor import ExitCode
+    from pegimp_ros.core.outcome import FINAL_OUTCOMES
+
+    out = tmp_path / "in_flight"
+    base = ["campaign", "--peg", "square", "--design", "uniform", "--count", "120", "--out",
+            str(out), "--no-progress", "--no-predictor", "--cells", "2", "--time-scale", "0"]
+    process = subprocess.Popen([sys.executable, "-m", "pegimp_ros.cli.main", *base],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    try:
+        assert wait_until(lambda: len(results_lines(out)) >= 5, 120.0)
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == ExitCode.INTERRUPTED, stdout + stderr
+    final = {o.name for o in FINAL_OUTCOMES}
+    ledger = results(out)
+    in_flight = sorted(t for t, names in bag_results([out / "bag"], "in_flight").items()
+                       if names & final and t not in ledger)
+    assert in_flight, "no result was in flight at SIGINT; the test shows nothing"
+    assert "does not match" not in stderr and "error" not in stderr, stderr
+    wording = (f"stopped: {len(in_flight)} trials whose results were in flight run again on "
+               "resume" if len(in_flight) > 1 else
+               "stopped: 1 trial whose result was in flight runs again on resume")
+    lines = stdout.strip().splitlines()
+    assert wording in lines and lines[-1] == "interrupted: continue with --resume", stdout
+    # The same directory, as if nothing had stopped the run: a real mismatch, an error.
+    config = CampaignConfig(campaign_id="in_flight", pegs=("square",), design="uniform",
+                            count=120, output_dir=str(out), cells=("/cell1", "/cell2"))
+    capsys.readouterr()
+    assert summarise(config, out, [out / "bag"], {}, interrupted=False) == ExitCode.FAILED
+    assert (f"error: the bag does not match results.csv: {len(in_flight)} trials with an "
+            f"outcome in the bag are not in results.csv") in capsys.readouterr().err
+    resumed = run_cli(*base, "--resume")
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    ids = [int(line.split(",")[0]) for line in results_lines(out)]
+    assert sorted(ids) == list(range(120)), "every trial once, those in flight included"
+
+
 def test_no_command_before_the_recorder_listens_to_results(tmp_path, ros_context):
     """With result_subscribers=2 the scheduler waits for a second result subscriber."""
     import rclpy

@@ -8,6 +8,7 @@ Both are read through :mod:`pegimp_ros.records`.
 from __future__ import annotations
 
 import collections
+from dataclasses import dataclass
 from pathlib import Path
 
 from pegimp_ros.core.outcome import FINAL_OUTCOMES, Outcome
@@ -24,8 +25,8 @@ from pegimp_ros.records import (
 )
 
 #: Names kept here for ``cli/campaign.py``, which takes them from this module.
-__all__ = ["bag_results", "bag_vs_results", "campaign_bags", "campaign_id_of",
-           "check_campaign_bags", "has_data", "next_bag_dir"]
+__all__ = ["BagDifferences", "bag_results", "bag_vs_results", "campaign_bags", "campaign_id_of",
+           "check_campaign_bags", "compare_bag", "has_data", "next_bag_dir"]
 _FINAL_NAMES = frozenset(o.name for o in FINAL_OUTCOMES)
 
 
@@ -51,30 +52,56 @@ def bag_results(bag_dirs: list[Path], campaign_id: str) -> dict[int, set[str]]:
     return in_bag
 
 
+@dataclass(frozen=True)
+class BagDifferences:
+    """Where the bags and ``results.csv`` disagree, by kind."""
+
+    #: Trials with a row in results.csv whose outcome is not in the bags: always an error.
+    missing: tuple[int, ...] = ()
+    #: Trials with an outcome in the bags but no row in results.csv. After a stop (Ctrl-C)
+    #: these are the results that were in flight (not yet confirmed in the ledger): they run
+    #: again on ``--resume``. In a run that was not stopped, an error.
+    unrecorded: tuple[int, ...] = ()
+
+    def problems(self, in_flight_expected: bool = False) -> list[str]:
+        """The errors as text; ``in_flight_expected`` (the run was stopped) leaves out
+        :attr:`unrecorded`."""
+        problems = []
+        if self.missing:
+            problems.append(f"{len(self.missing)} recorded trials have no such result in the "
+                            f"bag (first: {list(self.missing[:5])})")
+        if self.unrecorded and not in_flight_expected:
+            problems.append(f"{len(self.unrecorded)} trials with an outcome in the bag are not "
+                            f"in {RESULTS_FILE} (first: {list(self.unrecorded[:5])})")
+        return problems
+
+
 def bag_vs_results(bag_dirs: list[Path], directory: Path, before: set[int],
                    campaign_id: str) -> list[str]:
     """Differences between the outcomes in ``bag_dirs`` and the results.csv rows not in ``before``.
 
     With ``before`` empty and every bag of the campaign, this checks the whole campaign.
     """
+    return compare_bag(bag_dirs, directory, before, campaign_id).problems()
+
+
+def compare_bag(bag_dirs: list[Path], directory: Path, before: set[int],
+                campaign_id: str) -> BagDifferences:
+    """:func:`bag_vs_results` by kind of difference.
+
+    :raises RecordsError: a bag cannot be read.
+    """
     rows = read_results(directory / RESULTS_FILE)
     return _differences(rows, bag_results(bag_dirs, campaign_id), before)
 
 
 def _differences(ledger: dict[int, ResultRow], in_bag: dict[int, set[str]],
-                 before: set[int]) -> list[str]:
+                 before: set[int]) -> BagDifferences:
     rows = {k: v for k, v in ledger.items() if k not in before}
-    problems = []
     missing = sorted(t for t, row in rows.items() if row.outcome not in in_bag.get(t, set()))
-    if missing:
-        problems.append(f"{len(missing)} recorded trials have no such result in the bag "
-                        f"(first: {missing[:5]})")
     unrecorded = sorted(t for t, names in in_bag.items()
                         if names & _FINAL_NAMES and t not in rows and t not in before)
-    if unrecorded:
-        problems.append(f"{len(unrecorded)} trials with an outcome in the bag are not in "
-                        f"{RESULTS_FILE} (first: {unrecorded[:5]})")
-    return problems
+    return BagDifferences(tuple(missing), tuple(unrecorded))
 
 
 def campaign_id_of(directory: Path) -> str:
@@ -106,4 +133,4 @@ def check_campaign_bags(directory: Path) -> tuple[list[Path], int, list[str]]:
     except RecordsError as error:
         return bags, 0, [f"cannot read the bags ({error}); repair a bag with "
                          f"`pegimp bag recover BAG_DIR`"]
-    return bags, len(in_bag), _differences(ledger, in_bag, set())
+    return bags, len(in_bag), _differences(ledger, in_bag, set()).problems()

@@ -2,10 +2,12 @@
 
 The summary counts the outcomes (per cell when several), names results.csv, this run's bags and
 logs, checks that this run's bags hold every result of this run, and reports nodes that did not
-stop within 2 s of SIGINT. The exit code: :attr:`ExitCode.INTERRUPTED` when stopped by a
-signal, :attr:`ExitCode.TRIALS_LEFT` when the scheduler left trials without an outcome,
-:attr:`ExitCode.FAILED` when a node failed, the bag check failed or a node stopped slowly, else
-:attr:`ExitCode.OK`.
+stop within 2 s of SIGINT. After a stop (Ctrl-C) the results that were in flight are in the bag
+but not in results.csv: that is said as what it is (they run again on ``--resume``), not as a
+bag error. The exit code: :attr:`ExitCode.INTERRUPTED` when stopped by a signal,
+:attr:`ExitCode.TRIALS_LEFT` when the scheduler left trials without an outcome (with each cell's
+last failure: the outage's cause), :attr:`ExitCode.FAILED` when a node failed, the bag check
+failed or a node stopped slowly, else :attr:`ExitCode.OK`.
 """
 
 from __future__ import annotations
@@ -18,8 +20,16 @@ from collections.abc import Set as AbstractSet
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
-from pegimp_ros.campaign.bag_check import bag_vs_results, campaign_bags, has_data
-from pegimp_ros.campaign.store import RESULTS_FILE, TRIALS_FILE, ResultRow, read_plan, read_results
+from pegimp_ros.campaign.bag_check import BagDifferences, campaign_bags, compare_bag, has_data
+from pegimp_ros.campaign.store import (
+    ATTEMPTS_FILE,
+    RESULTS_FILE,
+    TRIALS_FILE,
+    ResultRow,
+    read_attempt_rows,
+    read_plan,
+    read_results,
+)
 from pegimp_ros.campaign.supervisor import ExitCode
 from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.core.text import plural
@@ -56,7 +66,7 @@ def summarise(config: CampaignConfig, directory: Path, bag_dirs: list[Path],
     if incomplete:
         print(f"warning: {incomplete} trials have incomplete wrench data (see the "
               "wrench_samples columns)", file=sys.stderr)
-    if not _bag_matches_results(config, directory, rows, bag_dirs, before):
+    if not _bag_matches_results(config, directory, rows, bag_dirs, before, interrupted):
         status = ExitCode.FAILED
     if slow:
         print("error: nodes that did not end within 2 s of SIGINT: "
@@ -92,14 +102,19 @@ def _print_counts(config: CampaignConfig, directory: Path, rows: dict[int, Resul
 
 
 def _bag_matches_results(config: CampaignConfig, directory: Path, rows: dict[int, ResultRow],
-                         bag_dirs: list[Path], before: AbstractSet[int]) -> bool:
+                         bag_dirs: list[Path], before: AbstractSet[int],
+                         interrupted: bool) -> bool:
     """Check that this run's bags hold every result of this run; False (with the differences
-    on stderr) when they do not. True when no bag of this run has data."""
+    on stderr) when they do not. True when no bag of this run has data. After a stop
+    (``interrupted``) outcomes in the bag without a row in results.csv were in flight: said so,
+    no error."""
     recorded = [b for b in bag_dirs if has_data(b)]
     if not recorded:
         return True
+    differences = BagDifferences()
     try:
-        problems = bag_vs_results(recorded, directory, set(before), config.campaign_id)
+        differences = compare_bag(recorded, directory, set(before), config.campaign_id)
+        problems = differences.problems(in_flight_expected=interrupted)
     except Exception as error:  # noqa: BLE001 - a broken bag is reported, not raised
         problems = [f"cannot read the bag: {type(error).__name__}: {error}"]
     if problems:
@@ -108,6 +123,11 @@ def _bag_matches_results(config: CampaignConfig, directory: Path, rows: dict[int
         return False
     print(f"bag check: every trial of this run is in the bag "
           f"({len(set(rows) - set(before))} results)")
+    in_flight = len(differences.unrecorded)
+    if interrupted and in_flight:
+        print(f"stopped: {in_flight} trials whose results were in flight run again on resume"
+              if in_flight > 1 else
+              "stopped: 1 trial whose result was in flight runs again on resume")
     return True
 
 
@@ -121,6 +141,8 @@ def exit_code(directory: Path, rows: dict[int, ResultRow], codes: Mapping[str, i
     if scheduler_code == ExitCode.TRIALS_LEFT:
         left = sum(1 for trial in read_plan(directory / TRIALS_FILE)
                    if trial.trial_id not in rows)
+        for cell, detail in last_failures(directory).items():
+            print(f"cell {cell}, last failed attempt: {detail}", file=sys.stderr)
         print(f"error: {left} trials not run; continue with --resume", file=sys.stderr)
         return ExitCode.TRIALS_LEFT
     if scheduler_code not in (ExitCode.OK, None):
@@ -133,3 +155,11 @@ def exit_code(directory: Path, rows: dict[int, ResultRow], codes: Mapping[str, i
         print(f"error: processes ended with codes {failed}", file=sys.stderr)
         return ExitCode.FAILED
     return status
+
+
+def last_failures(directory: Path) -> dict[str, str]:
+    """Why each cell's last attempt failed (its detail, e.g. ``robot unreachable: ...``,
+    ``robot halted: ...``), for the cells whose last attempt in attempts.csv was ABORTED."""
+    last = {row.cell: row for row in read_attempt_rows(directory / ATTEMPTS_FILE)}
+    return {cell: row.detail for cell, row in sorted(last.items())
+            if row.outcome == Outcome.ABORTED.name}

@@ -26,6 +26,7 @@ from mcap.records import Channel, ChunkIndex, Message, Schema
 from mcap.summary import Summary
 
 from pegimp_ros.bag.errors import NotABagError
+from pegimp_ros.core.errors import PegimpError
 
 _RECORD_HEAD: Final = struct.Struct("<BQ")
 _CHUNK_HEAD: Final = struct.Struct("<QQQII")  # start, end, uncompressed size, CRC, name length
@@ -45,8 +46,9 @@ DECODE_ERRORS: Final[tuple[type[BaseException], ...]] = (
     McapError, EOFError, struct.error, ValueError, RuntimeError, *_ZSTD_ERRORS)
 
 
-class ChunkDamage(Exception):
-    """One chunk cannot be trusted; the message says why."""
+class ChunkDamage(PegimpError):
+    """One chunk cannot be trusted; the message says why (not a decode error: the checks
+    below tell the two apart)."""
 
 
 def format_time(ns: int) -> str:

@@ -225,13 +225,14 @@ def add_backend_arguments(parser: argparse.ArgumentParser,
             help=f"{option.help} ({', '.join(users)}{required}{note}; default {shown})")
 
 
-def check_backend_options(args: argparse.Namespace) -> None:
+def check_backend_options(args: argparse.Namespace, own: frozenset[str] = frozenset()) -> None:
     """Refuse a backend option given for another backend than ``args.backend`` (``--backend``
-    stored with :class:`GivenStore`): it would be silently ignored.
+    stored with :class:`GivenStore`): it would be silently ignored. ``own``: options the
+    command uses beyond the backend (``campaign --seed`` seeds the design too).
 
     :raises CommandError: naming the option and the backends that take it.
     """
-    given = given_options(args)
+    given = given_options(args) - own
     for option, users in all_backend_options():
         if option.name in given and args.backend not in users:
             raise CommandError(not_yours(option.name, users, "backend", args.backend,

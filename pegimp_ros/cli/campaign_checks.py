@@ -46,7 +46,7 @@ def _check_options(args: argparse.Namespace) -> None:
     """
     check_ros_domain_id()
     campaign_remote.check_options(args, frozenset(o.name for o, _ in all_backend_options()))
-    check_backend_options(args)
+    check_backend_options(args, own=frozenset({"seed"}))   # --seed also seeds the design
     given = given_options(args)
     for name, designs in _DESIGN_OPTIONS.items():
         if name in given and args.design not in designs:

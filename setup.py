@@ -10,7 +10,8 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={PACKAGE: ["py.typed", "models/*", "models/**/*", "robot/fri/*.pyi"]},
+    package_data={PACKAGE: ["py.typed", "models/*", "models/**/*", "robot/fri/*.pyi",
+                                "nodes/*.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -123,6 +123,28 @@ def _venv_snapshot() -> dict[str, float]:
 
 
 @pytest.mark.slow
+def test_nodes_use_the_dds_profile_unless_told_otherwise():
+    from pegimp_ros.nodes.common import DDS_PROFILE, DDS_PROFILE_ENV, use_dds_profile
+
+    environ: dict[str, str] = {}
+    assert use_dds_profile(environ)
+    assert [environ[name] for name in DDS_PROFILE_ENV] == [str(DDS_PROFILE)] * 2
+    own = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"}
+    assert not use_dds_profile(own) and own == {"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"}
+    other = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}
+    assert not use_dds_profile(other) and len(other) == 1
+    # Fast DDS takes the profile as it is: a node with a reliable publisher starts without a
+    # word from its XML parser (it reports every element it does not know).
+    started = subprocess.run(
+        [sys.executable, "-c", "import rclpy; from std_msgs.msg import String; rclpy.init(); "
+         "node = rclpy.create_node('profile_probe'); node.create_publisher(String, 'x', 10); "
+         "print('started')"],
+        env=dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE)),
+        capture_output=True, text=True, timeout=60)
+    assert started.returncode == 0 and "started" in started.stdout, started.stderr
+    assert "XMLPARSER" not in started.stdout + started.stderr, started.stdout + started.stderr
+
+
 def test_setup_twice_second_run_changes_nothing():
     script = REPO / "scripts" / "setup"
     first = subprocess.run([str(script)], capture_output=True, text=True, timeout=1800)
@@ -182,6 +204,8 @@ def test_colcon_builds_both_packages_from_a_clone(tmp_path):
             / "pegimp_ros").is_file()
     assert (install / "pegimp_ros" / "share" / "pegimp_ros" / "package.xml").is_file()
     python = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    assert (install / "pegimp_ros" / "lib" / python / "site-packages" / "pegimp_ros" / "nodes"
+            / "fastdds_profile.xml").is_file()
     site = install / "pegimp_msgs" / "lib" / python / "site-packages"
     probe = subprocess.run(
         [sys.executable, "-c", "import pegimp_msgs.msg, sys; "

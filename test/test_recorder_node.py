@@ -341,3 +341,34 @@ def test_late_publisher_with_incompatible_qos_is_recorded_and_reported(
     recorder.destroy_node()
     forces = [m.wrench.force.x for m in _read(tmp_path / "bag")["/pegimp/mixed"]]
     assert sorted(set(forces)) == [1.0, 2.0, 3.0, 4.0]
+
+
+
+def test_a_stop_signal_waits_for_the_write_in_progress(monkeypatch) -> None:
+    """SIGINT in the middle of a block the recorder must finish (writing one message into a
+    bag chunk: a record cut short corrupts the rest of its chunk) ends the node only after the
+    block: the block completes, then the node stops cleanly."""
+    import signal
+
+    import rclpy.node
+
+    from pegimp_ros.nodes.common import DDS_PROFILE, interrupts_deferred, run_node
+
+    monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", str(DDS_PROFILE))
+    steps: list[str] = []
+
+    class Writer(rclpy.node.Node):
+        def __init__(self) -> None:
+            super().__init__("deferred_writer")
+            self.create_timer(0.05, self.write_once)
+
+        def write_once(self) -> None:
+            with interrupts_deferred():
+                steps.append("started")
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(100):  # Python code: where a signal handler runs
+                    time.sleep(0.001)
+                steps.append("finished")
+
+    assert run_node(Writer, ["deferred_writer"]) == 0
+    assert steps == ["started", "finished"]

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, MutableMapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Final
 
 import rclpy
@@ -17,9 +19,11 @@ from rcl_interfaces.msg import (
     IntegerRange,
     ParameterDescriptor,
 )
+from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -40,16 +44,31 @@ PREDICT_SERVICE: Final = "pegimp/predict_success"
 SUGGEST_SERVICE: Final = "pegimp/suggest_impedance"
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
 #: The recorder echoes each TrialResult here once it is on disk (ids only; header.frame_id is
-#: the result's topic), so that a recorded campaign counts a trial only once it is in the bag.
+#: the result's topic), so that a recorded campaign counts a trial only once it is in the bag
+#: (:data:`CONFIRMATION_QOS`).
 RECORDED_RESULTS_TOPIC: Final = "/recorder/recorded_results"
 #: The recorder's RecorderStatus (what its bag has on disk), latched: after every flush and
 #: when the bag opens or closes; relative to the recorder's namespace.
 RECORDER_STATUS_TOPIC: Final = "recorder/status"
+#: The Fast DDS profile of pegimp's nodes (:func:`use_dds_profile`): a reliable writer sends a
+#: heartbeat every 0.1 s while a sample is unacknowledged instead of every 3 s, so that a
+#: sample a reader missed is sent again within that.
+DDS_PROFILE: Final = Path(__file__).with_name("fastdds_profile.xml")
+#: Environment variables naming a Fast DDS profile file (Jazzy's Fast DDS reads the second).
+DDS_PROFILE_ENV: Final = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")
 
-#: Commands and results: every one must arrive.
+#: Commands and results: every one must arrive. KEEP_ALL on both ends: a KEEP_LAST writer or
+#: reader drops its oldest samples in a burst although a reader has not got them yet (a
+#: reliable writer resends only what it still holds), e.g. while the recorder is busy.
 RELIABLE_QOS: Final = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE)
+#: The recorder's confirmations (``RECORDED_RESULTS_TOPIC``), both ends: as
+#: :data:`RELIABLE_QOS`, and transient-local, so that a scheduler whose subscription matched
+#: the recorder late still gets every confirmation published before.
+CONFIRMATION_QOS: Final = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def result_qos(history: int) -> QoSProfile:
@@ -61,6 +80,23 @@ def result_qos(history: int) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=history,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def acknowledged(publishers: Iterable[Publisher]) -> bool:
+    """Whether every matched reader has acknowledged all that ``publishers`` sent (no wait)."""
+    return all(publisher.wait_for_all_acked(Duration(seconds=0)) for publisher in publishers)
+
+
+def wait_delivered(publishers: Sequence[Publisher], timeout_s: float) -> bool:
+    """Wait up to ``timeout_s`` until every matched reader has acknowledged all that
+    ``publishers`` sent (a sample a reader missed is sent again after the writer's next
+    heartbeat: :data:`DDS_PROFILE`); True when they have."""
+    deadline = time.monotonic() + timeout_s
+    for publisher in publishers:
+        remaining = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(seconds=remaining)):
+            return False
+    return True
 
 
 #: Wrench stream: latest data matters more than every sample.
@@ -203,13 +239,17 @@ def watch_parent(parent_pid: int | None = None) -> threading.Thread | None:
 
 
 def _drain(spinner: Executor, node: Node, limit_s: float) -> None:
-    """Spin until ``node.drain_progress()`` stops changing for a moment, at most ``limit_s``."""
+    """Spin until ``node.drained()`` is True, or else ``node.drain_progress()`` stops changing
+    for a moment; at most ``limit_s``."""
     if limit_s <= 0.0:
         return
+    drained = getattr(node, "drained", None)
     progress = getattr(node, "drain_progress", None)
     end = time.monotonic() + limit_s
     last, quiet_since = None, time.monotonic()
     while time.monotonic() < end:
+        if drained is not None and drained():
+            return
         spinner.spin_once(timeout_sec=0.02)
         if progress is None:
             continue
@@ -237,8 +277,36 @@ def _spin(spinner: Executor, node: Node, until: Callable[[], bool] | None, linge
         raise
 
 
+class _Interrupts:
+    """Whether a stop signal must wait (:func:`interrupts_deferred`), and whether one came."""
+
+    depth = 0
+    pending = False
+
+
 def _raise_interrupt(_signum: int, _frame: object) -> None:
+    if _Interrupts.depth:
+        _Interrupts.pending = True
+        return
     raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Hold a stop signal (SIGINT, SIGTERM) of :func:`run_node` back until the block is done.
+
+    For work that must not stop half-way: a record half written into a bag chunk corrupts
+    every record after it, a ledger row half written is dropped (and its trial runs again).
+    The signal raises KeyboardInterrupt when the outermost such block ends.
+    """
+    _Interrupts.depth += 1
+    try:
+        yield
+    finally:
+        _Interrupts.depth -= 1
+        if _Interrupts.depth == 0 and _Interrupts.pending:
+            _Interrupts.pending = False
+            raise KeyboardInterrupt
 
 
 def _install_stop_signals() -> dict[int, Any]:
@@ -255,6 +323,21 @@ def _install_stop_signals() -> dict[int, Any]:
     return previous
 
 
+def use_dds_profile(environ: MutableMapping[str, str] = os.environ) -> bool:
+    """Point Fast DDS at :data:`DDS_PROFILE` (call before ``rclpy.init``); True when done.
+
+    Left alone when another RMW is chosen (``RMW_IMPLEMENTATION``) or a profile file is named
+    already: a user's own profile wins.
+    """
+    rmw = environ.get("RMW_IMPLEMENTATION", "")
+    if (rmw and not rmw.startswith("rmw_fastrtps")) or not DDS_PROFILE.is_file() \
+            or any(environ.get(name) for name in DDS_PROFILE_ENV):
+        return False
+    for name in DDS_PROFILE_ENV:
+        environ[name] = str(DDS_PROFILE)
+    return True
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              make_executor: Callable[[], Executor] | None = None,
              until: Callable[[], bool] | None = None, linger_s: float = 0.5,
@@ -266,7 +349,9 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     With ``until``, spinning ends once it returns True (after ``linger_s`` more, so that last
     messages reach their subscribers). With ``drain_s``, a stop signal is followed by up to
     that much more spinning, so that messages already delivered are handled (a recorder
-    writes them); a node with a ``drain_progress()`` counter stops draining once it is still.
+    writes them); a node with a ``drained()`` method stops draining once it returns True (the
+    first call tells it that it stops), one with a ``drain_progress()`` counter once it is
+    still.
     A :class:`NodeParameterError` or one of ``fatal_errors`` (at start-up or while spinning) is
     printed as one line and gives exit code 2; a clean stop gives 0.
     ``destroy_node()`` runs in every case, while the context is still valid. ``exit_code()``
@@ -279,6 +364,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         executable = os.path.basename((list(args) if args is not None else sys.argv)[0] or "node")
         sys.stdout.write(format_parameters(executable, summary, parameters))
         return 0
+    use_dds_profile()
     # rclpy's own SIGINT handler would shut the context down before the node can report what
     # it was doing (e.g. an aborted trial); KeyboardInterrupt lets destroy_node() publish first.
     rclpy.init(args=list(args) if args is not None else None,

@@ -34,13 +34,14 @@ from pegimp_ros.bag.errors import BagError, DefinitionNotFoundError
 from pegimp_ros.bag.writer import COMPRESSIONS, BagWriter
 from pegimp_ros.core.outcome import TRIAL_RESULT_TYPE
 from pegimp_ros.nodes.common import (
+    CONFIRMATION_QOS,
     LATCHED_QOS,
     RECORDED_RESULTS_TOPIC,
     RECORDER_STATUS_TOPIC,
-    RELIABLE_QOS,
     NodeParameterError,
     ParameterSpec,
     declare_parameters,
+    interrupts_deferred,
     run_node,
 )
 from pegimp_ros.nodes.topics import (  # noqa: F401 - re-exported for existing users
@@ -141,7 +142,7 @@ class RecorderNode(Node):
 
             self._result_class = TrialResult
             self._recorded_pub = self.create_publisher(TrialResult, RECORDED_RESULTS_TOPIC,
-                                                       RELIABLE_QOS)
+                                                       CONFIRMATION_QOS)
             self._status_pub = self.create_publisher(RecorderStatus, RECORDER_STATUS_TOPIC,
                                                      LATCHED_QOS)
             self._publish_status(closed=False)
@@ -252,10 +253,11 @@ class RecorderNode(Node):
             if writer is None:  # closed: the executor may still deliver a few
                 return
             received = info.get("received_timestamp") or time.time_ns()
-            writer.write(topic, data, received, info.get("source_timestamp") or received)
-            counts[topic] += 1
-            if unconfirmed is not None:
-                unconfirmed.append((topic, bytes(data)))
+            with interrupts_deferred():  # a record cut short corrupts the rest of its chunk
+                writer.write(topic, data, received, info.get("source_timestamp") or received)
+                counts[topic] += 1
+                if unconfirmed is not None:
+                    unconfirmed.append((topic, bytes(data)))
 
         return on_message
 
@@ -263,10 +265,11 @@ class RecorderNode(Node):
         """Write everything received so far to disk, confirm results, publish the counts."""
         if self._writer is None:
             return
-        self._writer.flush()
-        self._flushed = dict(self._counts)
-        self._confirm_results()
-        self._publish_status(closed=False)
+        with interrupts_deferred():
+            self._writer.flush()
+            self._flushed = dict(self._counts)
+            self._confirm_results()
+            self._publish_status(closed=False)
         self._publish_diagnostics()
 
     def _publish_status(self, closed: bool) -> None:

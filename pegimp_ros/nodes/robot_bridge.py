@@ -26,7 +26,6 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.duration import Duration
 from rclpy.node import Node
 
 from pegimp_msgs.msg import TrialCommand, TrialResult
@@ -44,6 +43,7 @@ from pegimp_ros.nodes.common import (
     declare_parameters,
     result_qos,
     run_node,
+    wait_delivered,
 )
 from pegimp_ros.nodes.convert import NotRun, request_from_command, trial_result, wrench_to_msg
 from pegimp_ros.robot.base import (
@@ -369,7 +369,7 @@ class RobotBridge(Node):
             # A reliable result still unacknowledged would die with this process: the
             # scheduler and the recorder must both have it.
             try:
-                if not publisher.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S)):
+                if not wait_delivered([publisher], _ACK_TIMEOUT_S):
                     self.get_logger().warning(
                         f"not every subscriber acknowledged the last results within "
                         f"{_ACK_TIMEOUT_S:g} s")

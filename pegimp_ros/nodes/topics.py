@@ -25,7 +25,8 @@ from pegimp_ros.bag.errors import DefinitionNotFoundError
 from pegimp_ros.bag.qos import QosProfile
 from pegimp_ros.core.errors import PegimpError
 
-#: Subscription queue depth: room for bursts while the callback writes.
+#: Subscription queue depth of a best-effort topic: room for bursts while the callback writes.
+#: A reliable topic is subscribed KEEP_ALL: a burst waits at its writer, none is dropped.
 SUBSCRIPTION_DEPTH: Final = 1000
 
 
@@ -100,14 +101,16 @@ def subscription_qos(offered: Sequence[QoSProfile], depth: int = SUBSCRIPTION_DE
     """Return a subscription QoS that matches every offered publisher QoS.
 
     Reliable only when all publishers are reliable (a reliable subscriber does not match a
-    best-effort publisher); transient-local only when all are (to get latched samples).
+    best-effort publisher), and then KEEP_ALL, so that no sample its writers sent is dropped
+    while the recorder is busy (best effort: the last ``depth``); transient-local only when
+    all are (to get latched samples).
     """
     reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE
                                      for q in offered)
     latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
                                     for q in offered)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_ALL if reliable else HistoryPolicy.KEEP_LAST, depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 

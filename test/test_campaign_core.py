@@ -469,7 +469,68 @@ def test_recorded_campaign_counts_a_trial_once_the_bag_has_it(tmp_path):
         assert run.finished and run.complete and store.finished[1].attempts == 2
 
 
-def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
+def attempts_of(store: CampaignStore) -> dict[int, int]:
+    counts: dict[int, int] = {}
+    for row in read_attempt_rows(store.directory / ATTEMPTS_FILE):
+        counts[row.trial_id] = counts.get(row.trial_id, 0) + 1
+    return counts
+
+
+def test_a_late_confirmation_never_runs_a_trial_again(tmp_path):
+    """Cell 1's result is repaired late by DDS while cell 2's later ones are confirmed at once:
+    it is waited for, however long, and every trial runs once."""
+    now = [0.0]
+    cfg = config(tmp_path, count=8, cells=("/c1", "/c2"))
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, cfg.cells, 10.0, 2, clock=lambda: now[0],
+                          confirm_recording=True, confirm_timeout_s=10.0)
+        run.set_recorders(frozenset({b"recorder-1"}))
+        first = {d.cell: d for d in run.next_dispatches_for(cfg.cells)}
+        late = first["/c1"]
+        run.on_result("/c1", AttemptResult(late.trial.trial_id, late.attempt, Outcome.SUCCESS))
+        flight = first["/c2"]
+        for _ in range(6):  # cell 2 goes on, each of its results confirmed at once
+            now[0] += 3.0
+            run.on_result("/c2", AttemptResult(flight.trial.trial_id, flight.attempt,
+                                               Outcome.FAILURE))
+            assert run.on_recorded(flight.trial.trial_id, flight.attempt) is not None
+            run.on_recorder_flushed()
+            run.on_tick()
+            dispatched = {d.cell: d for d in run.next_dispatches_for(("/c2",))}
+            flight = dispatched["/c2"]
+        assert now[0] - 0.0 > 10.0 + 2.0  # past the timeout, later results confirmed
+        assert not any(n.kind is NoticeKind.CONFIRM_LOST for n in run.notices), texts(run)
+        assert any(f"trial {late.trial.trial_id}: waiting" in n for n in texts(run))
+        assert late.trial.trial_id not in store.finished
+        # The late confirmation comes: the trial counts, with its one attempt.
+        row = run.on_recorded(late.trial.trial_id, late.attempt)
+        assert row is not None and row.attempts == 1
+        assert max(attempts_of(store).values()) == 1
+
+
+def test_a_stalled_recorder_is_waited_for_however_long(tmp_path):
+    now = [0.0]
+    cfg = config(tmp_path, count=2)
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, ("",), 10.0, 2, clock=lambda: now[0], confirm_recording=True,
+                          confirm_timeout_s=5.0)
+        run.set_recorders(frozenset({b"recorder-1"}))
+        (first,) = run.next_dispatches_for(("",))
+        run.on_result("", AttemptResult(0, first.attempt, Outcome.SUCCESS))
+        for _ in range(60):  # ten minutes of a recorder that flushes nothing (a disk stall)
+            now[0] += 10.0
+            run.on_tick()
+        assert any("waiting 10 s for the recorder" in n for n in texts(run))
+        assert not any(n.kind is NoticeKind.CONFIRM_LOST for n in run.notices)
+        (second,) = run.next_dispatches_for(("",))
+        assert second.trial.trial_id == 1  # trial 0 is not run again
+        assert run.on_recorded(0, first.attempt) is not None
+        assert store.finished[0].attempts == 1
+
+
+def test_a_result_the_recorder_never_got_runs_again(tmp_path):
+    """Lost for real with a live recorder: a later result of the same cell is confirmed (one
+    writer's samples arrive in order), or the recorder flushed a minute without it."""
     now = [0.0]
     cfg = config(tmp_path, count=4)
     with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
@@ -477,44 +538,98 @@ def test_a_slow_recorder_is_waited_for_and_a_lost_result_runs_again(tmp_path):
                           confirm_timeout_s=5.0)
         run.set_recorders(frozenset({b"recorder-1"}))
         (first,) = run.next_dispatches_for(("",))
-        run.on_result("", AttemptResult(0, first.attempt, Outcome.SUCCESS))
-        now[0] += 60.0  # the recorder is running but has not flushed yet
-        run.on_tick()
-        assert any("waiting 60 s for the recorder" in n for n in texts(run))
-        assert run.next_dispatches_for(("",))[0].trial.trial_id == 1  # trial 0 is not re-run
-        assert run.on_recorded(0, first.attempt) is not None
-        assert store.finished[0].attempts == 1
-        # Trial 1's result came in while recorder-1 ran; recorder-1 then restarted as recorder-2.
-        run.on_result("", AttemptResult(1, 1, Outcome.FAILURE))
-        run.set_recorders(frozenset({b"recorder-2"}))
+        run.on_result("", AttemptResult(0, first.attempt, Outcome.PARTIAL))
+        (second,) = run.next_dispatches_for(("",))
+        run.on_result("", AttemptResult(1, second.attempt, Outcome.SUCCESS))
+        assert run.on_recorded(1, second.attempt) is not None
         now[0] += 5.1
         run.on_tick()
-        assert any("trial 1" in n and "is gone" in n for n in texts(run))
+        assert any("trial 0" in n and "never got it" in n for n in texts(run))
         (again,) = run.next_dispatches_for(("",))
-        assert (again.trial.trial_id, again.attempt) == (1, 2)
-        run.on_result("", AttemptResult(1, 2, Outcome.FAILURE))
-        run.on_recorded(1, 2)
-        # Trial 2's result was missed by the live recorder: a later result is confirmed first.
+        assert (again.trial.trial_id, again.attempt) == (0, 2)
+        assert run.on_result("", AttemptResult(0, 2, Outcome.PARTIAL)) is None
+        assert run.on_recorded(0, 2) is not None and store.finished[0].attempts == 2
+        # The cell's last result, its bridge gone before the recorder had it: nothing later
+        # shows it, but the recorder flushes on without it for a minute.
         (third,) = run.next_dispatches_for(("",))
-        run.on_result("", AttemptResult(2, third.attempt, Outcome.PARTIAL))
-        now[0] += 3.0
-        (fourth,) = run.next_dispatches_for(("",))
-        run.on_result("", AttemptResult(3, fourth.attempt, Outcome.SUCCESS))
-        assert run.on_recorded(3, fourth.attempt) is not None
-        now[0] += 3.0
+        run.on_result("", AttemptResult(third.trial.trial_id, third.attempt, Outcome.FAILURE))
+        for _ in range(59):
+            now[0] += 1.0
+            run.on_recorder_flushed()
+            run.on_tick()
+        assert not any("flushed its bag" in n for n in texts(run))
+        run.on_recorder_flushed()
         run.on_tick()
-        assert any("trial 2" in n and "later results" in n for n in texts(run))
-        (rerun,) = run.next_dispatches_for(("",))
-        assert (rerun.trial.trial_id, rerun.attempt) == (2, 2)
-        # A live recorder that confirms nothing at all is given up on after two minutes.
-        run.on_result("", AttemptResult(2, 2, Outcome.PARTIAL))
-        now[0] += 119.0
+        assert any(f"trial {third.trial.trial_id}" in n and "flushed its bag 60 times" in n
+                   for n in texts(run))
+        assert run.next_dispatches_for(("",))[0].trial.trial_id == third.trial.trial_id
+
+
+def test_the_summary_says_which_trials_ran_more_than_once_and_why():
+    from pegimp_ros.campaign.store import AttemptRow
+    from pegimp_ros.campaign.summary import rerun_line
+
+    def row(trial_id: int, attempt: int, outcome: str, started: bool = True,
+            received: bool = True) -> AttemptRow:
+        return AttemptRow(trial_id, attempt, "/", outcome, started, "", 0.0, received)
+
+    once = [row(0, 1, "SUCCESS"), row(1, 1, "REJECTED", started=False), row(1, 2, "FAILURE")]
+    assert rerun_line(once) == "re-runs: 0 (every trial of this run ran once)"
+    again = once + [row(2, 1, "PARTIAL"), row(2, 2, "PARTIAL"), row(3, 1, "ABORTED"),
+                    row(3, 2, "SUCCESS"), row(4, 1, "FAILURE"), row(4, 2, "FAILURE"),
+                    row(5, 1, "ABORTED", received=False), row(5, 2, "FAILURE")]
+    assert rerun_line(again, recorder_restarts=1) == (
+        "re-runs: 4 trials ran more than once (2: its result did not reach the bag (the "
+        "recorder restarted 1 time without it); 1: aborted on the robot; 1: no result in time)")
+
+
+def write_bag(directory: Path, campaign: str, results: list[tuple[int, int]]) -> None:
+    """A finished bag (with its metadata) holding TrialResults (trial id, outcome code)."""
+    from rclpy.serialization import serialize_message
+
+    from pegimp_msgs.msg import TrialResult
+    from pegimp_ros.bag.writer import BagWriter
+
+    with BagWriter(directory) as bag:
+        bag.add_topic("/pegimp/trial_result", "pegimp_msgs/msg/TrialResult")
+        for stamp, (trial_id, outcome) in enumerate(results, start=1):
+            msg = TrialResult(campaign_id=campaign, trial_id=trial_id, attempt=1,
+                              peg="square", outcome=outcome)
+            bag.write("/pegimp/trial_result", serialize_message(msg), stamp)
+
+
+def test_a_recorder_restart_reruns_only_results_missing_from_every_bag(tmp_path):
+    now = [0.0]
+    cfg = config(tmp_path, count=6, cells=("/c1", "/c2"))
+    with CampaignStore.open(cfg, lambda: build_plan(cfg)) as store:
+        run = CampaignRun(store, cfg.cells, 10.0, 2, clock=lambda: now[0],
+                          confirm_recording=True, confirm_timeout_s=5.0)
+        run.set_recorders(frozenset({b"recorder-1"}))
+        flushed, lost = run.next_dispatches_for(cfg.cells)
+        run.on_result(flushed.cell, AttemptResult(flushed.trial.trial_id, 1, Outcome.SUCCESS))
+        run.on_result(lost.cell, AttemptResult(lost.trial.trial_id, 1, Outcome.FAILURE))
+        # recorder-1 dies: it had flushed one result (its confirmation died with it), not the
+        # other; its bag is recovered (metadata written) before recorder-2 starts.
+        run.set_recorders(frozenset())
+        now[0] += 30.0
         run.on_tick()
-        assert run.next_dispatches_for(("",)) == []  # still waiting
-        now[0] += 2.0
+        assert not any(n.kind is NoticeKind.CONFIRM_LOST for n in run.notices)  # no recorder
+        write_bag(store.directory / "bag", cfg.campaign_id, [(flushed.trial.trial_id, 1)])
+        # recorder-2 runs; the dead recorder-1 is still in the graph (until its lease ends),
+        # and recorder-2 confirms later results of both cells.
+        run.set_recorders(frozenset({b"recorder-1", b"recorder-2"}))
+        for dispatch in run.next_dispatches_for(cfg.cells):
+            run.on_result(dispatch.cell, AttemptResult(dispatch.trial.trial_id, 1,
+                                                       Outcome.FAILURE))
+            assert run.on_recorded(dispatch.trial.trial_id, 1) is not None
         run.on_tick()
-        assert any("trial 2" in n and "never confirmed" in n for n in texts(run))
-        assert run.next_dispatches_for(("",))[0].attempt == 3
+        assert store.finished[flushed.trial.trial_id].attempts == 1  # found in the old bag
+        assert any(f"trial {flushed.trial.trial_id}" in n and "does not run again" in n
+                   for n in texts(run))
+        assert any(f"trial {lost.trial.trial_id}" in n and "restarted" in n
+                   for n in texts(run))
+        dispatches = run.next_dispatches_for(cfg.cells)
+        assert (dispatches[0].trial.trial_id, dispatches[0].attempt) == (lost.trial.trial_id, 2)
 
 
 # --- the suggested design -----------------------------------------------------------------------

@@ -28,6 +28,8 @@ class NoticeKind(enum.Enum):
     CONFIRM_SLOW = "confirm_slow"
     #: A held result will not be confirmed; its trial runs again.
     CONFIRM_LOST = "confirm_lost"
+    #: A held result whose recorder restarted is in that recorder's (recovered) bag: it counts.
+    CONFIRM_FOUND = "confirm_found"
     #: Every cell failed for longer than the outage limit; the run stops.
     OUTAGE_STOP = "outage_stop"
     #: A remote cell's robot bridge was found for the first time.
@@ -85,6 +87,10 @@ class Notice:
         if self.kind is NoticeKind.CONFIRM_SLOW:
             return (f"trial {self.trial_id}: waiting {self.waited_s:.0f} s for the recorder to "
                     f"confirm its result ({self.outcome}); the recorder is still running")
+        if self.kind is NoticeKind.CONFIRM_FOUND:
+            return (f"trial {self.trial_id}: its result ({self.outcome}) is in the bag of the "
+                    "recorder that restarted (its confirmation was lost); it counts and does "
+                    "not run again")
         if self.kind is NoticeKind.CONFIRM_LOST:
             return (f"trial {self.trial_id}: its result ({self.outcome}) was not confirmed in "
                     f"the bag within {self.waited_s:.0f} s ({self.reason}); it runs again")

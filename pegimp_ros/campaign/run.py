@@ -244,7 +244,7 @@ def run_campaign(config: CampaignConfig, settings: RunSettings, lock: CampaignLo
     if nodes.fri and nodes.bag_dirs and settings.report_fri is not None:
         settings.report_fri(nodes.bag_dirs)
     return summarise(config, directory, nodes.bag_dirs, codes, interrupted.is_set(), before,
-                     cell.slow_stops())
+                     cell.slow_stops(), started_at=run_started)
 
 
 def _warn(text: str) -> None:

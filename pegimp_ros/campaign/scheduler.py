@@ -11,12 +11,19 @@ back-off passes (1 s, doubling up to :data:`MAX_CELL_BACKOFF_S`). With ``max_out
 ends once every cell has failed without a break for that long.
 
 With ``confirm_recording``, an outcome is written only once the recorder confirms that the
-result is in the bag (:meth:`CampaignRun.on_recorded`). A result left unconfirmed for
-``confirm_timeout_s`` runs its trial again only when it is lost: the recorder that was running
-when it came in is gone (died or restarted before it flushed; the node reports the recorders it
-sees with :meth:`CampaignRun.set_recorders`), or the recorder has since confirmed results that
-came in later, or nothing has confirmed it for :data:`CONFIRM_GIVE_UP_S`. A recorder that is
-merely slow is waited for.
+result is in the bag (:meth:`CampaignRun.on_recorded`). A late confirmation is waited for: a
+trial runs again only when its result is not in the bag and will not be. After
+``confirm_timeout_s`` without a confirmation that is so when
+
+- the recorder that was running when the result came in is gone and another records now (it
+  restarted before it flushed the result; the node reports the recorders it sees with
+  :meth:`CampaignRun.set_recorders`), unless the result is in one of this run's finished bags
+  (the old recorder flushed it, and its confirmation was lost with it: the outcome counts);
+- the recorder has confirmed a result of the same cell that came in later: a reliable reader
+  gets one writer's samples in order, so it never got this one;
+- the running recorder has flushed :data:`CONFIRM_GIVE_UP_FLUSHES` times since without it
+  (the node reports each flush with :meth:`CampaignRun.on_recorder_flushed`), e.g. the
+  bridge ended before the recorder had it. A stalled recorder flushes nothing and is waited for.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
 from pegimp_ros.campaign.notices import Notice, NoticeKind
@@ -42,11 +50,13 @@ BUSY_BACKOFF_S: Final = 0.5
 #: First wait after an aborted attempt on a cell; doubles with every failure in a row.
 CELL_BACKOFF_S: Final = 1.0
 MAX_CELL_BACKOFF_S: Final = 30.0
-#: A result counts as missed by a live recorder once results held this much later are confirmed.
-CONFIRM_ORDER_GRACE_S: Final = 2.0
-#: Even a live recorder that confirms nothing is given up on after this long (nothing else
-#: may arrive to show it missed the result, e.g. an adaptive campaign waiting for it).
-CONFIRM_GIVE_UP_S: Final = 120.0
+#: A running recorder that flushed this often since a result came in without confirming it
+#: never got it (about a minute at its default flush period): the last result of a cell whose
+#: bridge ended before the recorder had it, where no later result can show that.
+CONFIRM_GIVE_UP_FLUSHES: Final = 60
+#: Why a held result will not be confirmed, as the operator's notice says.
+RESTARTED_REASON: Final = "the recorder restarted before it wrote it to its bag"
+SKIPPED_REASON: Final = "the recorder never got it: it has later results of the same cell"
 
 
 class RunEnd(enum.Enum):
@@ -67,7 +77,12 @@ class _Held:
     report: AttemptResult
     cell: str
     since: float
-    recorders: frozenset[bytes]  # the recorders running when it came in
+    #: The recorders running when it came in (None: none seen yet; the next ones seen).
+    recorders: frozenset[bytes] | None
+    #: Its place among the cell's results, in the order they came in.
+    seq: int
+    #: Recorder flushes seen when it came in.
+    flushes: int
     slow_notice: bool = False
 
 
@@ -209,7 +224,16 @@ class CampaignRun:
         self._held: dict[tuple[int, int], _Held] = {}
         self._confirmed_early: set[tuple[int, int]] = set()
         self._recorders: frozenset[bytes] = frozenset()
-        self._last_confirmed_since = -math.inf
+        #: Per cell: results that came in (held or confirmed early), and the place of the
+        #: latest of them the recorder confirmed.
+        self._cell_results: dict[str, int] = collections.defaultdict(int)
+        self._cell_confirmed: dict[str, int] = {}
+        self._flushes = 0
+        #: Outcome names per trial id in this run's finished bags, read when a recorder
+        #: restart leaves results unconfirmed (keyed by the bags read); the bags finished
+        #: before this run are not this run's.
+        self._bag_outcomes: tuple[tuple[Path, ...], dict[int, set[str]]] | None = None
+        self._earlier_bags = frozenset(self._finished_bags())
         #: Events for the operator (back-off, recovery); the node logs and clears them.
         self.notices: list[Notice] = []
         #: Adaptive design: proposes trials while the run goes (the plan grows).
@@ -352,9 +376,14 @@ class CampaignRun:
             self._forget_pending(report.trial_id)
             self._set_aside.pop(report.trial_id, None)
             key = (report.trial_id, report.attempt)
-            if self.confirm_recording and key not in self._confirmed_early:
-                self._held[key] = _Held(report, cell, self._clock(), self._recorders)
-                return None
+            if self.confirm_recording:
+                self._cell_results[cell] += 1
+                seq = self._cell_results[cell]
+                if key not in self._confirmed_early:
+                    self._held[key] = _Held(report, cell, self._clock(),
+                                            self._recorders or None, seq, self._flushes)
+                    return None
+                self._cell_confirmed[cell] = max(self._cell_confirmed.get(cell, 0), seq)
             self._confirmed_early.discard(key)
             return self._record(trial, report.outcome.name, report, cell)
         if not current:
@@ -375,7 +404,7 @@ class CampaignRun:
             if trial_id in self._by_id and trial_id not in self.store.finished:
                 self._confirmed_early.add(key)  # the result itself is still on its way
             return None
-        self._last_confirmed_since = max(self._last_confirmed_since, held.since)
+        self._cell_confirmed[held.cell] = max(self._cell_confirmed.get(held.cell, 0), held.seq)
         for other in [k for k in self._held if k[0] == trial_id]:
             del self._held[other]
         if trial_id in self.store.finished:
@@ -387,20 +416,44 @@ class CampaignRun:
     def set_recorders(self, recorders: frozenset[bytes]) -> None:
         """The recorders running now (their confirmation publishers' ids)."""
         self._recorders = recorders
+        if recorders:
+            for held in self._held.values():
+                if held.recorders is None:
+                    held.recorders = recorders
 
-    def _release_unconfirmed(self, now: float) -> None:
+    def on_recorder_flushed(self) -> None:
+        """The running recorder has flushed its bag (it said so in its status)."""
+        self._flushes += 1
+
+    def awaiting(self) -> int:
+        """Results this run still waits for: attempts in flight and outcomes held for the
+        recorder's confirmation."""
+        return len(self._in_flight) + len(self._held)
+
+    def _lost_reason(self, held: _Held) -> str:
+        """Why ``held`` will never be confirmed ('' while it still may be)."""
+        then = held.recorders
+        if then is not None and self._recorders and not then & self._recorders:
+            return RESTARTED_REASON
+        if self._cell_confirmed.get(held.cell, 0) > held.seq:
+            # A recorder that started since (a dead one stays in the graph for a while) has
+            # later results: the one that got this one may have flushed it before it died.
+            restarted = then is not None and bool(self._recorders - then)
+            return RESTARTED_REASON if restarted else SKIPPED_REASON
+        if self._flushes - held.flushes >= CONFIRM_GIVE_UP_FLUSHES:
+            return (f"the running recorder flushed its bag {self._flushes - held.flushes} "
+                    "times without it")
+        return ""
+
+    def _release_unconfirmed(self, now: float) -> list[ResultRow]:
+        rows: list[ResultRow] = []
         for key, held in list(self._held.items()):
             waited = now - held.since
-            if waited <= self.confirm_timeout_s:
+            if waited <= self.confirm_timeout_s or key not in self._held:
                 continue
             trial_id = key[0]
-            if not held.recorders & self._recorders:
-                reason = "the recorder that received it is gone (died or restarted)"
-            elif self._last_confirmed_since > held.since + CONFIRM_ORDER_GRACE_S:
-                reason = "the recorder confirmed later results but not this one"
-            elif waited > max(CONFIRM_GIVE_UP_S, self.confirm_timeout_s):
-                reason = "the running recorder never confirmed it"
-            else:
+            reason = self._lost_reason(held)
+            if not reason:
                 if not held.slow_notice:
                     held.slow_notice = True
                     self.notices.append(Notice(
@@ -410,10 +463,46 @@ class CampaignRun:
             del self._held[key]
             if trial_id in self.store.finished or any(k[0] == trial_id for k in self._held):
                 continue
+            if reason == RESTARTED_REASON and held.report.outcome.name in \
+                    self._outcomes_in_finished_bags().get(trial_id, set()):
+                # The old recorder flushed it; only its confirmation was lost with it.
+                self.notices.append(Notice(NoticeKind.CONFIRM_FOUND, trial_id=trial_id,
+                                           outcome=held.report.outcome.name,
+                                           waited_s=waited))
+                for other in [k for k in self._held if k[0] == trial_id]:
+                    del self._held[other]
+                self._forget_pending(trial_id)
+                rows.append(self._record(self._by_id[trial_id], held.report.outcome.name,
+                                         held.report, held.cell))
+                continue
             self.notices.append(Notice(NoticeKind.CONFIRM_LOST, trial_id=trial_id,
                                        outcome=held.report.outcome.name, waited_s=waited,
                                        reason=reason))
             self._pending.appendleft(self._by_id[trial_id])
+        return rows
+
+    def _finished_bags(self) -> list[Path]:
+        """The campaign's bags with their metadata: closed, or recovered after their recorder
+        died."""
+        from pegimp_ros.bag.reader import has_metadata
+        from pegimp_ros.campaign.bag_check import campaign_bags
+
+        return [bag for bag in campaign_bags(self.store.directory) if has_metadata(bag)]
+
+    def _outcomes_in_finished_bags(self) -> dict[int, set[str]]:
+        """Outcome names per trial of this campaign in this run's finished bags; {} when one
+        cannot be read."""
+        from pegimp_ros.campaign.bag_check import bag_results
+        from pegimp_ros.records import RecordsError
+
+        bags = tuple(b for b in self._finished_bags() if b not in self._earlier_bags)
+        if self._bag_outcomes is None or self._bag_outcomes[0] != bags:
+            try:
+                found = bag_results(list(bags), self.store.config.campaign_id)
+            except RecordsError:
+                found = {}
+            self._bag_outcomes = (bags, dict(found))
+        return self._bag_outcomes[1]
 
     def in_flight(self, cell: str) -> bool:
         """Whether ``cell`` runs an attempt now."""
@@ -427,8 +516,18 @@ class CampaignRun:
             self.on_result(cell, AttemptResult(flight.trial.trial_id, flight.attempt,
                                                Outcome.ABORTED, detail=detail))
 
+    def stop(self, detail: str) -> None:
+        """The run stops: every attempt still in flight goes to the attempts log as one that
+        got no result (so that the log has every command sent)."""
+        for cell, flight in list(self._in_flight.items()):
+            self.on_result(cell, AttemptResult(flight.trial.trial_id, flight.attempt,
+                                               Outcome.ABORTED, detail=detail, started=False,
+                                               received=False))
+
     def on_tick(self) -> list[ResultRow]:
-        """Handle attempts whose result did not come in time (the command or result was lost)."""
+        """Handle attempts whose result did not come in time (the command or result was lost)
+        and held outcomes that will not be confirmed; returns the rows written (a held outcome
+        found in a finished bag)."""
         now = self._clock()
         for cell, flight in list(self._in_flight.items()):
             if now - flight.sent_at > flight_timeout(self.trial_timeout_s):
@@ -437,9 +536,9 @@ class CampaignRun:
                     detail=f"no result within {flight_timeout(self.trial_timeout_s):.1f} s "
                            f"from cell {cell or '/'}", received=False)
                 self.on_result(cell, report)
-        self._release_unconfirmed(now)
+        rows = self._release_unconfirmed(now)
         self._check_outage(now)
-        return []
+        return rows
 
     def _retry_or_set_aside(self, trial: PlannedTrial, report: AttemptResult) -> None:
         if report.outcome is Outcome.ABORTED and report.started:

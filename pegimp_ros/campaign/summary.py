@@ -1,11 +1,11 @@
 """What a ``pegimp campaign`` run prints at its end, and its exit code (ROS-free).
 
-The summary counts the outcomes (per cell when several), names results.csv, this run's bags and
-logs, checks that this run's bags hold every result of this run, and reports nodes that did not
-stop within 2 s of SIGINT. The exit code: :attr:`ExitCode.INTERRUPTED` when stopped by a
-signal, :attr:`ExitCode.TRIALS_LEFT` when the scheduler left trials without an outcome,
-:attr:`ExitCode.FAILED` when a node failed, the bag check failed or a node stopped slowly, else
-:attr:`ExitCode.OK`.
+The summary counts the outcomes (per cell when several) and the trials this run ran more than
+once (with why), names results.csv, this run's bags and logs, checks that this run's bags hold
+every result of this run, and reports nodes that did not stop within 2 s of SIGINT. The exit
+code: :attr:`ExitCode.INTERRUPTED` when stopped by a signal, :attr:`ExitCode.TRIALS_LEFT` when
+the scheduler left trials without an outcome, :attr:`ExitCode.FAILED` when a node failed, the
+bag check failed or a node stopped slowly, else :attr:`ExitCode.OK`.
 """
 
 from __future__ import annotations
@@ -19,9 +19,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
 from pegimp_ros.campaign.bag_check import bag_vs_results, campaign_bags, has_data
-from pegimp_ros.campaign.store import RESULTS_FILE, TRIALS_FILE, ResultRow, read_plan, read_results
+from pegimp_ros.campaign.store import (
+    ATTEMPTS_FILE,
+    RESULTS_FILE,
+    TRIALS_FILE,
+    AttemptRow,
+    ResultRow,
+    read_attempt_rows,
+    read_plan,
+    read_results,
+)
 from pegimp_ros.campaign.supervisor import ExitCode
-from pegimp_ros.core.outcome import Outcome
+from pegimp_ros.core.outcome import FINAL_OUTCOMES, Outcome
 from pegimp_ros.core.text import plural
 
 if TYPE_CHECKING:
@@ -42,14 +51,20 @@ def print_stop_times(times: Mapping[str, float]) -> None:
 def summarise(config: CampaignConfig, directory: Path, bag_dirs: list[Path],
               codes: Mapping[str, int | None], interrupted: bool,
               before: AbstractSet[int] = frozenset(),
-              slow: Mapping[str, float] | None = None) -> ExitCode:
+              slow: Mapping[str, float] | None = None,
+              started_at: float | None = None) -> ExitCode:
     """Print what the run left (counts, files, checks) and return the command's exit code.
 
     ``codes`` are the nodes' exit codes by label, ``before`` the trial ids that had results
-    before this run, ``slow`` the nodes that took longer than the stop goal (seconds).
+    before this run, ``slow`` the nodes that took longer than the stop goal (seconds),
+    ``started_at`` when this run started (wall clock; with it, the re-run line).
     """
     rows = read_results(directory / RESULTS_FILE)
     _print_counts(config, directory, rows, bag_dirs, this_run_only=bool(before))
+    if started_at is not None:
+        attempts = [row for row in read_attempt_rows(directory / ATTEMPTS_FILE)
+                    if row.at >= started_at]
+        print(rerun_line(attempts, recorder_restarts=max(0, len(bag_dirs) - 1)))
     status = ExitCode.OK
     incomplete = sum(1 for row in rows.values() if row.wrench_samples_expected >= 0
                      and not row.samples_complete)
@@ -89,6 +104,44 @@ def _print_counts(config: CampaignConfig, directory: Path, rows: dict[int, Resul
     print(f"all data: {directory} (results.csv"
           + (f" and {plural(len(all_bags), 'bag')}: {', '.join(b.name for b in all_bags)}"
              if all_bags else "") + f"); analyse it with `pegimp analyze {directory} --out DIR`")
+
+
+_FINAL_NAMES: Final = frozenset(outcome.name for outcome in FINAL_OUTCOMES)
+#: Why a trial ran again, by what its earlier attempts on the robot ended with.
+_LOST_RESULT: Final = "its result did not reach the bag"
+_NO_RESULT: Final = "no result in time"
+_ABORTED: Final = "aborted on the robot"
+
+
+def rerun_line(attempts: list[AttemptRow], recorder_restarts: int = 0) -> str:
+    """``re-runs: ...``: how many trials of ``attempts`` (one run's) ran on the robot more than
+    once, and why: an earlier attempt had an outcome that did not reach the bag (the recorder
+    restarted without it), got no result in time, or aborted."""
+    ran: dict[int, list[AttemptRow]] = collections.defaultdict(list)
+    for row in attempts:
+        if row.started:
+            ran[row.trial_id].append(row)
+    reasons: collections.Counter[str] = collections.Counter()
+    for rows in ran.values():
+        if len(rows) < 2:
+            continue
+        earlier = sorted(rows, key=lambda row: row.attempt)[:-1]
+        if any(row.outcome in _FINAL_NAMES for row in earlier):
+            reasons[_LOST_RESULT] += 1
+        elif any(not row.result_received for row in earlier):
+            reasons[_NO_RESULT] += 1
+        else:
+            reasons[_ABORTED] += 1
+    total = sum(reasons.values())
+    if not total:
+        return "re-runs: 0 (every trial of this run ran once)"
+    why = []
+    for reason, count in reasons.most_common():
+        if reason == _LOST_RESULT and recorder_restarts:
+            reason += (f" (the recorder restarted {plural(recorder_restarts, 'time')} without "
+                       "it)")
+        why.append(f"{count}: {reason}")
+    return f"re-runs: {plural(total, 'trial')} ran more than once ({'; '.join(why)})"
 
 
 def _bag_matches_results(config: CampaignConfig, directory: Path, rows: dict[int, ResultRow],

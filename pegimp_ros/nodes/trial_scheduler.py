@@ -21,7 +21,7 @@ from typing import Any, Final
 
 from rclpy.node import Node
 
-from pegimp_msgs.msg import CampaignStatus, TrialCommand, TrialResult
+from pegimp_msgs.msg import CampaignStatus, RecorderStatus, TrialCommand, TrialResult
 from pegimp_ros.adaptive.planner import AdaptivePlanner
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.campaign.designs import DESIGNS
@@ -41,14 +41,18 @@ from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.nodes.adaptive_parameters import ADAPTIVE_PARAMETERS, make_planner
 from pegimp_ros.nodes.common import (
     CAMPAIGN_STATUS_TOPIC,
+    CONFIRMATION_QOS,
     LATCHED_QOS,
     RECORDED_RESULTS_TOPIC,
+    RECORDER_STATUS_TOPIC,
     RELIABLE_QOS,
     TRIAL_COMMAND_TOPIC,
     TRIAL_RESULT_TOPIC,
     NodeParameterError,
     ParameterSpec,
+    acknowledged,
     declare_parameters,
+    interrupts_deferred,
     run_node,
 )
 from pegimp_ros.nodes.convert import parameters_to_msg
@@ -103,6 +107,9 @@ EXIT_NOT_RUN: Final = 3
 _TICK_S: Final = 0.05
 _STARTUP_POLL_S: Final = 0.02
 _LOG_PERIOD_S: Final = 5.0
+#: Once stopping (SIGINT, or the campaign's end): how long the node stays for the results in
+#: flight, the recorder's confirmations and the acknowledgement of every command it sent.
+STOP_DRAIN_S: Final = 1.3
 _SPECS: Final = {spec.name: spec for spec in SCHEDULER_PARAMETERS}
 
 
@@ -215,6 +222,8 @@ class TrialScheduler(Node):
         self.config = self.settings.campaign
         self.done = False
         self.exit_code = 0
+        #: When the node began to stop (no command is sent after it); None: not stopping.
+        self._stop_deadline: float | None = None
         #: True once the plan is built and the campaign runs.
         self.started = False
         self._discovery_deadline = time.monotonic() + self.settings.discovery_timeout_s
@@ -308,7 +317,12 @@ class TrialScheduler(Node):
         self._status_pub = self.create_publisher(CampaignStatus, CAMPAIGN_STATUS_TOPIC,
                                                  LATCHED_QOS)
         self._recorded_sub = self.create_subscription(
-            TrialResult, RECORDED_RESULTS_TOPIC, self._on_recorded, RELIABLE_QOS) \
+            TrialResult, RECORDED_RESULTS_TOPIC, self._on_recorded,
+            CONFIRMATION_QOS) if self.settings.confirm_recording else None
+        # Each RecorderStatus follows a flush: how long a running recorder has gone without a
+        # result (CampaignRun.on_recorder_flushed).
+        self._recorder_status_sub = self.create_subscription(
+            RecorderStatus, RECORDER_STATUS_TOPIC, self._on_recorder_status, LATCHED_QOS) \
             if self.settings.confirm_recording else None
 
     # --- the campaign loop ----------------------------------------------------------------------
@@ -328,7 +342,7 @@ class TrialScheduler(Node):
                 and self.count_publishers(result_topic) > 0)
 
     def _dispatch(self) -> None:
-        if self.done:
+        if self.done or self._stop_deadline is not None:
             return
         for dispatch in self.run.next_dispatches_for(self._ready_cells()):
             self._send(dispatch)
@@ -367,7 +381,7 @@ class TrialScheduler(Node):
     def _log_notice(self, notice: Notice) -> None:
         text = notice.text(self._cell_name)
         match notice.kind:
-            case NoticeKind.BRIDGE_FOUND | NoticeKind.BRIDGE_BACK:
+            case NoticeKind.BRIDGE_FOUND | NoticeKind.BRIDGE_BACK | NoticeKind.CONFIRM_FOUND:
                 self.get_logger().info(text)
             case _:
                 self.get_logger().warning(text)
@@ -406,11 +420,12 @@ class TrialScheduler(Node):
         except ValueError:
             self.get_logger().error(f"trial {msg.trial_id}: unknown outcome {msg.outcome}")
             return
-        row = self.run.on_result(cell, AttemptResult(
-            msg.trial_id, msg.attempt, outcome, msg.detail, msg.duration_s,
-            msg.insertion_depth_m, msg.final_z_m, msg.backend, started=msg.trial_started,
-            invalid=msg.command_invalid, wrench_samples=msg.wrench_samples,
-            wrench_samples_expected=msg.wrench_samples_expected))
+        with interrupts_deferred():  # a ledger row cut short would be dropped
+            row = self.run.on_result(cell, AttemptResult(
+                msg.trial_id, msg.attempt, outcome, msg.detail, msg.duration_s,
+                msg.insertion_depth_m, msg.final_z_m, msg.backend, started=msg.trial_started,
+                invalid=msg.command_invalid, wrench_samples=msg.wrench_samples,
+                wrench_samples_expected=msg.wrench_samples_expected))
         if row is None and outcome in (Outcome.ABORTED, Outcome.REJECTED):
             self.get_logger().warning(f"trial {msg.trial_id} attempt {msg.attempt} on "
                                       f"{self._cell_name(cell)}: {outcome.name} ({msg.detail})")
@@ -422,9 +437,28 @@ class TrialScheduler(Node):
     def _on_recorded(self, msg: TrialResult) -> None:
         if msg.campaign_id != self.config.campaign_id or self.done:
             return
-        self._warn_incomplete(self.run.on_recorded(msg.trial_id, msg.attempt))
+        with interrupts_deferred():
+            row = self.run.on_recorded(msg.trial_id, msg.attempt)
+        self._warn_incomplete(row)
         self._log_notices()
         self._dispatch()
+
+    def _on_recorder_status(self, msg: RecorderStatus) -> None:
+        if not msg.closed:
+            self.run.on_recorder_flushed()
+
+    def drained(self) -> bool:
+        """Stop (send no more commands); True once no result is awaited (in flight, or held
+        for the recorder) and every command sent is acknowledged, or :data:`STOP_DRAIN_S`
+        after the first call."""
+        now = time.monotonic()
+        if self._stop_deadline is None:
+            self._stop_deadline = now + STOP_DRAIN_S
+        if not self.started:
+            return True
+        # A command the recorder missed comes again only while this node runs.
+        delivered = acknowledged(self._command_pubs.values())
+        return (delivered and not self.run.awaiting()) or now >= self._stop_deadline
 
     def _on_tick(self) -> None:
         now = time.monotonic()
@@ -435,7 +469,10 @@ class TrialScheduler(Node):
                 for info in self.get_publishers_info_by_topic(RECORDED_RESULTS_TOPIC)))
         if self.remote is not None:
             self.remote.check_replaced(self.run)
-        self.run.on_tick()
+        with interrupts_deferred():
+            rows = self.run.on_tick()
+        for row in rows:
+            self._warn_incomplete(row)
         self._log_notices()
         self._dispatch()
         now = time.monotonic()
@@ -507,7 +544,10 @@ class TrialScheduler(Node):
             self._lock = None
 
     def destroy_node(self) -> None:
-        """Close the results file (every finished trial is already on disk)."""
+        """Log the attempts left without a result, close the results file (every finished
+        trial is already on disk)."""
+        if self.started and not self.done:
+            self.run.stop("no result before the trial scheduler stopped")
         self._close()
         super().destroy_node()
 
@@ -520,7 +560,8 @@ def main(args: Sequence[str] | None = None) -> int:
         holder.append(TrialScheduler())
         return holder[0]
 
-    return run_node(make, args, until=lambda: bool(holder) and holder[0].done,
+    return run_node(make, args, until=lambda: bool(holder) and holder[0].done
+                    and holder[0].drained(), drain_s=STOP_DRAIN_S,
                     exit_code=lambda: holder[0].exit_code if holder and holder[0].done else 0,
                     parameters=SCHEDULER_PARAMETERS,
                     summary="Runs a campaign: sends each planned trial to a cell and writes "

@@ -35,7 +35,7 @@ from typing import Final
 import numpy as np
 
 from pegimp_ros.adaptive.learner import AdaptiveLearner, Finished, finished_from_rows
-from pegimp_ros.adaptive.pools import build_learners
+from pegimp_ros.adaptive.pools import AdaptiveSetupError, build_learners, check_prior
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.campaign.store import CampaignStore, PlannedTrial, ResultRow
 from pegimp_ros.core.impedance import ImpedanceError, ImpedanceParameters
@@ -43,9 +43,12 @@ from pegimp_ros.core.outcome import Outcome
 
 #: A peg stops when this many proposals in a row were refused by the robot side.
 MAX_REJECTED_IN_A_ROW: Final = 50
-#: One row per run of the campaign (created, then each resume): the stop rules it ran with.
+#: One row per run of the campaign (created, then each resume): the stop rules it ran with and
+#: the campaign's pegs whose own data its prior was trained on, as the prior's card says ('' for
+#: none, ``unknown`` when the card does not say; only a run with ``allow_prior_on_target`` can
+#: have any).
 RUNS_FILE: Final = "adaptive_runs.csv"
-RUNS_COLUMNS: Final = ("started_at", "target_successes", "budget")
+RUNS_COLUMNS: Final = ("started_at", "target_successes", "budget", "prior_on_target")
 
 
 @dataclass(frozen=True)
@@ -71,10 +74,23 @@ class AdaptivePlanner:
 
     def __init__(self, config: CampaignConfig, store: CampaignStore,
                  learners: Mapping[str, AdaptiveLearner] | None = None,
-                 on_proposal: Callable[[float], None] | None = None) -> None:
+                 on_proposal: Callable[[float], None] | None = None,
+                 allow_prior_on_target: bool = False) -> None:
+        """``allow_prior_on_target``: use a prior whose card says it was trained on one of the
+        campaign's pegs (or does not say which pegs); refused otherwise
+        (:func:`~pegimp_ros.adaptive.pools.check_prior`)."""
         self.config = config
         self.store = store
-        self.learners = dict(learners) if learners is not None else build_learners(config)
+        try:
+            prior_on_target = (check_prior(config.prior, config.pegs, allow_prior_on_target)
+                               if config.prior else "")
+        except AdaptiveSetupError as error:
+            raise CampaignConfigError(str(error)) from error
+        #: The campaign's pegs whose own data the prior was trained on ('' for none,
+        #: ``unknown`` when its card does not say; only with ``allow_prior_on_target``).
+        self.prior_on_target = prior_on_target
+        self.learners = (dict(learners) if learners is not None
+                         else build_learners(config, allow_prior_on_target))
         # Imported now, not during the first model update between two trials (seconds).
         import sklearn.ensemble  # noqa: F401
         #: Called with the seconds each proposal (model update included) took.
@@ -83,7 +99,7 @@ class AdaptivePlanner:
         self._reasons: dict[str, str] = {}
         self._state_key: tuple[int, int] = (-1, -1)
         self._pool_empty_at: dict[str, tuple[int, int]] = {}
-        record_run(store.directory, config)
+        record_run(store.directory, config, prior_on_target)
 
     # --- state ----------------------------------------------------------------------------------
     def state(self, peg: str) -> PegState:
@@ -207,11 +223,13 @@ class AdaptivePlanner:
         return trials
 
 
-def record_run(directory: Path, config: CampaignConfig) -> None:
-    """Append this run's stop rules to ``directory/adaptive_runs.csv`` (flushed to disk).
+def record_run(directory: Path, config: CampaignConfig, prior_on_target: str = "") -> None:
+    """Append this run's stop rules and ``prior_on_target`` (:data:`RUNS_COLUMNS`) to
+    ``directory/adaptive_runs.csv`` (flushed to disk).
 
     ``campaign.yaml`` keeps the rules the campaign was created with; a resumed run may raise
-    them, and the report states both.
+    them, and the report states both. A file of an older campaign (without the last column)
+    is first rewritten with it, its runs' values left empty.
     """
     import csv
     import io
@@ -221,16 +239,34 @@ def record_run(directory: Path, config: CampaignConfig) -> None:
     path = Path(directory) / RUNS_FILE
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    if not path.exists():
+    text = path.read_text(encoding="utf-8-sig") if path.exists() else ""
+    lines = text.splitlines()
+    if not lines:
         writer.writerow(RUNS_COLUMNS)
-    elif not path.read_bytes().endswith(b"\n"):
+    elif tuple(lines[0].split(",")) != RUNS_COLUMNS:
+        _add_columns(path, lines)
+    elif not text.endswith("\n"):
         buffer.write("\n")  # a torn last line (crash while writing) stays a line of its own
     writer.writerow([time.strftime("%Y-%m-%dT%H:%M:%S%z"), config.target_successes,
-                     config.budget])
+                     config.budget, prior_on_target])
     with open(path, "a", encoding="utf-8", newline="") as handle:
         handle.write(buffer.getvalue())
         handle.flush()
         os.fsync(handle.fileno())
+
+
+def _add_columns(path: Path, lines: list[str]) -> None:
+    """Rewrite an older runs file with :data:`RUNS_COLUMNS`, its rows' new columns empty."""
+    import os
+
+    missing = len(RUNS_COLUMNS) - len(lines[0].split(","))
+    rows = [line + "," * max(0, missing) for line in lines[1:] if line]
+    temporary = path.with_suffix(".csv.tmp")
+    with open(temporary, "w", encoding="utf-8", newline="") as handle:
+        handle.write("\n".join([",".join(RUNS_COLUMNS), *rows]) + "\n")
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(temporary, path)
 
 
 def read_runs(directory: Path) -> list[dict[str, int | str]]:
@@ -246,7 +282,8 @@ def read_runs(directory: Path) -> list[dict[str, int | str]]:
             try:
                 runs.append({"started_at": row["started_at"],
                              "target_successes": int(row["target_successes"]),
-                             "budget": int(row["budget"])})
+                             "budget": int(row["budget"]),
+                             "prior_on_target": row.get("prior_on_target") or ""})
             except (KeyError, TypeError, ValueError):
                 continue  # a torn last line after a crash
     return runs

@@ -6,11 +6,17 @@ become one :class:`~pegimp_ros.adaptive.learner.AdaptiveLearner` per peg::
     learner = learner_for_campaign("triangle", goal="successes", seed=0, pool="replay",
                                    replay_data="data/", prior="models/prior")
     learners = build_learners(config)          # every peg of a CampaignConfig
+
+A prior whose model card says it was trained on one of the campaign's pegs (or does not say
+which pegs) is refused (:func:`check_prior`): the campaign would start from that peg's own data
+and its trial counts would not be those of a new peg. ``allow_prior_on_target`` uses it anyway.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Final
 
 import numpy as np
 
@@ -19,8 +25,13 @@ from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.core.errors import PegimpError
 from pegimp_ros.core.impedance import ImpedanceError, validate_peg
 
+if TYPE_CHECKING:
+    from pegimp_ros.learning.service import FeasibilityModel
+
 #: ``--pool`` value that means "the replay data's sets of the campaign's peg".
 POOL_REPLAY = "replay"
+#: What :func:`prior_on_target` says of a prior whose card does not say which pegs it knows.
+UNKNOWN_PEGS: Final = "unknown"
 
 
 class AdaptiveSetupError(PegimpError, ValueError):
@@ -57,37 +68,101 @@ def load_pool(pool: str | os.PathLike[str] | None, peg: str,
     return sets
 
 
+def prior_on_target(prior: str | os.PathLike[str], pegs: Sequence[str]) -> str:
+    """The campaign's ``pegs`` whose own data the prior's card says it was trained on,
+    space-separated ('' for none), or :data:`UNKNOWN_PEGS` when the card does not say.
+
+    :raises AdaptiveSetupError: the card cannot be read.
+    """
+    known = _trained_pegs(prior)
+    return UNKNOWN_PEGS if known is None else " ".join(peg for peg in pegs if peg in known)
+
+
+def _trained_pegs(prior: str | os.PathLike[str]) -> tuple[str, ...] | None:
+    from pegimp_ros.learning.artifact import read_card, trained_pegs
+
+    try:
+        return trained_pegs(read_card(prior))
+    except (OSError, ValueError) as error:
+        raise AdaptiveSetupError(f"--prior {prior}: {error}") from error
+
+
+def check_prior(prior: str | os.PathLike[str], pegs: Sequence[str],
+                allow_prior_on_target: bool = False) -> str:
+    """Refuse a prior that already knows one of the campaign's ``pegs``; return
+    :func:`prior_on_target` (what the campaign records when it is allowed).
+
+    :raises AdaptiveSetupError: the card names one of ``pegs`` or does not say which pegs it
+        knows (unless ``allow_prior_on_target``), or it cannot be read.
+    """
+    known = _trained_pegs(prior)
+    if known is None:
+        if allow_prior_on_target:
+            return UNKNOWN_PEGS
+        raise AdaptiveSetupError(
+            f"--prior {prior}: its model card does not say which pegs it was trained on, so it "
+            f"may know the own data of {', '.join(pegs)}; use a prior made by pegimp train "
+            "--pegs without them, or add --allow-prior-on-target")
+    targets = [peg for peg in pegs if peg in known]
+    if not targets or allow_prior_on_target:
+        return " ".join(targets)
+    others = [peg for peg in known if peg not in targets]
+    hint = f" (pegimp train --pegs {','.join(others)})" if others else ""
+    these, them = ("the peg's", "it") if len(targets) == 1 else ("these pegs'", "them")
+    raise AdaptiveSetupError(
+        f"--prior {prior}: its model card says it was trained on {', '.join(targets)} (its "
+        f"pegs: {', '.join(known)}): the campaign would start from {these} own data and its "
+        f"trial counts would not be those of a new peg; use a prior trained without {them}"
+        f"{hint}, or add --allow-prior-on-target")
+
+
 def learner_for_campaign(peg: str, goal: str = "successes", seed: int = 0,
                          pool: str | os.PathLike[str] | None = None,
                          replay_data: str | os.PathLike[str] | None = None,
-                         prior: str | os.PathLike[str] | None = None) -> AdaptiveLearner:
-    """The learner of one peg of an adaptive campaign.
+                         prior: str | os.PathLike[str] | None = None,
+                         allow_prior_on_target: bool = False) -> AdaptiveLearner:
+    """The learner of one peg of an adaptive campaign (the prior checked by
+    :func:`check_prior`).
 
-    :raises AdaptiveSetupError: for options that do not fit together or an unreadable prior.
+    :raises AdaptiveSetupError: for options that do not fit together or an unreadable or
+        refused prior.
     """
-    model = None
-    if prior is not None:
-        from pegimp_ros.learning.service import FeasibilityModel
-
-        try:
-            model = FeasibilityModel.load(prior)
-        except (OSError, ValueError) as error:
-            raise AdaptiveSetupError(f"--prior {prior}: {error}") from error
+    model = None if prior is None else load_prior(prior, (peg,), allow_prior_on_target)
     return AdaptiveLearner(peg, goal=goal, seed=seed,
                            pool=load_pool(pool, peg, replay_data), prior=model)
 
 
-def build_learners(config: CampaignConfig) -> dict[str, AdaptiveLearner]:
+def load_prior(prior: str | os.PathLike[str], pegs: Sequence[str],
+               allow_prior_on_target: bool = False) -> FeasibilityModel:
+    """The prior's model, once :func:`check_prior` accepted it for ``pegs``.
+
+    :raises AdaptiveSetupError: a refused or unreadable prior.
+    """
+    check_prior(prior, pegs, allow_prior_on_target)
+    from pegimp_ros.learning.service import FeasibilityModel
+
+    try:
+        return FeasibilityModel.load(prior)
+    except (OSError, ValueError) as error:
+        raise AdaptiveSetupError(f"--prior {prior}: {error}") from error
+
+
+def build_learners(config: CampaignConfig,
+                   allow_prior_on_target: bool = False) -> dict[str, AdaptiveLearner]:
     """One learner per peg from the campaign's options (pool, prior, goal, seed).
 
-    :raises CampaignConfigError: the pool or the prior cannot be read, or holds no set.
+    :raises CampaignConfigError: the pool or the prior cannot be read, or holds no set; the
+        prior's card names one of the campaign's pegs (or does not say which pegs it knows)
+        and ``allow_prior_on_target`` is false.
     """
     learners = {}
-    for peg in config.pegs:
-        try:
-            learners[peg] = learner_for_campaign(
-                peg, goal=config.goal, seed=config.seed, pool=config.pool or None,
-                replay_data=config.replay_data or None, prior=config.prior or None)
-        except (AdaptiveSetupError, ImpedanceError, OSError, ValueError) as error:
-            raise CampaignConfigError(str(error)) from error
+    try:
+        model = (load_prior(config.prior, config.pegs, allow_prior_on_target) if config.prior
+                 else None)
+        for peg in config.pegs:
+            learners[peg] = AdaptiveLearner(
+                peg, goal=config.goal, seed=config.seed, prior=model,
+                pool=load_pool(config.pool or None, peg, config.replay_data or None))
+    except (AdaptiveSetupError, ImpedanceError, OSError, ValueError) as error:
+        raise CampaignConfigError(str(error)) from error
     return learners

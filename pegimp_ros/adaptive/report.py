@@ -25,6 +25,7 @@ import numpy as np
 
 from pegimp_ros.adaptive.learner import OUTCOME_VALUE, AdaptiveLearner
 from pegimp_ros.adaptive.planner import read_runs
+from pegimp_ros.adaptive.pools import UNKNOWN_PEGS
 from pegimp_ros.core.impedance import PARAMETER_NAMES, UNITS, renderable_bounds
 from pegimp_ros.core.outcome import STATISTICS_OUTCOMES, Outcome
 
@@ -57,15 +58,25 @@ def load_adaptive(directory: str | Path) -> dict[str, Any] | None:
         return None
     rows = sorted(read_results(directory / RESULTS_FILE).values(), key=lambda r: r.trial_id)
     plan = read_plan(directory / TRIALS_FILE, repair=False)
+    runs = read_runs(directory)
+    on_target = _prior_on_target(runs)
     pegs: dict[str, Any] = {}
     for peg in config.get("pegs", []):
         mine = [r for r in rows if r.peg == peg]
         pegs[peg] = _peg_summary(peg, mine, config,
                                  unsent=sum(1 for t in plan if t.peg == peg)
                                  - len(mine))
+        pegs[peg]["prior_on_target"] = (
+            "yes" if peg in on_target else UNKNOWN_PEGS if UNKNOWN_PEGS in on_target else "no")
     return {"config": {k: config.get(k) for k in ("target_successes", "budget", "batch", "pool",
                                                    "prior", "goal", "seed")},
-            "runs": read_runs(directory), "pegs": pegs}
+            "runs": runs, "pegs": pegs}
+
+
+def _prior_on_target(runs: Sequence[dict[str, Any]]) -> set[str]:
+    """The pegs whose own data the prior was trained on, as any run recorded it (with
+    ``--allow-prior-on-target``), and :data:`UNKNOWN_PEGS` when its card did not say."""
+    return {peg for run in runs for peg in str(run.get("prior_on_target") or "").split()}
 
 
 def _peg_summary(peg: str, rows: Sequence[Any], config: dict[str, Any],
@@ -267,6 +278,7 @@ def adaptive_section(summary: dict[str, Any], figure_names: Sequence[str]) -> li
              f"; pool {config.get('pool') or 'free proposals'}"
              f"; prior {config.get('prior') or 'none'}; seed {config.get('seed')}. Trials are "
              "counted in trial-id order; REJECTED sets are no trials.", "",
+             *_prior_on_target_lines(summary["pegs"]),
              "| peg | trials | successes | success rate | random reference after as many trials "
              "| rejected | proposed, not run |", "|---|---|---|---|---|---|---|"]
     for peg, part in summary["pegs"].items():
@@ -297,6 +309,21 @@ def adaptive_section(summary: dict[str, Any], figure_names: Sequence[str]) -> li
         name = f"adaptive_map_{peg}.png"
         if name in figure_names:
             lines += [f"![feasibility map, {peg}]({name})", ""]
+    return lines
+
+
+def _prior_on_target_lines(pegs: dict[str, Any]) -> list[str]:
+    """One paragraph per peg whose trial counts the prior's knowledge of it makes no new peg's
+    ([] when the prior knew none of them, or there is no prior)."""
+    lines = []
+    for peg, part in pegs.items():
+        if part.get("prior_on_target") == "yes":
+            lines += [f"**{peg}: the prior was trained on this peg's own data "
+                      "(--allow-prior-on-target): trial counts are not those of a new peg.**", ""]
+        elif part.get("prior_on_target") == UNKNOWN_PEGS:
+            lines += [f"**{peg}: the prior's model card does not say which pegs it was trained "
+                      "on (--allow-prior-on-target): trial counts may not be those of a new "
+                      "peg.**", ""]
     return lines
 
 

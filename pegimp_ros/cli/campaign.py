@@ -184,7 +184,8 @@ def run_campaign(args: argparse.Namespace) -> int:
     campaign_checks.check_before_start(args, len(config.cells))
     try:
         check_can_start(config, resume=args.resume, predictor=not args.no_predictor,
-                        check_adaptive=check_adaptive)
+                        check_adaptive=lambda adaptive: check_adaptive(
+                            adaptive, bool(args.allow_prior_on_target)))
         finished = finished_trials(config) if args.resume else 0
         if finished:
             print(f"campaign {config.campaign_id} is finished: all {finished} trials in "
@@ -273,5 +274,5 @@ def _scheduler_parameters(args: argparse.Namespace, config: CampaignConfig) -> d
         "max_outage_s": float(args.max_outage),
         "cell_addresses": [f"{args.host}:{args.port + i}" if args.backend == "sunrise" else
                            f"{args.backend} {c or '/'}" for i, c in enumerate(config.cells)],
-        **adaptive_scheduler_parameters(config),
+        **adaptive_scheduler_parameters(config, bool(args.allow_prior_on_target)),
         **campaign_remote.scheduler_parameters(args)}

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pegimp_ros.campaign.goals import ADAPTIVE_GOALS
-from pegimp_ros.cli._arguments import node_parameter, not_yours
+from pegimp_ros.cli._arguments import given_options, node_parameter, not_yours
 from pegimp_ros.cli.main import CommandError
 
 if TYPE_CHECKING:
@@ -44,6 +44,12 @@ def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--prior", default=None, metavar="MODEL",
                        help="feasibility model directory (pegimp train) as the prior; a peg "
                             "it does not know gets its peg-agnostic prediction (default: none)")
+    group.add_argument("--allow-prior-on-target", action="store_true",
+                       help="use a --prior whose model card says it was trained on a peg of "
+                            "this campaign (or does not say which pegs): the campaign then "
+                            "starts from that peg's own data, its trial counts are not those "
+                            "of a new peg, and the report says so; an option of this run, "
+                            "taken over by --resume (default: such a prior is refused)")
     group.add_argument("--goal", default=None, choices=ADAPTIVE_GOALS,
                        help="successes: verified working sets fast (default); map: spend the "
                             "budget on the feasibility map")
@@ -60,11 +66,16 @@ def adaptive_config_fields(args: argparse.Namespace) -> dict[str, Any]:
     :raises CommandError: adaptive options with another design, or no stop rule.
     """
     given = [name for name in _DEFAULTS if getattr(args, name, None) is not None]
+    if "allow_prior_on_target" in given_options(args):
+        given.append("allow_prior_on_target")
     if args.design != "adaptive":
         if given:
             raise CommandError(not_yours(given[0], ("adaptive",), "design", args.design,
                                          False))
         return {}
+    if "allow_prior_on_target" in given and not args.prior:
+        raise CommandError("--allow-prior-on-target needs --prior MODEL (it allows a prior "
+                           "that knows a peg of the campaign)")
     if args.target_successes is None and args.budget is None:
         raise CommandError("--design adaptive needs --target-successes K and/or --budget N")
     pool = args.pool or ""
@@ -86,20 +97,25 @@ def adaptive_config_fields(args: argparse.Namespace) -> dict[str, Any]:
                             if pool == "replay" and args.replay_data else "")}
 
 
-def check_adaptive(config: CampaignConfig) -> None:
-    """Build the learners once, so a bad pool or prior is refused before anything starts.
+def check_adaptive(config: CampaignConfig, allow_prior_on_target: bool = False) -> None:
+    """Build the learners once, so a bad pool or prior is refused before anything starts:
+    also a prior whose card says it was trained on one of the campaign's pegs (or does not say
+    which pegs), unless ``allow_prior_on_target``.
 
-    :raises pegimp_ros.campaign.config.CampaignConfigError: unreadable pool or prior.
+    :raises pegimp_ros.campaign.config.CampaignConfigError: unreadable pool or prior, or a
+        refused prior.
     """
     from pegimp_ros.adaptive.pools import build_learners
 
-    build_learners(config)
+    build_learners(config, allow_prior_on_target)
 
 
-def adaptive_scheduler_parameters(config: CampaignConfig) -> dict[str, Any]:
+def adaptive_scheduler_parameters(config: CampaignConfig,
+                                  allow_prior_on_target: bool = False) -> dict[str, Any]:
     """The trial scheduler's node parameters of the adaptive design ({} for other designs)."""
     if config.design != "adaptive":
         return {}
     return {"target_successes": config.target_successes, "budget": config.budget,
             "batch": config.batch, "pool": config.pool, "prior": config.prior,
-            "goal": config.goal, "replay_data": config.replay_data}
+            "goal": config.goal, "replay_data": config.replay_data,
+            "allow_prior_on_target": bool(allow_prior_on_target)}

@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime
 import hashlib
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Final
 
@@ -111,6 +112,59 @@ def _resolve(path: str | os.PathLike[str]) -> Path:
     return path
 
 
+def _authors_card(path: Path) -> dict[str, Any]:
+    """The card of the authors' ``.pth``: their network, trained on all four pegs."""
+    if path.suffix not in (".pth", ".pt"):
+        raise ModelError(f"{path}: expected a model directory or an authors' .pth file")
+    card = base_card("paper", f"authors-{path.stem}", PEGS, seed=-1)
+    card["training_data"] = "the authors' run (see published_experiment.md section 6)"
+    return card
+
+
+def _directory_card(path: Path) -> dict[str, Any]:
+    """A model directory's ``card.yaml``, checked for a known architecture."""
+    card_path = path / CARD_FILE
+    if not card_path.is_file():
+        raise ModelNotFoundError(f"model {path}: {CARD_FILE} missing")
+    try:
+        card = yaml.safe_load(card_path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
+        raise ModelError(f"{card_path}: not valid YAML ({error})") from error
+    if not isinstance(card, dict) or card.get("architecture") not in ARCHITECTURES:
+        raise ModelError(f"{card_path}: no known 'architecture' (one of {ARCHITECTURES})")
+    return card
+
+
+def read_card(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """The card of a model directory (or of the authors' ``.pth``), without the weights.
+
+    :raises ModelNotFoundError: if the path or its card is missing.
+    :raises ModelError: if the card is not valid YAML or names no known architecture.
+    """
+    path = _resolve(SHIPPED_MODEL_DIR if path is None else path)
+    return _authors_card(path) if path.is_file() else _directory_card(path)
+
+
+def trained_pegs(card: Mapping[str, Any]) -> tuple[str, ...] | None:
+    """The pegs whose data the card says the model was trained on, in :data:`PEGS` order.
+
+    Every field of the card that names pegs counts: ``pegs`` (the pegs the model knows),
+    ``training_data.pegs`` (``pegimp train --pegs``) and ``training_data.per_peg`` (the rows of
+    each peg). ``None`` when the card has none of them: it does not say.
+    """
+    named: set[str] = set()
+    said = False
+    training = card.get("training_data")
+    training = training if isinstance(training, Mapping) else {}
+    for value in (card.get("pegs"), training.get("pegs"), training.get("per_peg")):
+        if isinstance(value, (list, tuple, Mapping)):
+            said = True
+            named.update(str(peg) for peg in value)
+    if not said:
+        return None
+    return tuple(peg for peg in PEGS if peg in named) + tuple(sorted(named - set(PEGS)))
+
+
 def load_model(path: str | os.PathLike[str] | None = None
                ) -> tuple[PaperNetwork | PegNet, dict[str, Any], str]:
     """Load a model directory (or the authors' ``.pth``): network, card and content hash.
@@ -123,25 +177,16 @@ def load_model(path: str | os.PathLike[str] | None = None
 
     path = _resolve(SHIPPED_MODEL_DIR if path is None else path)
     if path.is_file():
-        if path.suffix not in (".pth", ".pt"):
-            raise ModelError(f"{path}: expected a model directory or an authors' .pth file")
+        card = _authors_card(path)
         try:
             authors_network = load_authors_weights(path)
         except ValueError as error:
             raise ModelError(str(error)) from error
-        card = base_card("paper", f"authors-{path.stem}", PEGS, seed=-1)
-        card["training_data"] = "the authors' run (see published_experiment.md section 6)"
         return authors_network, card, content_hash(path)
-    weights, card_path = path / WEIGHTS_FILE, path / CARD_FILE
-    for needed in (weights, card_path):
-        if not needed.is_file():
-            raise ModelNotFoundError(f"model {path}: {needed.name} missing")
-    try:
-        card = yaml.safe_load(card_path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise ModelError(f"{card_path}: not valid YAML ({error})") from error
-    if not isinstance(card, dict) or card.get("architecture") not in ARCHITECTURES:
-        raise ModelError(f"{card_path}: no known 'architecture' (one of {ARCHITECTURES})")
+    weights = path / WEIGHTS_FILE
+    if not weights.is_file():
+        raise ModelNotFoundError(f"model {path}: {weights.name} missing")
+    card = _directory_card(path)
     try:
         state = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as error:

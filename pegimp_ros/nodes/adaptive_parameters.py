@@ -11,6 +11,7 @@ from typing import Final
 from rclpy.node import Node
 
 from pegimp_ros.adaptive.planner import AdaptivePlanner
+from pegimp_ros.adaptive.pools import UNKNOWN_PEGS
 from pegimp_ros.campaign.config import CampaignConfig
 from pegimp_ros.campaign.goals import ADAPTIVE_GOALS
 from pegimp_ros.campaign.store import CampaignStore
@@ -30,14 +31,18 @@ ADAPTIVE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("goal", "successes", "adaptive: successes or map",
                   choices=ADAPTIVE_GOALS),
     ParameterSpec("replay_data", "", "adaptive with pool 'replay': the replay data"),
+    ParameterSpec("allow_prior_on_target", False,
+                  "adaptive: use a prior whose model card says it was trained on a peg of the "
+                  "campaign (or does not say which pegs); refused otherwise"),
 )
 
 
-def make_planner(node: Node, config: CampaignConfig,
-                 store: CampaignStore) -> AdaptivePlanner | None:
+def make_planner(node: Node, config: CampaignConfig, store: CampaignStore,
+                 allow_prior_on_target: bool = False) -> AdaptivePlanner | None:
     """The planner of an adaptive campaign (``None`` for the fixed designs).
 
-    :raises pegimp_ros.campaign.config.CampaignConfigError: unreadable pool or prior.
+    :raises pegimp_ros.campaign.config.CampaignConfigError: unreadable pool or prior, or a
+        prior that knows a peg of the campaign without ``allow_prior_on_target``.
     """
     if config.design != "adaptive":
         return None
@@ -48,7 +53,16 @@ def make_planner(node: Node, config: CampaignConfig,
         if seconds > 1.0:
             logger.warning(f"a proposal took {seconds:.2f} s (model update included)")
 
-    planner = AdaptivePlanner(config, store, on_proposal=log_time)
+    planner = AdaptivePlanner(config, store, on_proposal=log_time,
+                              allow_prior_on_target=allow_prior_on_target)
+    if planner.prior_on_target == UNKNOWN_PEGS:
+        logger.warning(f"the model card of the prior {config.prior} does not say which pegs "
+                       "it was trained on (allow_prior_on_target): trial counts may not be "
+                       "those of a new peg")
+    elif planner.prior_on_target:
+        logger.warning(f"the prior {config.prior} was trained on the own data of "
+                       f"{planner.prior_on_target} (allow_prior_on_target): trial counts are "
+                       "not those of a new peg")
     for peg in config.pegs:
         state = planner.state(peg)
         if state.finished or state.unresolved:

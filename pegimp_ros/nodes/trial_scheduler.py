@@ -152,6 +152,8 @@ class SchedulerSettings:
     cell_addresses: tuple[str, ...] = tuple(_SPECS["cell_addresses"].default)
     remote_cells: bool = _SPECS["remote_cells"].default
     clock_skew_warn_s: float = _SPECS["clock_skew_warn_s"].default
+    #: Adaptive design: a prior that knows a peg of the campaign is used, not refused.
+    allow_prior_on_target: bool = _SPECS["allow_prior_on_target"].default
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -298,7 +300,8 @@ class TrialScheduler(Node):
         except (CampaignConfigError, OSError) as error:
             raise NodeParameterError(str(error)) from error
         try:
-            return make_planner(self, self.config, self.store)
+            return make_planner(self, self.config, self.store,
+                                self.settings.allow_prior_on_target)
         except CampaignConfigError as error:
             raise NodeParameterError(str(error)) from error
 

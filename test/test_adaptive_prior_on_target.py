@@ -3,7 +3,8 @@
 The priors are real models made by ``pegimp train`` (the paper network, 3 epochs, on a small
 synthetic data set of the four pegs): their cards say which pegs they were trained on. The
 command-line cases are refused before anything starts; where the prior is accepted, the
-command is stopped by the next check (``--out`` is a file), so no node ever starts. The
+command is stopped by the next check (``--out`` is a file, or the test holds the campaign's
+lock), so no node ever starts, not even with the fix broken. The
 report's case drives the real planner, learner and store without ROS.
 """
 
@@ -24,6 +25,7 @@ from pegimp_ros.adaptive.learner import draw_free_candidates
 from pegimp_ros.adaptive.planner import RUNS_FILE, AdaptivePlanner, read_runs, record_run
 from pegimp_ros.adaptive.report import add_adaptive_report
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
+from pegimp_ros.campaign.lock import CampaignLock
 from pegimp_ros.campaign.scheduler import AttemptResult, CampaignRun
 from pegimp_ros.campaign.store import CampaignStore
 from pegimp_ros.cli import campaign_resume
@@ -221,7 +223,10 @@ def test_resume_takes_the_allowance_over_as_an_option_of_the_last_run(
         assert resumed.prior == config.prior
     check_adaptive(config, allow_prior_on_target=True)
     # Resumed without the allowance in options.yaml (as before it existed): refused, one line.
-    err = refusal(["campaign", "--resume", str(directory)], capsys)
+    # The test holds the campaign's lock: were the prior accepted, the lock would refuse the
+    # run before any node starts.
+    with CampaignLock.acquire(directory):
+        err = refusal(["campaign", "--resume", str(directory)], capsys)
     assert "its model card says it was trained on hexagon" in err
 
 

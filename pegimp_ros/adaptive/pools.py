@@ -101,8 +101,9 @@ def check_prior(prior: str | os.PathLike[str], pegs: Sequence[str],
             return UNKNOWN_PEGS
         raise AdaptiveSetupError(
             f"--prior {prior}: its model card does not say which pegs it was trained on, so it "
-            f"may know the own data of {', '.join(pegs)}; use a prior made by pegimp train "
-            "--pegs without them, or add --allow-prior-on-target")
+            f"may have been trained on {', '.join(pegs)}; use a prior made by pegimp train "
+            f"--pegs without {'it' if len(pegs) == 1 else 'them'}, or add "
+            "--allow-prior-on-target")
     targets = [peg for peg in pegs if peg in known]
     if not targets or allow_prior_on_target:
         return " ".join(targets)

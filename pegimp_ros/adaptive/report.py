@@ -2,6 +2,10 @@
 
 ROS-free. For each peg of a campaign directory written with ``--design adaptive``:
 
+* whether the prior was trained on the peg's own data (a run with ``--allow-prior-on-target``
+  recorded it in ``adaptive_runs.csv``): then its trial counts are not those of a new peg, and
+  the section says so above its table;
+
 * the successes against the trials run (trial-id order; REJECTED rows are no trials), beside
   what random sampling would have found. With ``--pool replay`` the reference is the
   **hypergeometric expectation** over the pool (n draws without replacement from the N recorded
@@ -313,8 +317,8 @@ def adaptive_section(summary: dict[str, Any], figure_names: Sequence[str]) -> li
 
 
 def _prior_on_target_lines(pegs: dict[str, Any]) -> list[str]:
-    """One paragraph per peg whose trial counts the prior's knowledge of it makes no new peg's
-    ([] when the prior knew none of them, or there is no prior)."""
+    """A bold paragraph for each peg the prior was trained on, or may have been (its card did
+    not say); [] when it knew none of them, or there is no prior."""
     lines = []
     for peg, part in pegs.items():
         if part.get("prior_on_target") == "yes":

@@ -6,6 +6,9 @@ predictor, FRI, cells on other PCs) from ``DIR/options.yaml``, which each run wr
 given again takes precedence: one of the configuration must agree with ``campaign.yaml`` (the
 store refuses another configuration, naming the field), the others are this run's choice.
 ``--limit`` and ``--no-progress`` belong to one run and are never taken over.
+``--allow-prior-on-target`` is one of the other options: it only lets a run start with a prior
+that knows a peg of the campaign (the prior and the pegs are configuration), so it is kept in
+``options.yaml`` and taken over.
 """
 
 from __future__ import annotations

@@ -487,16 +487,9 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     (:func:`exit_now_if_child`). With ``-h``/``--help`` before any ``--ros-args``, it prints
     ``summary`` and ``parameters`` and returns 0 without starting ROS or the node.
     """
-    if help_requested(args):
-        executable = os.path.basename((list(args) if args is not None else sys.argv)[0] or "node")
-        sys.stdout.write(format_parameters(executable, summary, parameters))
-        return 0
-    use_dds_profile()
-    try:
-        init_ros(args)
-    except NodeParameterError as error:
-        print(f"{FATAL_LINE_PREFIX}{error}", file=sys.stderr)
-        return exit_now_if_child(2)
+    early = _help_or_start_ros(args, summary, parameters)
+    if early is not None:
+        return early
     made: list[Node] = []
     previous = _install_stop_signals()
     watch_parent()
@@ -523,6 +516,23 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     if code is None:
         code = exit_code() if exit_code is not None else 0
     return exit_now_if_child(code)
+
+
+def _help_or_start_ros(args: Sequence[str] | None, summary: str,
+                       parameters: Sequence[ParameterSpec]) -> int | None:
+    """The exit code when the node does not start (``--help``, refused ROS arguments); else
+    None, with ROS initialised (Fast DDS pointed at :data:`DDS_PROFILE` first)."""
+    if help_requested(args):
+        executable = os.path.basename((list(args) if args is not None else sys.argv)[0] or "node")
+        sys.stdout.write(format_parameters(executable, summary, parameters))
+        return 0
+    use_dds_profile()
+    try:
+        init_ros(args)
+    except NodeParameterError as error:
+        print(f"{FATAL_LINE_PREFIX}{error}", file=sys.stderr)
+        return exit_now_if_child(2)
+    return None
 
 
 def _make_and_spin(make_node: Callable[[], Node], make_executor: Callable[[], Executor] | None,

@@ -192,7 +192,7 @@ def test_argument_errors_are_one_line_and_leave_nothing(paper_data_dir, tmp_path
         (adaptive(paper_data_dir, out, "--peg", "square", "--budget", "5", "--prior",
                   str(tmp_path / "no_model")), "no such model directory"),
         (adaptive(paper_data_dir, out, "--peg", "square", "--budget", "5", "--prior",
-                  str(tmp_path)), "model.safetensors missing"),
+                  str(tmp_path)), "card.yaml missing"),
         (adaptive(paper_data_dir, out, "--peg", "square", "--budget", "5", "--pool",
                   str(tmp_path / "nothing.csv")), "no such design file"),
     ]

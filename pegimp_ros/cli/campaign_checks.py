@@ -22,6 +22,10 @@ from pegimp_ros.robot.registry import all_backend_options, backend_class
 
 __all__ = ["check_before_start"]
 
+#: Backend options that are the campaign's own too: ``--seed`` seeds the design (and the
+#: simulated robots on this PC), so it is never an option of another backend or of the cell PCs.
+_CAMPAIGN_OWN: Final = frozenset({"seed"})
+
 #: Options of some designs only, with the designs that take them.
 _DESIGN_OPTIONS: Final[dict[str, tuple[str, ...]]] = {
     "count": ("paper", "uniform", "suggested"), "design_file": ("file",),
@@ -45,8 +49,9 @@ def _check_options(args: argparse.Namespace) -> None:
     :raises CommandError: in one line, naming the option.
     """
     check_ros_domain_id()
-    campaign_remote.check_options(args, frozenset(o.name for o, _ in all_backend_options()))
-    check_backend_options(args, own=frozenset({"seed"}))   # --seed also seeds the design
+    campaign_remote.check_options(
+        args, frozenset(o.name for o, _ in all_backend_options()) - _CAMPAIGN_OWN)
+    check_backend_options(args, own=_CAMPAIGN_OWN)
     given = given_options(args)
     for name, designs in _DESIGN_OPTIONS.items():
         if name in given and args.design not in designs:

@@ -346,28 +346,46 @@ def test_ctrl_c_names_the_results_in_flight_and_they_run_again_on_resume(tmp_pat
             process.kill()
             process.wait()
     assert process.returncode == ExitCode.INTERRUPTED, stdout + stderr
-    final = {o.name for o in FINAL_OUTCOMES}
-    ledger = results(out)
-    in_flight = sorted(t for t, names in bag_results([out / "bag"], "in_flight").items()
-                       if names & final and t not in ledger)
-    assert in_flight, "no result was in flight at SIGINT; the test shows nothing"
     assert "does not match" not in stderr and "error" not in stderr, stderr
-    wording = (f"stopped: {len(in_flight)} trials whose results were in flight run again on "
-               "resume" if len(in_flight) > 1 else
-               "stopped: 1 trial whose result was in flight runs again on resume")
     lines = stdout.strip().splitlines()
-    assert wording in lines and lines[-1] == "interrupted: continue with --resume", stdout
-    # The same directory, as if nothing had stopped the run: a real mismatch, an error.
+    assert lines[-1] == "interrupted: continue with --resume", stdout
+    final = {o.name for o in FINAL_OUTCOMES}
+
+    def in_flight() -> list[int]:
+        ledger = results(out)
+        return sorted(t for t, names in bag_results([out / "bag"], "in_flight").items()
+                      if names & final and t not in ledger)
+
+    # The scheduler waits briefly for results in flight at a stop, so often none is left;
+    # when one is, the command said so.
+    if in_flight():
+        assert _in_flight_line(len(in_flight())) in lines, stdout
+    # Results in flight, made certain: the ledger's last rows taken back (each row is in the
+    # bag, since a row is written only once the recorder confirmed it), as a stop a moment
+    # earlier would have left them.
+    rows = (out / "results.csv").read_text(encoding="utf-8").splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(rows[:-3]), encoding="utf-8")
+    held = len(in_flight())
+    assert held >= 3, held
     config = CampaignConfig(campaign_id="in_flight", pegs=("square",), design="uniform",
                             count=120, output_dir=str(out), cells=("/cell1", "/cell2"))
     capsys.readouterr()
+    assert summarise(config, out, [out / "bag"], {}, interrupted=True) == ExitCode.INTERRUPTED
+    said = capsys.readouterr()
+    assert _in_flight_line(held) in said.out.splitlines() and "error" not in said.err, said
+    # The same directory, as if nothing had stopped the run: a real mismatch, an error.
     assert summarise(config, out, [out / "bag"], {}, interrupted=False) == ExitCode.FAILED
-    assert (f"error: the bag does not match results.csv: {len(in_flight)} trials with an "
+    assert (f"error: the bag does not match results.csv: {held} trials with an "
             f"outcome in the bag are not in results.csv") in capsys.readouterr().err
     resumed = run_cli(*base, "--resume")
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
     ids = [int(line.split(",")[0]) for line in results_lines(out)]
     assert sorted(ids) == list(range(120)), "every trial once, those in flight included"
+
+
+def _in_flight_line(count: int) -> str:
+    return (f"stopped: {count} trials whose results were in flight run again on resume"
+            if count > 1 else "stopped: 1 trial whose result was in flight runs again on resume")
 
 
 def test_no_command_before_the_recorder_listens_to_results(tmp_path, ros_context):

@@ -3,9 +3,9 @@
 The checks are argparse ``type=`` functions: a bad value is a one-line usage error that names
 the option (``argument --bins: must be at least 2, got 1``). A value a node takes as a
 parameter is checked against that node's own parameter table (:func:`node_parameter`), a
-backend option against the backend's declaration; options stored with :class:`GivenStore`
-are known to be given on the command line, so that one of another backend, design or mode is
-refused (:func:`check_backend_options`) instead of silently ignored.
+backend option against the backend's declaration; a parser passed to :func:`track_given`
+notes which options were given on the command line, so that one of another backend, design or
+mode is refused (:func:`check_backend_options`) instead of silently ignored.
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ from pegimp_ros.cli.main import CommandError
 from pegimp_ros.robot.base import BackendOption, OptionValue
 from pegimp_ros.robot.registry import all_backend_options, backend_class
 
-#: Where the options given on the command line are noted (:class:`GivenStore`,
-#: :func:`track_given`).
+#: Where the options given on the command line are noted (:func:`track_given`).
 GIVEN_ATTRIBUTE: Final = "given_options"
 #: The node parameter tables by node name: (module, table).
 _NODE_TABLES: Final = {
@@ -72,18 +71,9 @@ def probability(text: str) -> float:
     return value
 
 
-class GivenStore(argparse.Action):
-    """``store``, noting that the option was given (:func:`given_options`)."""
-
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
-                 values: Any, option_string: str | None = None) -> None:
-        setattr(namespace, self.dest, values)
-        setattr(namespace, GIVEN_ATTRIBUTE, given_options(namespace) | {self.dest})
-
-
 def given_options(args: argparse.Namespace) -> frozenset[str]:
-    """The destinations of the noted options given on the command line (:class:`GivenStore`,
-    or any option of a parser passed to :func:`track_given`)."""
+    """The destinations of the options given on the command line (of a parser passed to
+    :func:`track_given`)."""
     return frozenset(getattr(args, GIVEN_ATTRIBUTE, frozenset()))
 
 
@@ -220,14 +210,14 @@ def add_backend_arguments(parser: argparse.ArgumentParser,
         note = f"; {notes[option.name]}" if option.name in notes else ""
         required = "; required" if option.required else ""
         group.add_argument(
-            flag(option.name), dest=option.name, type=_option_type(option), action=GivenStore,
+            flag(option.name), dest=option.name, type=_option_type(option),
             default=default, metavar=option.name.upper(),
             help=f"{option.help} ({', '.join(users)}{required}{note}; default {shown})")
 
 
 def check_backend_options(args: argparse.Namespace, own: frozenset[str] = frozenset()) -> None:
-    """Refuse a backend option given for another backend than ``args.backend`` (``--backend``
-    stored with :class:`GivenStore`): it would be silently ignored. ``own``: options the
+    """Refuse a backend option given for another backend than ``args.backend`` (the parser
+    passed to :func:`track_given`): it would be silently ignored. ``own``: options the
     command uses beyond the backend (``campaign --seed`` seeds the design too).
 
     :raises CommandError: naming the option and the backends that take it.

@@ -25,7 +25,6 @@ from typing import TYPE_CHECKING, Any
 
 from pegimp_ros.cli import campaign_checks, campaign_fri, campaign_remote, campaign_resume
 from pegimp_ros.cli._arguments import (
-    GivenStore,
     add_backend_arguments,
     backend_values,
     int_at_least,
@@ -73,16 +72,15 @@ def _add_design_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--peg", action="append",
                         help="peg to run (repeat for several): triangle square hexagon cylinder "
                              "(required unless --resume DIR; default: none)")
-    parser.add_argument("--design", default="paper", action=GivenStore,
+    parser.add_argument("--design", default="paper",
                         help="paper | uniform | file | suggested | adaptive (default paper)")
-    parser.add_argument("--count", type=_scheduler("count"), default=0, action=GivenStore,
+    parser.add_argument("--count", type=_scheduler("count"), default=0,
                         help="sets per peg: needed by the uniform and suggested designs; for the "
                              "paper design a seeded random subset of its 6561 rows (default 0: "
                              "all 6561, about 40 h a peg on a real robot)")
-    parser.add_argument("--design-file", default="", action=GivenStore,
+    parser.add_argument("--design-file", default="",
                         help="CSV/YAML/txt file for --design file (default: none)")
     parser.add_argument("--min-probability", type=_scheduler("min_probability"), default=0.5,
-                        action=GivenStore,
                         help="suggested design: minimum predicted success (default 0.5)")
     parser.add_argument("--repeats", type=_scheduler("repeats"), default=1,
                         help="runs of each set (default 1)")
@@ -102,7 +100,7 @@ def _add_robot_options(parser: argparse.ArgumentParser) -> None:
     """Which robots: cells, backend and the backends' settings."""
     parser.add_argument("--cells", type=int_at_least(1), default=1,
                         help="robots working in parallel, one bridge each (default 1)")
-    parser.add_argument("--backend", default="sim", choices=tuple(BACKENDS), action=GivenStore,
+    parser.add_argument("--backend", default="sim", choices=tuple(BACKENDS),
                         help=f"{backend_help()} (default sim)")
     add_backend_arguments(
         parser, defaults={"time_scale": 0.0, "wrench_rate_hz": 10.0},

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pegimp_ros.cli._arguments import GivenStore, flag, given_options, node_parameter
+from pegimp_ros.cli._arguments import flag, given_options, node_parameter
 from pegimp_ros.cli.main import CommandError, plural
 
 if TYPE_CHECKING:
@@ -24,13 +24,11 @@ def add_options(parser: argparse.ArgumentParser) -> None:
                             "backend a fake FRI controller per cell moves with the trials "
                             "(default off)")
     group.add_argument("--fri-port", type=node_parameter("fri_monitor", "port", at_least=1),
-                       default=30200, action=GivenStore,
+                       default=30200,
                        help="FRI UDP port of cell 1 (default 30200)")
     group.add_argument("--fri-version", choices=("1.x", "2.5", "2.7"), default="2.7",
-                       action=GivenStore,
                        help="fake controller's FRI version (simulated backends; default 2.7)")
     group.add_argument("--fri-send-period-ms", type=int, choices=(1, 2, 5, 10), default=5,
-                       action=GivenStore,
                        help="fake controller's send period (simulated backends; default 5)")
 
 

@@ -14,7 +14,7 @@ import re
 from typing import Any
 
 from pegimp_ros.campaign.remote import DEFAULT_SKEW_WARN_S
-from pegimp_ros.cli._arguments import GivenStore, flag, given_options, node_parameter
+from pegimp_ros.cli._arguments import flag, given_options, node_parameter
 from pegimp_ros.cli.main import CommandError
 
 _NAMESPACE = re.compile(r"^/[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
@@ -28,7 +28,7 @@ def add_options(parser: argparse.ArgumentParser) -> None:
                             "(default: none, the cells run here)")
     group.add_argument("--clock-skew-warn",
                        type=node_parameter("trial_scheduler", "clock_skew_warn_s"),
-                       default=DEFAULT_SKEW_WARN_S, metavar="SECONDS", action=GivenStore,
+                       default=DEFAULT_SKEW_WARN_S, metavar="SECONDS",
                        help="warn when a remote cell's clock is off by more than this "
                             f"(default {DEFAULT_SKEW_WARN_S:g}; 0: never)")
 

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pegimp_ros.cli._arguments import (
-    GivenStore,
     add_backend_arguments,
     backend_values,
     check_backend_options,
@@ -32,6 +31,7 @@ from pegimp_ros.cli._arguments import (
     flag,
     given_options,
     node_parameter,
+    track_given,
 )
 from pegimp_ros.cli.main import CommandError
 from pegimp_ros.core.processes import StopFlag
@@ -56,8 +56,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--namespace", required=True,
                         help="the cell's namespace, e.g. /cell1 (required)")
     parser.add_argument("--backend", default="sunrise", choices=tuple(BACKENDS),
-                        action=GivenStore, help=f"{backend_help()} (default sunrise)")
-    parser.add_argument("--seed", type=_bridge("seed"), default=0, action=GivenStore,
+                        help=f"{backend_help()} (default sunrise)")
+    parser.add_argument("--seed", type=_bridge("seed"), default=0,
                         help="sim seed (sim, replay, physics; default 0)")
     add_backend_arguments(parser)
     parser.add_argument("--trial-timeout", type=_bridge("default_trial_timeout_s"),
@@ -69,14 +69,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "network cut (default 10)")
     parser.add_argument("--fri", action="store_true",
                         help="also run the FRI monitor node in the cell's namespace")
-    parser.add_argument("--fri-host", default="127.0.0.1", action=GivenStore,
+    parser.add_argument("--fri-host", default="127.0.0.1",
                         help="address the FRI monitor binds (default 127.0.0.1)")
     parser.add_argument("--fri-port", type=node_parameter("fri_monitor", "port"),
-                        default=30200, action=GivenStore,
+                        default=30200,
                         help="UDP port of the FRI monitor (default 30200)")
     parser.add_argument("--log-dir", default="",
                         help="directory for the nodes' logs and parameter files (default: "
                              "./pegimp_cell_<namespace>)")
+    track_given(parser)
     parser.set_defaults(handler=run_cell)
 
 

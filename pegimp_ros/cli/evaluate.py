@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from pegimp_ros.cli._arguments import GivenStore, add_data_option, flag, given_options
+from pegimp_ros.cli._arguments import add_data_option, flag, given_options, track_given
 from pegimp_ros.cli.main import CommandError
 
 
@@ -18,13 +18,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "HistGradientBoosting with the peg as input, and the pegimp ensemble, on the "
                     "same folds; or, with --model, score one model on the given data.")
     add_data_option(parser)
-    parser.add_argument("--folds", type=int, default=5, action=GivenStore,
+    parser.add_argument("--folds", type=int, default=5,
                         help="cross-validation folds, at least 2 (default 5)")
-    parser.add_argument("--seed", type=int, default=0, action=GivenStore,
+    parser.add_argument("--seed", type=int, default=0,
                         help="seed of the fold split and of the training runs (default 0)")
-    parser.add_argument("--paper-epochs", type=int, default=8192, action=GivenStore,
+    parser.add_argument("--paper-epochs", type=int, default=8192,
                         help="epochs of the paper recipe in each fold (default 8192, as published)")
-    parser.add_argument("--methods", default="paper,boosting,pegimp", action=GivenStore,
+    parser.add_argument("--methods", default="paper,boosting,pegimp",
                         help="comma-separated subset of paper,boosting,pegimp (default: all)")
     parser.add_argument("--model", default=None,
                         help="score this model directory (or authors' .pth) instead of running "
@@ -37,6 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="write the report as JSON here (default: print the table only)")
     parser.add_argument("--no-progress", action="store_true",
                         help="no per-fold lines and progress bars on stderr")
+    track_given(parser)
     parser.set_defaults(handler=_evaluate)
 
 

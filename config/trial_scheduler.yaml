@@ -30,6 +30,7 @@
     batch: 0                # sets per model update (0 = one per idle cell)
     pool: ""                # "replay" (with replay_data), a design file, or "" (free proposals)
     prior: ""               # feasibility model directory used as the prior
+    allow_prior_on_target: false  # use a prior whose card says it knows a campaign peg
     goal: successes         # successes | map
     replay_data: ""         # the replay data of pool "replay"
     remote_cells: false     # true: the bridges run on other PCs (pegimp campaign --remote-cells)

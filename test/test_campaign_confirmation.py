@@ -83,8 +83,15 @@ def bag_messages(out: Path) -> dict[str, list[tuple[int, int, int]]]:
 
 
 def finish(process: subprocess.Popen[str], timeout_s: float = 300.0) -> str:
+    """The campaign's output once it ended; past ``timeout_s`` it is killed and the test
+    fails with the end of its output (what it was waiting for)."""
     try:
         output, _ = process.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+        raise AssertionError(f"the campaign did not end within {timeout_s:.0f} s; its output "
+                             f"ended:\n{output[-3000:]}") from None
     finally:
         if process.poll() is None:
             process.kill()
@@ -92,9 +99,11 @@ def finish(process: subprocess.Popen[str], timeout_s: float = 300.0) -> str:
     return output
 
 
-def test_a_starved_recorder_under_load_runs_every_trial_once(tmp_path):
+def test_a_starved_recorder_under_load_runs_again_only_what_no_bag_has(tmp_path):
     """Two cells at full speed beside CPU burners; the recorder starved of CPU for 12 s (past
-    the 10 s confirmation timeout): every confirmation comes late, none is taken for lost."""
+    the 10 s confirmation timeout). Late confirmations are waited for: a trial runs again only
+    when its result is in no bag. If the stall left the recorder deaf to a cell (Fast DDS
+    shared memory), it is started again and only the results it never got are run again."""
     out = tmp_path / "loaded"
     stopped: list[int] = []
     with cpu_burners():
@@ -113,16 +122,27 @@ def test_a_starved_recorder_under_load_runs_every_trial_once(tmp_path):
                 process.kill()
                 process.wait()
     assert process.returncode == 0, output[-3000:]
-    attempts = collections.Counter(a.trial_id for a in read_attempt_rows(out / ATTEMPTS_FILE))
-    assert attempts and max(attempts.values()) == 1, \
-        f"trials run again: {sorted(t for t, n in attempts.items() if n > 1)}"
-    assert "re-runs: 0" in output
-    log = (out / "logs" / "trial_scheduler.log").read_text()
-    assert "it runs again" not in log
     ids = [int(line.split(",")[0]) for line in (out / RESULTS_FILE).read_text().splitlines()[1:]]
     assert sorted(ids) == list(range(200))  # each trial once in results.csv
-    in_bag = collections.Counter(t for t, _, o in bag_messages(out)["trial_result"] if o in FINAL)
-    assert sorted(in_bag) == list(range(200)) and max(in_bag.values()) == 1  # once in the bag
+    attempts = read_attempt_rows(out / ATTEMPTS_FILE)
+    first_final: dict[int, int] = {}
+    for row in sorted(attempts, key=lambda a: (a.trial_id, a.attempt)):
+        if row.outcome in ("SUCCESS", "PARTIAL", "FAILURE"):
+            first_final.setdefault(row.trial_id, row.attempt)
+    results = bag_messages(out)["trial_result"]
+    recorded = {(t, a) for t, a, o in results if o in FINAL}
+    rerun = {a.trial_id for a in attempts if a.attempt > first_final.get(a.trial_id, 1 << 30)}
+    for trial_id, attempt in first_final.items():
+        assert (trial_id in rerun) == ((trial_id, attempt) not in recorded), trial_id
+    in_bag = collections.Counter(t for t, _, o in results if o in FINAL)
+    assert sorted(in_bag) == list(range(200)) and max(in_bag.values()) == 1  # once in a bag
+    restarted = "no longer hears them" in output
+    print(f"recorder started again: {restarted}; trials run again: {len(rerun)}")
+    if restarted:
+        assert (out / "bag_1").is_dir() and f"re-runs: {len(rerun)}" in output
+    else:  # the recorder heard everything: every late confirmation was waited for
+        assert not rerun and "re-runs: 0" in output
+        assert "it runs again" not in (out / "logs" / "trial_scheduler.log").read_text()
 
 
 def test_a_recorder_killed_with_unflushed_results_reruns_exactly_those(tmp_path):

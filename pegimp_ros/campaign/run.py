@@ -30,6 +30,7 @@ from pegimp_ros.campaign.bag_check import has_data, next_bag_dir
 from pegimp_ros.campaign.cell import CellProcessError, LocalCell, NodeProcess
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError, check_output_dir
 from pegimp_ros.campaign.lock import LOCK_FD_ENV, CampaignLock, holder_pid
+from pegimp_ros.campaign.recorder_watch import RecorderWatch
 from pegimp_ros.campaign.store import (
     ATTEMPTS_FILE,
     CAMPAIGN_FILE,
@@ -82,6 +83,10 @@ class CampaignMonitor(Protocol):
 
     def recorded_results(self, bag_dir: Path) -> int:
         """TrialResults on disk in ``bag_dir``, as its recorder last said."""
+
+    def recorder_statuses(self, bag_dir: Path) -> tuple[int, Mapping[str, int]]:
+        """How many statuses the recorder of ``bag_dir`` has published so far, and its last
+        count of TrialResults on disk per cell namespace ('' = the root)."""
 
     def close(self) -> None:
         """Destroy the node; safe to call twice."""
@@ -374,8 +379,50 @@ def _run_scheduler(supervisor: Supervisor, nodes: RunNodes, config: CampaignConf
                     bool(recorder), interrupted)
     if not interrupted.is_set():
         cell.start(nodes.scheduler)
+        heard = _RecorderHearing(nodes, Path(config.output_dir), config.cells)
         _follow(supervisor, monitor, nodes.scheduler, interrupted,
-                _progress_bar(config.campaign_id) if progress else None)
+                _progress_bar(config.campaign_id) if progress else None, heard)
+
+
+class _RecorderHearing:
+    """Starts the recorder again once it no longer hears a cell (:mod:`recorder_watch`)."""
+
+    def __init__(self, nodes: RunNodes, directory: Path, cells: Sequence[str]) -> None:
+        self._nodes = nodes
+        self._attempts = directory / ATTEMPTS_FILE
+        self._cells = [cell.rstrip("/") for cell in cells]
+        self._watch = RecorderWatch()
+        self._bag: Path | None = None
+        self._statuses = 0
+        self._next_check = 0.0
+
+    def check(self, monitor: CampaignMonitor) -> None:
+        recorder = self._nodes.recorder
+        if recorder is None or not recorder.running or not self._nodes.bag_dirs:
+            return
+        now = time.time()
+        bag = self._nodes.bag_dirs[-1]
+        if bag != self._bag:
+            self._bag, self._statuses = bag, 0
+            self._watch.recorder_started(now)
+        statuses, counts = monitor.recorder_statuses(bag)
+        if statuses != self._statuses:
+            self._statuses = statuses
+            self._watch.on_status({cell: counts.get(cell, 0) for cell in self._cells}, now)
+        if now < self._next_check:
+            return
+        self._next_check = now + 2.0
+        received: dict[str, list[float]] = {cell: [] for cell in self._cells}
+        for row in read_attempt_rows(self._attempts):
+            cell = row.cell.rstrip("/")
+            if row.result_received and cell in received:
+                received[cell].append(row.at)
+        unheard = self._watch.unheard(received, now)
+        if unheard:
+            _warn(f"warning: the recorder has written no result of {', '.join(unheard)} for "
+                  f"{self._watch.after_s:.0f} s while they came in (it runs, but no longer "
+                  "hears them: Fast DDS shared memory after a stall); it is started again")
+            recorder.stop()
 
 
 def _wait_ready(supervisor: Supervisor, monitor: CampaignMonitor, cells: Sequence[str],
@@ -403,11 +450,12 @@ def _progress_bar(campaign_id: str) -> tqdm:
 
 
 def _follow(supervisor: Supervisor, monitor: CampaignMonitor, scheduler: NodeProcess,
-            interrupted: StopFlag, bar: tqdm | None) -> None:
+            interrupted: StopFlag, bar: tqdm | None, heard: _RecorderHearing) -> None:
     """Supervise the nodes and show progress until the scheduler exits (or a signal)."""
     try:
         while not interrupted.is_set() and scheduler.running:
             monitor.spin(_POLL_S)
+            heard.check(monitor)
             supervisor.check()
             view = monitor.progress()
             if bar is not None and view is not None:

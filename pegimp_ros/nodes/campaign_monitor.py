@@ -46,6 +46,8 @@ class CampaignMonitorNode:
         self.status: CampaignStatus | None = None
         #: TrialResults on disk per bag directory, from each recorder's last RecorderStatus.
         self.recorded: dict[str, int] = {}
+        #: Per bag directory: statuses received, and TrialResults on disk per cell namespace.
+        self.statuses: dict[str, tuple[int, dict[str, int]]] = {}
         self.node.create_subscription(CampaignStatus, CAMPAIGN_STATUS_TOPIC, self._on_status,
                                       LATCHED_QOS)
         self.node.create_subscription(RecorderStatus, RECORDER_STATUS_TOPIC,
@@ -60,6 +62,12 @@ class CampaignMonitorNode:
 
     def _on_recorder_status(self, msg: RecorderStatus) -> None:
         self.recorded[msg.output_dir] = msg.trial_results
+        suffix = "/" + TRIAL_RESULT_TOPIC
+        per_cell = {topic[:-len(suffix)]: int(count)
+                    for topic, count in zip(msg.topics, msg.topic_counts, strict=False)
+                    if topic.endswith(suffix)}
+        seen, _ = self.statuses.get(msg.output_dir, (0, {}))
+        self.statuses[msg.output_dir] = (seen + 1, per_cell)
 
     def spin(self, seconds: float) -> None:
         self.executor.spin_once(timeout_sec=seconds)
@@ -82,6 +90,9 @@ class CampaignMonitorNode:
 
     def recorded_results(self, bag_dir: Path) -> int:
         return self.recorded.get(str(bag_dir), 0)
+
+    def recorder_statuses(self, bag_dir: Path) -> tuple[int, dict[str, int]]:
+        return self.statuses.get(str(bag_dir), (0, {}))
 
     def close(self) -> None:
         if self._closed:

@@ -59,8 +59,9 @@ RECORDED_RESULTS_TOPIC: Final = "/recorder/recorded_results"
 RECORDER_STATUS_TOPIC: Final = "recorder/status"
 #: The Fast DDS profile of pegimp's nodes (:func:`use_dds_profile`): a reliable writer sends a
 #: heartbeat every 0.1 s while a sample is unacknowledged instead of every 3 s, so that a
-#: sample a reader missed is sent again within that; UDPv4 only, so that a process that stalled
-#: with a full shared-memory queue is not given up by its senders.
+#: sample a reader missed is sent again within that; UDPv4 only (where the discovery range
+#: lets the profile set transports), so that a process that stalled with a full shared-memory
+#: queue is not given up by its senders.
 DDS_PROFILE: Final = Path(__file__).with_name("fastdds_profile.xml")
 #: Environment variables naming a Fast DDS profile file (Jazzy's Fast DDS reads the second).
 DDS_PROFILE_ENV: Final = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")

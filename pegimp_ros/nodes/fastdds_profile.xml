@@ -1,11 +1,11 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- The Fast DDS profile of pegimp's nodes (pegimp_ros.nodes.common.use_dds_profile).
-     Transport: UDPv4 only, also between processes of one PC. With Fast DDS's default
-     shared-memory transport, a process that stalls for about a second while its queue is full
-     (a recorder waiting on the disk, a process starved of CPU or stopped) has its port
-     given up and re-created by the senders; it never receives from them again, although it
-     runs on. Over UDP a stalled reader only misses datagrams, and reliable writers send them
-     again.
+     Transport: UDPv4 only, also between processes of one PC. With Fast DDS's shared-memory
+     transport, a process that stalls while its queue is full can have its port given up by
+     the senders and never receive from them again, although it runs on. With
+     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS sets the transports itself (UDP on 127.0.0.1
+     and shared memory) and this part does not apply; pegimp campaign then starts a deaf
+     recorder again (pegimp_ros/campaign/recorder_watch.py).
      Heartbeat: a reliable writer resends a sample a reader missed only once the reader asks,
      and a reader asks only after the writer's heartbeat: every 3 s by default, here every
      0.1 s while a sample is unacknowledged. Everything else keeps its default; the ROS QoS of

@@ -203,8 +203,9 @@ def test_a_refused_secret_or_version_ends_the_campaign_at_once_with_one_line(tmp
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, done.stderr
     if refusal == "secret":
+        # The line `pegimp check` prints, found before any node starts.
         assert lines[0].startswith(
-            f"pegimp campaign: error: the robot refused the shared secret from the file "
+            f"FAIL handshake: the robot refused the shared secret from the file "
             f"{secret_file} (secret_file) (the Sunrise app at 127.0.0.1:{port}"), lines
         # The fake logged the one refusal: who and why, never a secret.
         refused = [line for line in log.splitlines() if "refused the handshake" in line]

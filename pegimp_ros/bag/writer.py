@@ -30,7 +30,7 @@ COMPRESSIONS: Final = {"none": CompressionType.NONE, "zstd": CompressionType.ZST
                        "lz4": CompressionType.LZ4}
 LIBRARY: Final = "pegimp_ros BagWriter (python mcap)"
 #: Bytes a message adds on disk besides its data: the record plus its index entry.
-_MESSAGE_OVERHEAD: Final = 47
+MESSAGE_OVERHEAD: Final = 47
 
 
 @dataclass
@@ -221,7 +221,7 @@ class BagWriter:
                 current.channels[topic], log_time_ns, data,
                 log_time_ns if publish_time_ns is None else publish_time_ns, 0)
             current.info.add(log_time_ns)
-            current.bytes_estimate += len(data) + _MESSAGE_OVERHEAD
+            current.bytes_estimate += len(data) + MESSAGE_OVERHEAD
             self._topics[topic].info.message_count += 1
 
     def flush(self) -> None:

@@ -190,6 +190,8 @@ def run_campaign(args: argparse.Namespace) -> int:
                   f"{config.output_dir} have an outcome, nothing to run; analyse it with "
                   f"`pegimp analyze {config.output_dir} --out DIR`")
             return ExitCode.OK
+        if not campaign_checks.cell_checks_pass(args, config):
+            return ExitCode.USAGE
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         lock = lock_directory(Path(config.output_dir))
     except (CampaignConfigError, CampaignLockedError) as error:

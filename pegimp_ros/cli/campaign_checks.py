@@ -6,7 +6,8 @@ predictor's model. Each refusal is one line naming the option (:class:`CommandEr
 from __future__ import annotations
 
 import argparse
-from typing import Final
+import sys
+from typing import TYPE_CHECKING, Final
 
 from pegimp_ros.cli import campaign_fri, campaign_remote
 from pegimp_ros.cli._arguments import (
@@ -20,7 +21,10 @@ from pegimp_ros.cli._arguments import (
 from pegimp_ros.cli.main import CommandError
 from pegimp_ros.robot.registry import all_backend_options, backend_class
 
-__all__ = ["check_before_start"]
+if TYPE_CHECKING:
+    from pegimp_ros.campaign.config import CampaignConfig
+
+__all__ = ["check_before_start", "cell_checks_pass"]
 
 #: Backend options that are the campaign's own too: ``--seed`` seeds the design (and the
 #: simulated robots on this PC), so it is never an option of another backend or of the cell PCs.
@@ -89,3 +93,29 @@ def _check_model(args: argparse.Namespace) -> None:
         FeasibilityModel.load(args.model)
     except (OSError, ValueError) as error:
         raise CommandError(f"--model {args.model}: {error}") from error
+
+
+def cell_checks_pass(args: argparse.Namespace, config: CampaignConfig) -> bool:
+    """The checks of ``pegimp check`` a campaign start can afford (well under a second): each
+    robot's handshake (no heartbeat loop; an unreachable or halted robot is a warning, the
+    campaign waits for it), pegimp_msgs, the disk for the bag. Warnings and failures are
+    printed as ``pegimp check`` prints them; False when one failed."""
+    from pegimp_ros.campaign import preflight as pf
+    from pegimp_ros.robot.sunrise.protocol import resolve_secret
+
+    checks = []
+    if args.backend == "sunrise" and not campaign_remote.remote_cells(args):
+        secret, source = resolve_secret(args.secret_file or None)  # checked before
+        ports = [args.port + index for index in range(len(config.cells))]
+        checks += pf.campaign_robot_checks(args.host, ports, secret, source,
+                                           timeout_s=min(1.0, args.connect_timeout_s))
+    checks.append(pf.pegimp_msgs_check())
+    if not args.no_record:
+        rate = (pf.SUNRISE_WRENCH_RATE_HZ if args.backend == "sunrise"
+                else float(args.wrench_rate_hz))
+        checks.append(pf.disk_check(config.output_dir, pf.planned_trials(config), rate,
+                                    args.fri_send_period_ms if args.fri else 0))
+    for check in checks:
+        if check.status in (pf.WARN, pf.FAIL):
+            print(check.line(), file=sys.stderr, flush=True)
+    return not pf.failed(checks)

@@ -64,6 +64,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     faults.add_argument("--resume-after-s", type=non_negative_float, default=None,
                         help="play the operator's resume this long after each halt (default: "
                              "never)")
+    faults.add_argument("--protocol-version", type=int_at_least(1), metavar="N",
+                        default=None,
+                        help="speak protocol version N, as an older or newer robot application "
+                             "does: a client of any other version is refused 'version' (default: "
+                             "this PC's version)")
     parser.set_defaults(handler=_run)
 
 
@@ -91,7 +96,8 @@ def _run(args: argparse.Namespace) -> int:
             drop_after_samples=args.drop_after_samples, delay_s=args.delay_s,
             garbage_every=args.garbage_every, oversized_every=args.oversized_every,
             answer_handshake=not args.no_handshake, fri=fri, halted=args.halted,
-            resume_after_s=args.resume_after_s)
+            resume_after_s=args.resume_after_s,
+            protocol_version=args.protocol_version or p.PROTOCOL_VERSION)
         server.start()
     except ValueError as error:
         raise CommandError(str(error)) from error

@@ -490,30 +490,7 @@ class SunriseBackend(RobotBackend):
 
     def _welcome(self, line: str) -> p.Welcome:
         """The server's WELCOME of this protocol version (anything else is refused)."""
-        message = p.decode(line)
-        if isinstance(message, p.Error):
-            if message.code == "auth":
-                raise RobotConfigurationError(
-                    f"the robot refused the shared secret from {self.secret_source} (the "
-                    f"Sunrise app at {self.address}; both sides need the same secret, "
-                    f"docs/sunrise_protocol.md 4.1)")
-            if message.code == "version":
-                raise RobotConfigurationError(
-                    f"the Sunrise app at {self.address} refused the handshake: version: "
-                    f"{message.text} (this PC speaks protocol {p.PROTOCOL_VERSION}: install "
-                    f"the matching robot application, sunrise/README.md)")
-            raise RobotConnectionError(
-                f"the Sunrise app at {self.address} refused the handshake: "
-                f"{message.code}: {message.text}")
-        if not isinstance(message, p.Welcome):
-            raise RobotConnectionError(
-                f"the Sunrise app at {self.address} answered HELLO with {line[:80]!r}")
-        if message.version != p.PROTOCOL_VERSION:
-            raise RobotConfigurationError(
-                f"the Sunrise app at {self.address} speaks protocol {message.version}, "
-                f"this client {p.PROTOCOL_VERSION} (install the matching robot application, "
-                f"sunrise/README.md)")
-        return message
+        return check_welcome(p.decode(line), line, self.address, self.secret_source)
 
     def _note_fri(self, fri: p.FriStatus) -> None:
         """Keep the robot's FRI session state; log it when it changes."""
@@ -653,3 +630,34 @@ class SunriseBackend(RobotBackend):
         self._protocol_error(p.MalformedLineError(
             f"unexpected {type(message).__name__} from the robot side"))
 
+
+def check_welcome(message: p.Message, line: str, address: str, secret_source: str) -> p.Welcome:
+    """The robot's answer to ``HELLO`` as a ``WELCOME`` of this protocol version.
+
+    :raises RobotConfigurationError: the secret or the protocol version was refused, or the
+        ``WELCOME`` is of another version (final: retrying cannot help).
+    :raises RobotConnectionError: any other refusal or answer.
+    """
+    if isinstance(message, p.Error):
+        if message.code == "auth":
+            raise RobotConfigurationError(
+                f"the robot refused the shared secret from {secret_source} (the "
+                f"Sunrise app at {address}; both sides need the same secret, "
+                f"docs/sunrise_protocol.md 4.1)")
+        if message.code == "version":
+            raise RobotConfigurationError(
+                f"the Sunrise app at {address} refused the handshake: version: "
+                f"{message.text} (this PC speaks protocol {p.PROTOCOL_VERSION}: install "
+                f"the matching robot application, sunrise/README.md)")
+        raise RobotConnectionError(
+            f"the Sunrise app at {address} refused the handshake: "
+            f"{message.code}: {message.text}")
+    if not isinstance(message, p.Welcome):
+        raise RobotConnectionError(
+            f"the Sunrise app at {address} answered HELLO with {line[:80]!r}")
+    if message.version != p.PROTOCOL_VERSION:
+        raise RobotConfigurationError(
+            f"the Sunrise app at {address} speaks protocol {message.version}, "
+            f"this client {p.PROTOCOL_VERSION} (install the matching robot application, "
+            f"sunrise/README.md)")
+    return message

@@ -73,6 +73,8 @@ class FakeSunriseServer:
         after a motion error (``WELCOME``/``STATUS`` say ``halted``, every ``RUN`` is refused
         ``ERROR <id> halted <reason>``) until :meth:`resume`.
     :param resume_after_s: play the operator's resume this long after each halt (None: never).
+    :param protocol_version: fault injection: speak another protocol version, as an older or
+        newer robot application does (a client of any other version is refused ``version``).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *, seed: int = 0,
@@ -84,7 +86,10 @@ class FakeSunriseServer:
                  client_timeout_s: float = 5.0, handshake_timeout_s: float = 10.0,
                  write_timeout_s: float = 2.0, app_name: str = "PegimpFakeSunrise",
                  fri: FriSessionOptions | None = None, halted: str | None = None,
-                 resume_after_s: float | None = None) -> None:
+                 resume_after_s: float | None = None,
+                 protocol_version: int = p.PROTOCOL_VERSION) -> None:
+        if protocol_version < 1:
+            raise ValueError(f"protocol_version must be at least 1, got {protocol_version}")
         if rot_damping not in p.ROT_DAMPING_MODES:
             raise ValueError(f"rot_damping must be one of {', '.join(p.ROT_DAMPING_MODES)}")
         for label, value in (("drop_after_samples", drop_after_samples),
@@ -131,6 +136,7 @@ class FakeSunriseServer:
         self._stopped = False
         self.fri = FakeFriSession(fri)
         self.resume_after_s = resume_after_s
+        self.protocol_version = int(protocol_version)
         self._halted: str | None = None
         self._resume_timer: threading.Timer | None = None
         if halted is not None:
@@ -308,9 +314,9 @@ class FakeSunriseServer:
         fields = line.split(" ")
         if fields[0] != "HELLO" or not 3 <= len(fields) <= 4:
             return p.Error(0, "handshake", "expected HELLO pegimp <version> <secret>")
-        if fields[1] != p.CLIENT_APP or fields[2] != str(p.PROTOCOL_VERSION):
+        if fields[1] != p.CLIENT_APP or fields[2] != str(self.protocol_version):
             return p.Error(0, "version", f"this server speaks {p.CLIENT_APP} protocol "
-                                         f"{p.PROTOCOL_VERSION}")
+                                         f"{self.protocol_version}")
         offered = fields[3].encode("ascii") if len(fields) == 4 else b""
         if not hmac.compare_digest(offered, self._secret):
             return p.Error(0, "auth", "wrong or missing secret")
@@ -619,7 +625,7 @@ class _Session:
                 raise _SessionEnd(f"handshake refused: {refusal.code}")
             server.connections += 1
             greeted_at = time.monotonic()
-            self.send(p.encode(p.Welcome(server.app_name, p.PROTOCOL_VERSION,
+            self.send(p.encode(p.Welcome(server.app_name, server.protocol_version,
                                          server.fri.status(), server.robot_state)))
             return greeted_at
         return None

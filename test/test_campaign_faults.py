@@ -171,6 +171,9 @@ def test_max_outage_with_a_halted_robot_names_the_halt(tmp_path):
     assert done.returncode == 3, done.stdout + done.stderr
     assert "cell /, last failed attempt: robot halted: collision at joint 4" in done.stderr, \
         done.stderr
+    # Checked before it started: a warning, not a refusal (the campaign waits for the cell).
+    assert f"warn robot state: halted: the application at 127.0.0.1:{port} refuses every " \
+        "trial" in done.stderr
     assert "3 trials not run; continue with --resume" in done.stderr
 
 

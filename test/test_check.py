@@ -106,7 +106,7 @@ def test_a_good_cell_passes_every_check(robot, secret_file, tmp_path):
 
 
 @pytest.mark.parametrize("fault", ["secret", "version", "closed", "halted", "fri_fail",
-                                   "fri_address"])
+                                   "fri_address", "fri_lossy"])
 def test_each_fault_fails_its_line(robot, secret_file, tmp_path, fault):
     fri_port = free_port(socket.SOCK_DGRAM)
     fri = ["--fri-client-ip", "127.0.0.1", "--fri-port", str(fri_port)]
@@ -114,7 +114,8 @@ def test_each_fault_fails_its_line(robot, secret_file, tmp_path, fault):
                    "halted": ["--halted", "collision at joint 4"],
                    "fri_fail": [*fri, "--fri-fail", "no FRI licence"],
                    "fri_address": ["--fri-client-ip", "192.0.2.1", "--fri-port",
-                                   str(fri_port)]}[fault]
+                                   str(fri_port)],
+                   "fri_lossy": [*fri, "--fri-loss", "0.5"]}[fault]
     port = free_port()
     if server_args is not None:
         robot.append(FakeRobot(secret_file, *server_args))
@@ -124,7 +125,8 @@ def test_each_fault_fails_its_line(robot, secret_file, tmp_path, fault):
         secret = tmp_path / "wrong.secret"
         secret.write_text("the-wrong-secret-0123456789\n", encoding="ascii")
         secret.chmod(0o644)
-    extra = ["--fri", "--fri-port", str(fri_port)] if fault.startswith("fri") else []
+    extra = ["--fri", "--fri-port", str(fri_port), "--fri-wait-s", "2"] \
+        if fault.startswith("fri") else []
     done = check(port, "--no-predictor", *extra, secret=secret)
     assert done.returncode == 1, done.stdout + done.stderr
     failures = lines(done, "FAIL")
@@ -144,6 +146,8 @@ def test_each_fault_fails_its_line(robot, secret_file, tmp_path, fault):
         "fri_address": f"FAIL FRI address: the robot sends FRI to 192.0.2.1:{fri_port}, and "
                        "192.0.2.1 is not an address of this PC -> set process data "
                        "pegimp_fri_client_ip",
+        "fri_lossy": "FAIL FRI session: monitoring_wait, quality poor after 2 s (needs "
+                     "monitoring_ready with quality good) -> datagrams are lost or late",
     }[fault]
     assert failures[0].startswith(expected), failures[0]
     assert " -> " in failures[0]  # what to do about it
@@ -169,6 +173,23 @@ def test_campaign_stops_with_the_same_line(robot, secret_file, tmp_path):
     assert done.returncode == 2, done.stdout + done.stderr
     assert done.stderr.strip().splitlines() == [line]
     assert not (out / "campaign.yaml").exists() and not (out / "bag").exists()
+
+
+def test_campaign_warns_of_an_fri_address_not_on_this_pc_and_runs(robot, secret_file, tmp_path):
+    fri_port = free_port(socket.SOCK_DGRAM)
+    robot.append(FakeRobot(secret_file, "--fri-client-ip", "192.0.2.1", "--fri-port",
+                           str(fri_port), "--wrench-rate-hz", "10"))
+    out = tmp_path / "runs"
+    done = subprocess.run(
+        cli("campaign", "--peg", "square", "--design", "uniform", "--count", "1", "--out",
+            str(out), "--no-progress", "--no-predictor", "--no-record", "--backend", "sunrise",
+            "--port", str(robot[0].port), "--fri", "--fri-port", str(fri_port)),
+        capture_output=True, text=True, timeout=180,
+        env={**ENV, p.SECRET_FILE_ENV: str(secret_file)})
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert (f"warn FRI address: the robot sends FRI to 192.0.2.1:{fri_port}, and 192.0.2.1 is "
+            "not an address of this PC -> ") in done.stderr, done.stderr
+    assert "the campaign runs its trials without FRI data" in done.stderr
 
 
 def test_sim_backend_skips_the_robot_and_refuses_another_campaign_and_a_full_disk(tmp_path):

@@ -303,19 +303,37 @@ def robot_checks(host: str, port: int, secret: str, secret_source: str, *, timeo
 
 
 def campaign_robot_checks(host: str, ports: Sequence[int], secret: str, secret_source: str,
-                          timeout_s: float = 1.0) -> list[Check]:
+                          timeout_s: float = 1.0, fri_ports: Sequence[int] = ()) -> list[Check]:
     """What ``pegimp campaign`` checks of its robots before it starts: one connection and
     handshake per cell (no heartbeat loop). A refused secret or protocol version fails; an
-    outage (unreachable, busy, halted) is a warning, since the campaign waits for the cell."""
+    outage (unreachable, busy, halted) is a warning, since the campaign waits for the cell.
+    With ``fri_ports`` (cell k's FRI port), the FRI client address and state the ``WELCOME``
+    reports: a warning, since trials run without FRI (no wait for the session)."""
     checks: list[Check] = []
-    for port in ports:
+    for index, port in enumerate(ports):
         found, link = open_robot(host, port, secret, secret_source, timeout_s)
         if link is not None:
             link.close()
-        checks += [Check(WARN, c.name, c.detail, c.fix + "; the campaign waits for the cell "
-                         "(--max-outage ends it)", outage=True) if c.failed and c.outage else c
-                   for c in found]
+            fri = link.welcome.fri or p.FriStatus()
+            if fri_ports:
+                found.append(fri_address_check(fri, fri_ports[index]))
+            if fri_ports and fri.state == "error":
+                found.append(Check(FAIL, "FRI session", f"opening the FRI session failed on "
+                                   f"the robot: {fri.text or 'no reason given'}", "check the "
+                                   "FRI process data (pegimp_fri_*); restart PegimpTrialApp"))
+        checks += [_campaign_warning(c) for c in found]
     return checks
+
+
+def _campaign_warning(check: Check) -> Check:
+    """A failure the campaign runs with, as a warning saying so (others unchanged)."""
+    if check.failed and check.outage:
+        return Check(WARN, check.name, check.detail, check.fix + "; the campaign waits for the "
+                     "cell (--max-outage ends it)", outage=True)
+    if check.failed and check.name.startswith("FRI"):
+        return Check(WARN, check.name, check.detail, check.fix + "; the campaign runs its "
+                     "trials without FRI data")
+    return check
 
 
 # --- FRI ----------------------------------------------------------------------------------------

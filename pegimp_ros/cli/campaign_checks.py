@@ -107,8 +107,10 @@ def cell_checks_pass(args: argparse.Namespace, config: CampaignConfig) -> bool:
     if args.backend == "sunrise" and not campaign_remote.remote_cells(args):
         secret, source = resolve_secret(args.secret_file or None)  # checked before
         ports = [args.port + index for index in range(len(config.cells))]
+        fri_ports = [args.fri_port + index for index in range(len(ports))] if args.fri else []
         checks += pf.campaign_robot_checks(args.host, ports, secret, source,
-                                           timeout_s=min(1.0, args.connect_timeout_s))
+                                           timeout_s=min(1.0, args.connect_timeout_s),
+                                           fri_ports=fri_ports)
     checks.append(pf.pegimp_msgs_check())
     if not args.no_record:
         rate = (pf.SUNRISE_WRENCH_RATE_HZ if args.backend == "sunrise"

@@ -6,7 +6,12 @@ import argparse
 import signal
 import sys
 
-from pegimp_ros.cli._arguments import int_at_least, non_negative_float, positive_float
+from pegimp_ros.cli._arguments import (
+    int_at_least,
+    non_negative_float,
+    positive_float,
+    probability,
+)
 from pegimp_ros.cli.main import CommandError
 from pegimp_ros.core.processes import StopFlag
 
@@ -47,6 +52,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fri.add_argument("--fri-fail", metavar="TEXT", default=None,
                      help="fault injection: opening the FRI session fails with TEXT (state "
                           "error; trials still run); default: it opens")
+    fri.add_argument("--fri-loss", type=probability, default=0.0, metavar="P",
+                     help="fault injection: the fake FRI controller drops each message it "
+                          "sends with probability P, so the session's quality stays below good "
+                          "(default 0)")
     faults = parser.add_argument_group("fault injection")
     faults.add_argument("--drop-after-samples", type=int_at_least(1), metavar="N",
                         help="drop the connection after N samples of each trial (default: never)")
@@ -83,7 +92,7 @@ def _run(args: argparse.Namespace) -> int:
         raise CommandError(f"--fri-port must be in 1..65535, got {args.fri_port}")
     fri = None if args.fri_client_ip is None and args.fri_fail is None else FriSessionOptions(
         args.fri_client_ip or "127.0.0.1", args.fri_port, args.fri_send_period_ms,
-        args.fri_version, args.fri_fail)
+        args.fri_version, args.fri_fail, args.fri_loss)
     try:
         secret = p.load_secret(args.secret_file)
     except p.SecretError as error:

@@ -14,7 +14,7 @@ import threading
 from dataclasses import dataclass
 
 from pegimp_ros.robot.fri.codec import FriVersion
-from pegimp_ros.robot.fri.fake_robot import FakeFriRobot
+from pegimp_ros.robot.fri.fake_robot import FakeFriRobot, Faults
 from pegimp_ros.robot.sunrise import protocol as p
 
 _LOG = logging.getLogger(__name__)
@@ -30,6 +30,9 @@ class FriSessionOptions:
     version: str = "2.7"
     #: Fault injection: opening fails with this message.
     fail: str | None = None
+    #: Fault injection: probability that the controller drops a message it sends (the
+    #: session's quality then stays below GOOD).
+    loss: float = 0.0
 
 
 class FakeFriSession:
@@ -54,7 +57,8 @@ class FakeFriSession:
                 raise RuntimeError(options.fail)
             robot = FakeFriRobot(client=(options.client_host, options.client_port),
                                  send_period_ms=options.send_period_ms,
-                                 version=FriVersion(options.version)).start()
+                                 version=FriVersion(options.version),
+                                 faults=Faults(loss=options.loss)).start()
         except (OSError, ValueError, RuntimeError) as error:
             with self._lock:
                 self._fixed, self._reason = "error", f"FRI session could not be opened: {error}"

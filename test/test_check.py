@@ -232,3 +232,35 @@ def test_remote_cells_are_discovered_on_the_ros_graph(ros_context):
         "FAIL cell /cellcheck2: no robot_bridge in /cellcheck2 discovered within 3 s -> start "
         "`pegimp cell --namespace /cellcheck2 ...` on its PC; same ROS_DOMAIN_ID, discovery "
         "range/static peers and open UDP ports (docs/deployment.md)"]
+
+
+@pytest.mark.parametrize(("design", "count", "repeats"), [("paper", 0, 1), ("paper", 40, 2),
+                                                          ("uniform", 30, 3)])
+def test_the_bag_estimate_counts_the_planned_trials(design, count, repeats, tmp_path):
+    from pegimp_ros.campaign.config import CampaignConfig
+    from pegimp_ros.campaign.plan import build_plan
+    from pegimp_ros.campaign.preflight import planned_trials
+
+    config = CampaignConfig(campaign_id="c", pegs=("triangle", "square"), design=design,
+                            output_dir=str(tmp_path), count=count, repeats=repeats)
+    assert planned_trials(config) == len(build_plan(config))
+
+
+def test_a_missing_pegimp_msgs_names_the_colcon_trap_and_a_bad_domain_fails(tmp_path):
+    """A PC where pegimp_msgs was not built (a plain `colcon build`): its import fails."""
+    shadow = tmp_path / "site"
+    (shadow / "pegimp_msgs").mkdir(parents=True)
+    (shadow / "pegimp_msgs" / "__init__.py").write_text("")   # no msg module: not built
+    root = str(Path(__file__).resolve().parent.parent)
+    done = subprocess.run(cli("check", "--backend", "sim", "--no-predictor"), capture_output=True,
+                          text=True, timeout=60,
+                          env={**ENV, "PYTHONPATH": f"{shadow}{os.pathsep}{root}",
+                               "ROS_DOMAIN_ID": "250"})
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert lines(done, "FAIL") == [
+        "FAIL ROS domain: ROS_DOMAIN_ID=250 is not a usable domain -> export ROS_DOMAIN_ID=N "
+        "with N in 0..101, the same on every PC",
+        "FAIL pegimp_msgs: not importable (No module named 'pegimp_msgs.msg') -> build both "
+        "packages: colcon build --base-paths src/pegimp src/pegimp/pegimp_msgs, then `source "
+        "install/setup.bash` (a plain `colcon build` silently skips the nested pegimp_msgs; "
+        "docs/deployment.md)"]

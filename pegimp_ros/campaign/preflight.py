@@ -518,8 +518,10 @@ def planned_trials(config: CampaignConfig) -> int:
     pegs = len(config.pegs)
     if config.design == "adaptive":
         count = config.budget * pegs
-    elif config.design == "suggested":
+    elif config.design in ("suggested", "uniform"):
         count = config.count * pegs * config.repeats
+    elif config.design == "paper":   # a seeded subset of count rows, or all of them
+        count = min(config.count or PAPER_ROWS, PAPER_ROWS) * pegs * config.repeats
     else:
         count = len(build_plan(config))
     return min(count, config.limit) if config.limit else count

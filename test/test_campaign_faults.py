@@ -184,6 +184,7 @@ def test_a_refused_secret_or_version_ends_the_campaign_at_once_with_one_line(tmp
     wrong = "the-wrong-secret-0123456789"
     secret_file = tmp_path / "pc.secret"
     secret_file.write_text(wrong + "\n", encoding="ascii")
+    secret_file.chmod(0o600)   # else the campaign warns of its mode too
     server: subprocess.Popen[str] | VersionRefusingServer
     if refusal == "secret":
         server = fake_sunrise(port)

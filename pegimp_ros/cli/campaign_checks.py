@@ -96,16 +96,18 @@ def _check_model(args: argparse.Namespace) -> None:
 
 
 def cell_checks_pass(args: argparse.Namespace, config: CampaignConfig) -> bool:
-    """The checks of ``pegimp check`` a campaign start can afford (well under a second): each
-    robot's handshake (no heartbeat loop; an unreachable or halted robot is a warning, the
-    campaign waits for it), pegimp_msgs, the disk for the bag. Warnings and failures are
-    printed as ``pegimp check`` prints them; False when one failed."""
+    """The checks of ``pegimp check`` a campaign start can afford (well under a second): the
+    secret file's mode, each robot's handshake (no heartbeat loop; an unreachable or halted
+    robot is a warning, the campaign waits for it), pegimp_msgs, the disk for the bag.
+    Warnings and failures are printed as ``pegimp check`` prints them; False when one
+    failed."""
     from pegimp_ros.campaign import preflight as pf
     from pegimp_ros.robot.sunrise.protocol import resolve_secret
 
     checks = []
     if args.backend == "sunrise" and not campaign_remote.remote_cells(args):
         secret, source = resolve_secret(args.secret_file or None)  # checked before
+        checks += [c for c in pf.secret_checks(args.secret_file)[0] if c.name == "secret file"]
         ports = [args.port + index for index in range(len(config.cells))]
         fri_ports = [args.fri_port + index for index in range(len(ports))] if args.fri else []
         checks += pf.campaign_robot_checks(args.host, ports, secret, source,

@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--backend", default="sunrise", choices=tuple(BACKENDS),
                         help=f"{backend_help()}; the simulated ones skip the robot checks "
                              "(default sunrise)")
-    add_backend_arguments(parser)
+    add_backend_arguments(parser, defaults={"time_scale": 0.0, "wrench_rate_hz": 10.0})
     parser.add_argument("--timeout-s", type=positive_float, default=2.0,
                         help="limit of the TCP connect and of each answer of the robot "
                              "(default 2)")

@@ -171,6 +171,9 @@ def test_max_outage_with_a_halted_robot_names_the_halt(tmp_path):
     assert done.returncode == 3, done.stdout + done.stderr
     assert "cell /, last failed attempt: robot halted: collision at joint 4" in done.stderr, \
         done.stderr
+    # Checked before it started: a warning, not a refusal (the campaign waits for the cell).
+    assert f"warn robot state: halted: the application at 127.0.0.1:{port} refuses every " \
+        "trial" in done.stderr
     assert "3 trials not run; continue with --resume" in done.stderr
 
 
@@ -181,6 +184,7 @@ def test_a_refused_secret_or_version_ends_the_campaign_at_once_with_one_line(tmp
     wrong = "the-wrong-secret-0123456789"
     secret_file = tmp_path / "pc.secret"
     secret_file.write_text(wrong + "\n", encoding="ascii")
+    secret_file.chmod(0o600)   # else the campaign warns of its mode too
     server: subprocess.Popen[str] | VersionRefusingServer
     if refusal == "secret":
         server = fake_sunrise(port)
@@ -203,8 +207,9 @@ def test_a_refused_secret_or_version_ends_the_campaign_at_once_with_one_line(tmp
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, done.stderr
     if refusal == "secret":
+        # The line `pegimp check` prints, found before any node starts.
         assert lines[0].startswith(
-            f"pegimp campaign: error: the robot refused the shared secret from the file "
+            f"FAIL handshake: the robot refused the shared secret from the file "
             f"{secret_file} (secret_file) (the Sunrise app at 127.0.0.1:{port}"), lines
         # The fake logged the one refusal: who and why, never a secret.
         refused = [line for line in log.splitlines() if "refused the handshake" in line]

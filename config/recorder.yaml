@@ -19,3 +19,6 @@ recorder:
     discovery_period_s: 0.5
     # Log per-topic counts this often, s.
     status_period_s: 10.0
+    # A JSON object of strings for metadata.yaml's custom_data (rosbag2): what ran.
+    # `pegimp campaign` sets it; empty: none.
+    custom_data: ""

@@ -6,7 +6,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO, TypeVar
@@ -352,7 +352,8 @@ def write_figures(results: dict[str, Any], extra: dict[str, Any], out: Path,
 
 def render_report(results: dict[str, Any], figure_names: list[str], source: str,
                   elapsed_s: float) -> str:
-    """The Markdown report: every table of the paper this data allows, with the figures."""
+    """The Markdown report: what ran (a campaign's runs), then every table of the paper this
+    data allows, with the figures."""
     settings = results["settings"]
     lines = ["# Analysis report", "",
              f"Input: {source}. Seed {settings['seed']}, "
@@ -366,6 +367,8 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
     if len(pegs) == 1:
         lines += [f"One peg only ({pegs[0]}): the tables and figures leave out the `all` rows, "
                   "which would repeat it (`results.json` keeps them).", ""]
+    if "runs" in results:
+        lines += what_ran_section(results["runs"])
     lines += _success_rate_section(results, figure_names)
     lines += _histogram_section(results, figure_names)
     lines += _pca_section(results, figure_names)
@@ -373,6 +376,40 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
     lines += _manova_section(results)
     lines += _predicted_section(results, figure_names)
     return "\n".join(lines) + "\n"
+
+
+def what_ran_section(runs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The campaign's runs as its campaign.yaml records them, one item each."""
+    lines = ["## What ran", ""]
+    if not runs:
+        return lines + ["No run is recorded in `campaign.yaml` (a campaign from before runs "
+                        "were recorded).", ""]
+    lines += [f"{len(runs)} run{'s' if len(runs) != 1 else ''} of `pegimp campaign`, "
+              "from `campaign.yaml`:", ""]
+    lines += [f"- {_run_line(run)}" for run in runs]
+    return lines + [""]
+
+
+def _run_line(run: Mapping[str, Any]) -> str:
+    """One run: when and how it ended, the software, what it ran on where, the models."""
+    software = run.get("software") or {}
+    if "commit" in software:
+        checkout = (f"commit {str(software['commit'])[:12]}, "
+                    f"{'dirty' if software.get('dirty') else 'clean'} tree")
+    else:
+        checkout = str(software.get("git", "checkout unknown"))
+    options = ", ".join(f"{k} {v}" for k, v in (run.get("backend_options") or {}).items())
+    parts = [f"**run {run.get('run', '?')}**: {run.get('started_at', '?')} to "
+             f"{run.get('ended_at', '?')}, {run.get('end', 'no end recorded (running?)')}",
+             f"pegimp {software.get('pegimp', '?')} ({checkout})",
+             f"design {run.get('design', '?')}, seed {run.get('seed', '?')}",
+             f"backend {run.get('backend', '?')}" + (f" ({options})" if options else ""),
+             f"on host {run.get('host', '?')}"]
+    for cell, about in sorted((run.get("cells") or {}).items()):
+        parts.append(f"cell {cell}: " + ", ".join(f"{k} {v}" for k, v in about.items()))
+    for name, model in (run.get("models") or {}).items():
+        parts.append(f"{name} model {model.get('path', '?')} (sha256 {model.get('sha256')})")
+    return "; ".join(parts)
 
 
 def _success_rate_section(results: dict[str, Any], figure_names: list[str]) -> list[str]:
@@ -506,17 +543,21 @@ def _predicted_section(results: dict[str, Any], figure_names: list[str]) -> list
 
 def run_analysis(table: TrialTable, out: str | Path, options: AnalysisOptions = AnalysisOptions(),
                  source: str = "trials",
-                 predictor_factory: Callable[[str | None], SuccessPredictor] = load_predictor
-                 ) -> dict[str, Any]:
+                 predictor_factory: Callable[[str | None], SuccessPredictor] = load_predictor,
+                 runs: Sequence[Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """Analyse ``table``; write ``results.json``, ``report.md`` and PNG figures into ``out``.
 
-    ``source`` names the input in the report (Markdown, e.g. ``"`runs/a/bag` (bag)"``).
+    ``source`` names the input in the report (Markdown, e.g. ``"`runs/a/bag` (bag)"``);
+    ``runs``, a campaign's runs (campaign.yaml), make the report's first section, "What ran"
+    (None: no such section).
     """
     start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress(enabled=options.progress)
     results, extra = analyse(table, options, predictor_factory, progress)
+    if runs is not None:
+        results["runs"] = plain([dict(run) for run in runs])
     with progress.step("figures and report"):
         paths = write_figures(results, extra, out, options.seed) if options.draw_figures else []
         text = json.dumps(results, indent=1, allow_nan=False)

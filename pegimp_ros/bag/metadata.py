@@ -9,10 +9,14 @@ from typing import Any, Final
 
 import yaml
 
+from pegimp_ros.bag.errors import BagError
 from pegimp_ros.bag.qos import QosProfile
+from pegimp_ros.core.files import write_atomically
 
 METADATA_FILE: Final = "metadata.yaml"
 METADATA_VERSION: Final = 9
+#: The first metadata.yaml version with ``custom_data`` (rosbag2 reads it from 6 on).
+CUSTOM_DATA_VERSION: Final = 6
 ROS_DISTRO: Final = "jazzy"
 
 
@@ -138,8 +142,30 @@ def serialized_metadata(info: BagInfo) -> str:
 def write_metadata_file(directory: Path, info: BagInfo) -> Path:
     """Write ``directory/metadata.yaml`` atomically and return its path."""
     path = directory / METADATA_FILE
-    temporary = directory / f".{METADATA_FILE}.tmp"
-    temporary.write_text(dump_yaml({"rosbag2_bagfile_information": metadata_dict(info)}),
-                         encoding="utf-8")
-    temporary.replace(path)
+    write_atomically(path, dump_yaml({"rosbag2_bagfile_information": metadata_dict(info)}))
+    return path
+
+
+def update_custom_data(directory: Path, custom_data: Mapping[str, str]) -> Path:
+    """Set the entries of ``custom_data`` in a finished bag's metadata.yaml (others kept),
+    atomically; the MCAP files are not changed. Returns its path.
+
+    :raises BagError: no readable metadata.yaml, or one older than version 6 (no custom_data).
+    :raises OSError: it cannot be written.
+    """
+    path = Path(directory) / METADATA_FILE
+    try:
+        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+        information = document["rosbag2_bagfile_information"]
+        version = int(information["version"])
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError,
+            ValueError) as error:
+        raise BagError(f"cannot read {path}: {error}") from error
+    if version < CUSTOM_DATA_VERSION:
+        raise BagError(f"{path} is version {version}; custom_data needs version "
+                       f"{CUSTOM_DATA_VERSION} or later")
+    entries = dict(information.get("custom_data") or {})
+    entries.update({str(key): str(value) for key, value in custom_data.items()})
+    information["custom_data"] = entries
+    write_atomically(path, dump_yaml(document))
     return path

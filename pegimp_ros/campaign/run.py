@@ -16,6 +16,7 @@ the bags it opened that hold nothing but ``/diagnostics``.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -30,6 +31,7 @@ from pegimp_ros.campaign.bag_check import has_data, next_bag_dir
 from pegimp_ros.campaign.cell import CellProcessError, LocalCell, NodeProcess
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError, check_output_dir
 from pegimp_ros.campaign.lock import LOCK_FD_ENV, CampaignLock, holder_pid
+from pegimp_ros.campaign.provenance import RunLog
 from pegimp_ros.campaign.store import (
     ATTEMPTS_FILE,
     CAMPAIGN_FILE,
@@ -106,6 +108,8 @@ class RunSettings:
     report_fri: Callable[[list[Path]], None] | None = None
     #: What plays the robot, for the summary's first line (``backend sim``).
     robot: str = ""
+    #: The record of this run in campaign.yaml; its entry goes into the bags' custom_data.
+    run_log: RunLog | None = None
 
 
 @dataclass
@@ -218,7 +222,9 @@ def declare_nodes(cell: LocalCell, settings: RunSettings, config: CampaignConfig
     bag_dir = next_bag_dir(cell.directory) if settings.record else None
     recorder = None
     if bag_dir is not None:
-        recorder = cell.add("recorder", "recorder", {"output_dir": str(bag_dir)})
+        custom = ({} if settings.run_log is None else
+                  {"custom_data": json.dumps(settings.run_log.custom_data())})
+        recorder = cell.add("recorder", "recorder", {"output_dir": str(bag_dir), **custom})
     predictor = None
     if settings.predictor is not None:
         predictor = cell.add("predictor", "predictor", settings.predictor)
@@ -270,6 +276,8 @@ def run_campaign(config: CampaignConfig, settings: RunSettings, lock: CampaignLo
             monitor.close()
         if not _results_since(directory, before):
             nodes.bag_dirs[:] = drop_unwritten_bags(nodes.bag_dirs)
+        if settings.run_log is not None:
+            settings.run_log.bag_dirs = list(nodes.bag_dirs)
     print_stop_times(cell.stop_times())
     if nodes.fri and nodes.bag_dirs and settings.report_fri is not None:
         settings.report_fri(nodes.bag_dirs)

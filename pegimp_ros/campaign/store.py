@@ -27,6 +27,7 @@ import numpy as np
 import yaml
 
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError, check_output_dir
+from pegimp_ros.core.files import write_atomically
 from pegimp_ros.core.impedance import PARAMETER_NAMES, ImpedanceParameters
 from pegimp_ros.records.campaign_dir import (
     ATTEMPTS_FILE,
@@ -158,9 +159,7 @@ class CampaignStore:
             document = {"format_version": FORMAT_VERSION, "config": config.to_dict(),
                         "trials_total": len(plan), "plan_sha256": plan_digest(plan),
                         "created_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-            temporary = campaign_file.with_suffix(".yaml.tmp")
-            temporary.write_text(yaml.safe_dump(document, sort_keys=False))
-            os.replace(temporary, campaign_file)
+            write_atomically(campaign_file, yaml.safe_dump(document, sort_keys=False))
             finished = {}
         return cls(directory, config, plan, finished)
 

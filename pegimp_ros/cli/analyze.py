@@ -82,13 +82,17 @@ def _analyze(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from error
     source = f"`{args.input}` ({kind})"
     used = ""
+    runs = None
     if kind is SourceKind.CAMPAIGN:
+        from pegimp_ros.records.runs import read_runs
+
         used, checked = _check_campaign(Path(args.input))
         source += "; " + checked
+        runs = read_runs(_campaign_directory(Path(args.input)))
     elif kind is SourceKind.BAG:
         _note_other_bags(Path(args.input))
     try:
-        results = run_analysis(table, args.out, options, source=source)
+        results = run_analysis(table, args.out, options, source=source, runs=runs)
     except OSError as error:
         raise CommandError(f"cannot write into {args.out}: {error.strerror or error}") from error
     if kind is SourceKind.CAMPAIGN:

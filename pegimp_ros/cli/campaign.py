@@ -23,7 +23,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pegimp_ros.cli import campaign_checks, campaign_fri, campaign_remote, campaign_resume
+from pegimp_ros.cli import (
+    campaign_checks,
+    campaign_fri,
+    campaign_provenance,
+    campaign_remote,
+    campaign_resume,
+)
 from pegimp_ros.cli._arguments import (
     add_backend_arguments,
     backend_values,
@@ -44,7 +50,7 @@ __all__ = ["register", "run_campaign"]
 
 if TYPE_CHECKING:
     from pegimp_ros.campaign.config import CampaignConfig
-    from pegimp_ros.campaign.run import CampaignMonitor, RunSettings
+    from pegimp_ros.campaign.run import RunSettings
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -194,20 +200,23 @@ def run_campaign(args: argparse.Namespace) -> int:
         lock = lock_directory(Path(config.output_dir))
     except (CampaignConfigError, CampaignLockedError) as error:
         raise CommandError(str(error)) from error
+    settings: RunSettings | None = None
+    code: int = ExitCode.FAILED
     try:
         campaign_resume.write_options(args, Path(config.output_dir))
         settings = _run_settings(args, config)
-        return run(config, settings, lock, _open_monitor)
-    except (CellProcessError, RecordsError) as error:
+        if settings.run_log is not None:
+            settings.run_log.begin()
+        code = run(config, settings, lock,
+                   campaign_provenance.monitor_opener(settings.run_log, config.cells))
+        return code
+    except (CellProcessError, RecordsError, CommandError) as error:
+        code = ExitCode.USAGE
         raise CommandError(str(error)) from error
     finally:
+        if settings is not None and settings.run_log is not None:
+            settings.run_log.finish(code, campaign_provenance.end_at_limit(config, code))
         lock.release()
-
-
-def _open_monitor(campaign_id: str) -> CampaignMonitor:
-    from pegimp_ros.nodes.campaign_monitor import CampaignMonitorNode
-
-    return CampaignMonitorNode(campaign_id)
 
 
 def _skip_missing_nodes(args: argparse.Namespace, config: CampaignConfig) -> None:
@@ -250,7 +259,7 @@ def _run_settings(args: argparse.Namespace, config: CampaignConfig) -> RunSettin
         extra_subscribers=campaign_fri.extra_subscribers(args),
         add_fri=lambda cell: campaign_fri.add_processes(cell, args, config),
         report_fri=lambda bag_dirs: campaign_fri.print_recorded(bag_dirs, config.cells),
-        robot=_robot_text(args, config))
+        robot=_robot_text(args, config), run_log=campaign_provenance.run_log(args, config))
 
 
 def _robot_text(args: argparse.Namespace, config: CampaignConfig) -> str:

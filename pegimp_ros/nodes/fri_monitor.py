@@ -271,6 +271,7 @@ class FriMonitorNode(Node):
             "peer": f"{stats.peer[0]}:{stats.peer[1]}" if stats.peer else "",
             "stream_subscribers": str(self._stream_subscribers()),
             "address": "{}:{}".format(*self._monitor.address),
+            "node": self.get_fully_qualified_name(),
         }
         self._subscribers_reported = int(values["stream_subscribers"])
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]

@@ -10,11 +10,13 @@ The publishers' offered QoS is stored in the bag. The bag is flushed every ``flu
 (a SIGKILL loses at most that much); what is on disk goes to ``recorder/status`` (a latched
 ``RecorderStatus``, after every flush and when the bag opens or closes), the per-topic counts
 also to the log and to ``/diagnostics`` (for people).
+``custom_data`` goes into the bag's metadata (rosbag2 ``custom_data``).
 The library parts live in :mod:`pegimp_ros.nodes.topics`.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -80,6 +82,9 @@ RECORDER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("discovery_period_s", 0.5, "look for new matching topics this often, s",
                   0.05, 60.0),
     ParameterSpec("status_period_s", 10.0, "log per-topic counts this often, s", 0.1, 3600.0),
+    ParameterSpec("custom_data", "",
+                  "a JSON object of strings for metadata.yaml's custom_data (what ran; "
+                  "`pegimp campaign` sets it); empty: none"),
 )
 
 
@@ -95,6 +100,21 @@ class RecorderSettings:
     flush_period_s: float
     discovery_period_s: float
     status_period_s: float
+    custom_data: dict[str, str]
+
+
+def _custom_data(text: str) -> dict[str, str]:
+    """The ``custom_data`` parameter: a JSON object of strings ('' = none)."""
+    if not text:
+        return {}
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise RecorderError(f"custom_data is not JSON: {error}") from error
+    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str)
+                                             for k, v in data.items()):
+        raise RecorderError("custom_data must be a JSON object of strings")
+    return data
 
 
 def _declare(node: Node) -> RecorderSettings:
@@ -106,7 +126,8 @@ def _declare(node: Node) -> RecorderSettings:
     return RecorderSettings(Path(output_dir), tuple(values["topics"]), values["compression"],
                             float(values["split_size_mb"]), float(values["split_duration_s"]),
                             float(values["flush_period_s"]), float(values["discovery_period_s"]),
-                            float(values["status_period_s"]))
+                            float(values["status_period_s"]),
+                            _custom_data(values["custom_data"]))
 
 
 # -- node ----------------------------------------------------------------------------------------
@@ -125,7 +146,8 @@ class RecorderNode(Node):
         self._filter = TopicFilter(self.settings.topics)
         self._writer = BagWriter(self.settings.output_dir, compression=self.settings.compression,
                                  split_size_mb=self.settings.split_size_mb,
-                                 split_duration_s=self.settings.split_duration_s)
+                                 split_duration_s=self.settings.split_duration_s,
+                                 custom_data=self.settings.custom_data)
         self._recording: dict[str, Any] = {}
         self._subscription_qos: dict[str, Any] = {}
         self._types: dict[str, Any] = {}

@@ -2,11 +2,13 @@
 
 Subscribes ``pegimp/trial_command``; publishes ``pegimp/wrench`` (sensor-data QoS) during trials,
 ``pegimp/trial_result`` (reliable; exactly one result per command, echoing campaign_id, trial_id
-and attempt) and ``/diagnostics``. A command is checked once, as it comes in
-(:func:`~pegimp_ros.nodes.convert.request_from_command`): an invalid parameter set, peg or time
-limit is answered REJECTED and never reaches the backend; a command while a trial runs is
-REJECTED; shutdown aborts a running trial. The parameters are the registry's: ``backend`` and
-each registered backend's declared options (:func:`bridge_parameters`).
+and attempt) and ``/diagnostics`` (with this PC's ``host`` and, once the robot application
+introduced itself, ``robot_application`` and ``robot_protocol_version``). A command is checked
+once, as it comes in (:func:`~pegimp_ros.nodes.convert.request_from_command`): an invalid
+parameter set, peg or time limit is answered REJECTED and never reaches the backend; a command
+while a trial runs is REJECTED; shutdown aborts a running trial. The parameters are the
+registry's: ``backend`` and each registered backend's declared options
+(:func:`bridge_parameters`).
 
 Whatever goes wrong, each command gets exactly one result: REJECTED when it cannot run (invalid
 set, peg or time limit, busy, shutting down), ABORTED when the backend failed while running it.
@@ -21,6 +23,7 @@ it in ``/diagnostics`` (``configuration_error``), prints it as its last line and
 from __future__ import annotations
 
 import queue
+import socket
 import threading
 import traceback
 from collections.abc import Mapping, Sequence
@@ -56,6 +59,7 @@ from pegimp_ros.robot.base import (
     FriSessionState,
     OptionValue,
     ReportsFriStatus,
+    ReportsRobotApplication,
     RobotBackend,
     TrialRequest,
     WrenchSample,
@@ -162,6 +166,7 @@ class RobotBridge(Node):
         self._last_error = ""
         self._failing = False
         self._fri_logged: FriSessionState | None = None
+        self._host = socket.gethostname()
         self._work: queue.Queue[tuple[TrialCommand, TrialRequest]] = queue.Queue(maxsize=1)
         self._stopping = threading.Event()
 
@@ -332,6 +337,8 @@ class RobotBridge(Node):
                 f"{running.campaign_id}/{running.trial_id}",
             }
             failing = self._failing
+        values["host"] = self._host
+        values.update(self._robot_application())
         level = {ConnectionState.CONNECTED: DiagnosticStatus.OK,
                  ConnectionState.CONNECTING: DiagnosticStatus.WARN}.get(
                      state, DiagnosticStatus.ERROR)
@@ -358,6 +365,18 @@ class RobotBridge(Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
+
+    def _robot_application(self) -> dict[str, str]:
+        """The robot application and protocol version (a backend that talks to one, once it
+        introduced itself)."""
+        backend = self._backend
+        if not isinstance(backend, ReportsRobotApplication):
+            return {}
+        application = backend.robot_application
+        if application is None:
+            return {}
+        return {"robot_application": application.name,
+                "robot_protocol_version": str(application.protocol_version)}
 
     def _robot_fri(self) -> FriSessionState | None:
         """The robot application's FRI session (a backend that reports it), logged when it

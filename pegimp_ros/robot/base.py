@@ -265,6 +265,24 @@ class ReportsFriStatus(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class RobotApplication:
+    """The robot-side application as it introduced itself (sunrise: its ``WELCOME``)."""
+
+    name: str
+    protocol_version: int
+
+
+@runtime_checkable
+class ReportsRobotApplication(Protocol):
+    """Capability of a backend that talks to an application on the robot (sunrise)."""
+
+    @property
+    def robot_application(self) -> RobotApplication | None:
+        """The application as it last introduced itself; None before the first handshake."""
+        ...
+
+
 class RobotBackend(ABC):
     """Runs impedance trials on a robot or a stand-in. Thread-safe ``abort`` and ``close``.
 

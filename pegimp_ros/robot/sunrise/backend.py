@@ -27,6 +27,7 @@ from pegimp_ros.core.outcome import Outcome
 from pegimp_ros.robot.base import (
     BackendOption,
     ConnectionState,
+    RobotApplication,
     RobotBackend,
     RobotSideResult,
     TrialRequest,
@@ -131,8 +132,8 @@ class SunriseBackend(RobotBackend):
         self.stale_lines = 0
         #: Successful connections (handshakes) so far.
         self.connections = 0
-        #: Application name the robot side sent in ``WELCOME``.
-        self.server_app: str | None = None
+        #: The application and protocol version of the last ``WELCOME`` (None before it).
+        self.robot_application: RobotApplication | None = None
         #: The robot application's FRI session as last reported (``WELCOME``, then ``STATUS``
         #: with every heartbeat); None while not connected.
         self.fri_status: p.FriStatus | None = None
@@ -162,6 +163,11 @@ class SunriseBackend(RobotBackend):
     def address(self) -> str:
         """``host:port`` of the robot side."""
         return f"{self.host}:{self.port}"
+
+    @property
+    def server_app(self) -> str | None:
+        """Application name the robot side sent in its last ``WELCOME``."""
+        return None if self.robot_application is None else self.robot_application.name
 
     @property
     def connection_state(self) -> ConnectionState:
@@ -447,7 +453,7 @@ class SunriseBackend(RobotBackend):
             sock.sendall(p.encode(p.Hello(secret=self._secret)))
             reader = p.LineReader()
             welcome = self._welcome(self._read_handshake_line(sock, reader, deadline))
-            self.server_app = welcome.app
+            self.robot_application = RobotApplication(welcome.app, welcome.version)
             if welcome.fri is not None:
                 self._note_fri(welcome.fri)
             self._note_robot_state(welcome.robot_state)

@@ -108,8 +108,11 @@ def test_the_software_is_this_checkout_or_not_a_checkout(tmp_path):
     assert here["pegimp"] == "0.1.0"
     # A directory inside no checkout, and one inside another repository, are no checkout.
     assert git_state(tmp_path) == {"git": NOT_A_CHECKOUT}
-    subprocess.run(["git", "init", "-q", str(tmp_path / "other")], check=True)
-    (tmp_path / "other" / "inner").mkdir()
+    other = tmp_path / "other"
+    subprocess.run(["git", "init", "-q", str(other)], check=True)
+    subprocess.run(["git", "-C", str(other), "-c", "user.name=t", "-c", "user.email=t@t",
+                    "commit", "-q", "--allow-empty", "-m", "x"], check=True)
+    (other / "inner").mkdir()
     assert git_state(tmp_path / "other" / "inner") == {"git": NOT_A_CHECKOUT}
 
 

@@ -351,9 +351,9 @@ def write_figures(results: dict[str, Any], extra: dict[str, Any], out: Path,
 
 
 def render_report(results: dict[str, Any], figure_names: list[str], source: str,
-                  elapsed_s: float) -> str:
-    """The Markdown report: what ran (a campaign's runs), then every table of the paper this
-    data allows, with the figures."""
+                  elapsed_s: float, runs: Sequence[Mapping[str, Any]] | None = None) -> str:
+    """The Markdown report: what ran (``runs``, a campaign's), then every table of the paper
+    this data allows, with the figures."""
     settings = results["settings"]
     lines = ["# Analysis report", "",
              f"Input: {source}. Seed {settings['seed']}, "
@@ -367,8 +367,8 @@ def render_report(results: dict[str, Any], figure_names: list[str], source: str,
     if len(pegs) == 1:
         lines += [f"One peg only ({pegs[0]}): the tables and figures leave out the `all` rows, "
                   "which would repeat it (`results.json` keeps them).", ""]
-    if "runs" in results:
-        lines += what_ran_section(results["runs"])
+    if runs is not None:
+        lines += what_ran_section(runs)
     lines += _success_rate_section(results, figure_names)
     lines += _histogram_section(results, figure_names)
     lines += _pca_section(results, figure_names)
@@ -549,20 +549,18 @@ def run_analysis(table: TrialTable, out: str | Path, options: AnalysisOptions = 
 
     ``source`` names the input in the report (Markdown, e.g. ``"`runs/a/bag` (bag)"``);
     ``runs``, a campaign's runs (campaign.yaml), make the report's first section, "What ran"
-    (None: no such section).
+    (None: no such section; they are not part of ``results.json``, which holds no timing).
     """
     start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress(enabled=options.progress)
     results, extra = analyse(table, options, predictor_factory, progress)
-    if runs is not None:
-        results["runs"] = plain([dict(run) for run in runs])
     with progress.step("figures and report"):
         paths = write_figures(results, extra, out, options.seed) if options.draw_figures else []
         text = json.dumps(results, indent=1, allow_nan=False)
         (out / "results.json").write_text(text + "\n", encoding="utf-8")
         report = render_report(results, [p.name for p in paths], source,
-                               time.perf_counter() - start)
+                               time.perf_counter() - start, runs)
         (out / "report.md").write_text(report, encoding="utf-8")
     return results

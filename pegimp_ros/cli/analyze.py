@@ -10,7 +10,7 @@ from pathlib import Path
 from pegimp_ros.cli._arguments import int_at_least
 from pegimp_ros.cli.main import CommandError, plural
 from pegimp_ros.core.outcome import TRIAL_RESULT_TYPE
-from pegimp_ros.records.campaign_dir import RESULTS_FILE
+from pegimp_ros.records.campaign_dir import CAMPAIGN_FILE, RESULTS_FILE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -88,7 +88,8 @@ def _analyze(args: argparse.Namespace) -> int:
 
         used, checked = _check_campaign(Path(args.input))
         source += "; " + checked
-        runs = read_runs(_campaign_directory(Path(args.input)))
+        directory = _campaign_directory(Path(args.input))
+        runs = read_runs(directory) if (directory / CAMPAIGN_FILE).is_file() else None
     elif kind is SourceKind.BAG:
         _note_other_bags(Path(args.input))
     try:

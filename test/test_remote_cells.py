@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -22,6 +23,7 @@ from pegimp_ros.campaign.notices import NoticeKind
 from pegimp_ros.campaign.remote import CellPresence, ClockSkew
 from pegimp_ros.campaign.store import RESULTS_FILE, read_results
 from pegimp_ros.nodes.common import LATCHED_QOS
+from pegimp_ros.records.runs import read_runs
 
 ENV = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
 
@@ -187,6 +189,10 @@ def test_campaign_waits_for_remote_cells_and_uses_each_as_it_appears(tmp_path, r
     assert "cell /rc1: its clock" not in log  # its real stamps agree with this PC's clock
     assert all("stopped" in out_text for out_text, _ in outputs)
     assert pids_of(str(tmp_path)) == []
+    # What ran names each cell PC's host, as its bridge reported it.
+    (run,) = read_runs(out)
+    assert run["backend"] == "on the cell PCs (pegimp cell)"
+    assert run["cells"] == {cell: {"host": socket.gethostname()} for cell in ("/rc1", "/rc2")}
 
 
 def _publish_skewed_diagnostics(node, cell: str, ahead_s: float) -> None:

@@ -40,7 +40,7 @@ def run_log(args: argparse.Namespace, config: CampaignConfig) -> RunLog:
         "backend": "on the cell PCs (pegimp cell)" if remote else args.backend,
         "backend_options": {} if remote else public_options(backend_values(args,
                                                                             args.backend)),
-        "models": _models(args, config)}
+        "models": _models(args, config), "cells": {}}
     if config.limit:
         entry["limit"] = config.limit
     return RunLog(Path(config.output_dir), config.campaign_id, entry)

@@ -129,6 +129,39 @@ def test_no_git_command_or_a_git_that_hangs_is_said_not_waited_for(tmp_path, mon
     assert git_state(REPO, timeout_s=0.5) == {"git": "unknown (git did not answer within 0.5 s)"}
 
 
+# --- a bag's custom_data ------------------------------------------------------------------------
+
+def test_custom_data_is_added_to_a_finished_bag_and_everything_else_is_kept(tmp_path):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    from pegimp_ros.bag.errors import BagError
+    from pegimp_ros.bag.metadata import update_custom_data
+    from pegimp_ros.bag.writer import BagWriter
+
+    bag = tmp_path / "bag"
+    with BagWriter(bag, custom_data={"recorded.by": "hand"}) as writer:
+        writer.add_topic("/pegimp/note", "std_msgs/msg/String")
+        writer.write("/pegimp/note", serialize_message(String(data="x")), 1_000, 1_000)
+    before = yaml.safe_load((bag / "metadata.yaml").read_text())
+    update_custom_data(bag, {"pegimp.run": "1", "pegimp.end": "completed"})
+    after = yaml.safe_load((bag / "metadata.yaml").read_text())
+    information = after["rosbag2_bagfile_information"]
+    assert information["version"] == 9
+    assert information.pop("custom_data") == {"recorded.by": "hand", "pegimp.run": "1",
+                                              "pegimp.end": "completed"}
+    del before["rosbag2_bagfile_information"]["custom_data"]
+    assert after == before
+    assert custom_data(bag)["pegimp.end"] == "completed"  # rosbags reads it, and the message
+    assert [name for name in tmp_path.rglob("*") if name.suffix == ".tmp"] == []
+
+    older = yaml.safe_load((bag / "metadata.yaml").read_text())
+    older["rosbag2_bagfile_information"]["version"] = 5
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(older))
+    with pytest.raises(BagError, match="custom_data needs version 6"):
+        update_custom_data(bag, {"pegimp.run": "2"})
+
+
 # --- runs through the real command ----------------------------------------------------------------
 
 @pytest.mark.slow

@@ -328,18 +328,46 @@ transfer:
     shipped_model: pegimp-feasibility-7d3fd691c2a1
     shipped_on_physics: 0.803923411989596
     physics_trained_on_robot: 0.9183460421205519
+    baselines_on_robot:
+      n: 5249
+      successes: 81
+      k_z: 0.815287811030845
+      k_z_stderr: 0.028977340080036985
+      k_z_plus_k_C: 0.9097926938806711
+      k_z_plus_k_C_stderr: 0.02200172822957196
   square:
     shipped_model: pegimp-feasibility-7d3fd691c2a1
     shipped_on_physics: 0.8218033504239632
     physics_trained_on_robot: 0.9253888501024345
+    baselines_on_robot:
+      n: 5249
+      successes: 517
+      k_z: 0.7764849716568211
+      k_z_stderr: 0.01238781127517643
+      k_z_plus_k_C: 0.890348603932892
+      k_z_plus_k_C_stderr: 0.009539227419861547
   hexagon:
     shipped_model: pegimp-feasibility-7d3fd691c2a1
     shipped_on_physics: 0.7848661917340377
     physics_trained_on_robot: 0.854577883472057
+    baselines_on_robot:
+      n: 5249
+      successes: 145
+      k_z: 0.8242379202248405
+      k_z_stderr: 0.021348094318385465
+      k_z_plus_k_C: 0.944781645227543
+      k_z_plus_k_C_stderr: 0.013242121136459666
   cylinder:
     shipped_model: pegimp-feasibility-7d3fd691c2a1
     shipped_on_physics: 0.7621378665835967
     physics_trained_on_robot: 0.7862444628694311
+    baselines_on_robot:
+      n: 5249
+      successes: 118
+      k_z: 0.6987743163026997
+      k_z_stderr: 0.027264827678341683
+      k_z_plus_k_C: 0.8365485302035813
+      k_z_plus_k_C_stderr: 0.0230576696078935
 physics:
   friction: 0.3
   torsional_friction: 0.0005
@@ -367,3 +395,6 @@ trials: 4000
 processes: 2
 rows_per_peg: 1000
 seed: 0
+command: scripts/validate_physics --rows 1000 --processes 2 --figures docs/figures
+  --results docs/physics_validation.yaml --doc docs/physics.md
+rescored: '2026-12-24'

@@ -59,9 +59,12 @@ class PhysicsParameters:
         arm's joint friction; it tilts a rotationally soft peg by ``moment / k``.
     :param fit_scatter: standard deviation of the log of a per-trial factor on the fit friction
         (trial-to-trial scatter of the printed fit: which faces touch, dust, wear).
-    :param fit_factor_triangle: this peg's factor on ``fit_friction_n_per_m`` (each peg and its
-        hole are printed parts with their own fit; set per peg from its published success
-        rate by ``scripts/calibrate_physics --fit-per-peg``). Likewise the next three.
+    :param fit_factor_triangle: this peg's factor on ``fit_friction_n_per_m``: a rate dial,
+        set from this peg's published success rate alone (``scripts/calibrate_physics
+        --fit-per-peg``), standing for a peg-specific fit of the printed parts that is not
+        modelled (no geometry or measurement gives it). With it the peg's success rate is a
+        calibration target, not a prediction; ``scripts/loo_physics`` predicts each peg
+        with one factor shared by all four instead. Likewise the next three.
     :param slide_overshoot_m: how far past the hole centre the step-3 slide path ends (along
         the slide direction); 0 puts the path's end over the centre. The path's height is
         taught so that the peg clears the top plate until it is over the hole
@@ -83,8 +86,10 @@ class PhysicsParameters:
     fit_friction_n_per_m: float = 400.0
     load_moment_nm: float = 1.0
     fit_scatter: float = 0.3
-    # From `scripts/calibrate_physics --fit-per-peg 5` (docs/physics.md): powers of 2 on its
-    # bisection grid, each the measured one closest to the peg's published rate.
+    # Rate dials, one per peg (x2.0, x0.39, x2.0, x2.38): calibrated on the published per-peg
+    # success rates by `scripts/calibrate_physics --fit-per-peg 5` (docs/physics.md), standing
+    # for an unmodelled per-peg fit. Powers of 2 on its bisection grid, each the measured one
+    # closest to the peg's published rate.
     fit_factor_triangle: float = 2.0
     fit_factor_square: float = 2.0 ** -1.375
     fit_factor_hexagon: float = 2.0

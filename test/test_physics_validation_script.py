@@ -40,6 +40,11 @@ def test_validate_physics_writes_figures_numbers_and_replaces_its_doc_section(
     rate = results["rates"]["square"]
     assert rate["n"] == 10 and rate["success"] + rate["partial"] + rate["failure"] == 10
     assert results["robot_slopes"] == {}
+    # The sweep's success rows are kept, and the physics-side baselines computed from them.
+    transfer = results["transfer"]["square"]
+    assert set(transfer["baselines_on_physics"]) >= {"k_z", "k_z_plus_k_C", "n"}
+    assert transfer["baselines_on_physics"]["successes"] == len(results["success_rows"]["square"])
+    assert "baselines_on_robot" not in transfer
     # A second run replaces the generated section instead of appending another one.
     second = _run(tmp_path)
     assert second.returncode == 0, second.stderr

@@ -103,7 +103,8 @@ class PhysicsParameters:
         return asdict(self)
 
     def fit_friction_of(self, peg: str) -> float:
-        """Fit friction per metre of engaged length of ``peg``'s fit, N/m."""
+        """Fit friction per metre of engaged length of ``peg``'s fit, N/m: the base times the
+        peg's rate dial ``fit_factor_<peg>``."""
         factor: float = getattr(self, f"fit_factor_{peg}")
         return self.fit_friction_n_per_m * factor
 

@@ -30,6 +30,7 @@ setup(
             f"recorder = {PACKAGE}.nodes.recorder:main",
             f"predictor = {PACKAGE}.nodes.predictor:main",
             f"fri_monitor = {PACKAGE}.nodes.fri_monitor:main",
+            f"live_view = {PACKAGE}.nodes.live_view:main",
             f"pegimp = {PACKAGE}.cli.main:main",
         ],
     },

@@ -17,7 +17,7 @@ from pegimp_ros.nodes.common import ParameterSpec, format_parameters, help_reque
 #: The ParameterSpec table of each node module.
 TABLES = {"trial_scheduler": "SCHEDULER_PARAMETERS", "robot_bridge": "BRIDGE_PARAMETERS",
           "recorder": "RECORDER_PARAMETERS", "predictor": "PREDICTOR_PARAMETERS",
-          "fri_monitor": "FRI_MONITOR_PARAMETERS"}
+          "fri_monitor": "FRI_MONITOR_PARAMETERS", "live_view": "LIVE_VIEW_PARAMETERS"}
 
 
 def _specs(node: str) -> tuple[ParameterSpec, ...]:

@@ -51,6 +51,10 @@ if TYPE_CHECKING:
 #: the scheduler ended) to have every result of the run on disk.
 READY_TIMEOUT_S: Final = 60.0
 RECORDER_WAIT_S: Final = 20.0
+#: The live view's label and node name, and how long the scheduler waits for it to subscribe
+#: (then it starts without; the view is not needed).
+LIVE_LABEL: Final = "live_view"
+LIVE_READY_S: Final = 15.0
 #: The nodes' status messages: a bag with nothing else recorded no trial.
 _DIAGNOSTICS_TYPE: Final = "diagnostic_msgs/msg/DiagnosticArray"
 _POLL_S: Final = 0.2
@@ -83,6 +87,9 @@ class CampaignMonitor(Protocol):
     def recorded_results(self, bag_dir: Path) -> int:
         """TrialResults on disk in ``bag_dir``, as its recorder last said."""
 
+    def subscribes(self, node_name: str, topic: str) -> bool:
+        """True when node ``node_name`` (root namespace) has a subscription to ``topic``."""
+
     def close(self) -> None:
         """Destroy the node; safe to call twice."""
 
@@ -106,6 +113,8 @@ class RunSettings:
     report_fri: Callable[[list[Path]], None] | None = None
     #: What plays the robot, for the summary's first line (``backend sim``).
     robot: str = ""
+    #: The live view's parameters (``--live``); None: no live view.
+    live: Mapping[str, Any] | None = None
 
 
 @dataclass
@@ -120,11 +129,14 @@ class RunNodes:
     bag_dirs: list[Path]
     #: FRI monitors and fake FRI controllers (--fri); restarted like the bridges.
     fri: list[NodeProcess]
+    #: The live view (--live): not needed, its death is a warning.
+    live: NodeProcess | None = None
 
     def started_first(self) -> list[NodeProcess]:
-        """The nodes that start before the scheduler: recorder, predictor, bridges, FRI."""
+        """The nodes that start before the scheduler: recorder, predictor, bridges, FRI, the
+        live view."""
         return ([p for p in (self.recorder, self.predictor) if p is not None] + self.bridges
-                + self.fri)
+                + self.fri + ([self.live] if self.live is not None else []))
 
 
 def check_can_start(config: CampaignConfig, resume: bool, predictor: bool,
@@ -231,8 +243,12 @@ def declare_nodes(cell: LocalCell, settings: RunSettings, config: CampaignConfig
     scheduler = cell.add(SCHEDULER_LABEL, "trial_scheduler", parameters, pass_fds=(lock.fd,),
                          extra_env={LOCK_FD_ENV: str(lock.fd)})
     fri = settings.add_fri(cell) if settings.add_fri is not None else []
+    live = None
+    if settings.live is not None:
+        live = cell.add(LIVE_LABEL, "live_view", {
+            **settings.live, "cells": list(config.cells), "campaign_dir": config.output_dir})
     return RunNodes(recorder, predictor, bridges, scheduler,
-                    [] if bag_dir is None else [bag_dir], fri)
+                    [] if bag_dir is None else [bag_dir], fri, live)
 
 
 def run_campaign(config: CampaignConfig, settings: RunSettings, lock: CampaignLock,
@@ -336,6 +352,8 @@ def _supervisor(cell: LocalCell, nodes: RunNodes, config: CampaignConfig) -> Sup
         supervisor.watch(bridge, note="; its trial is retried")
     for process in nodes.fri:
         supervisor.watch(process)
+    if nodes.live is not None:
+        supervisor.watch(nodes.live, OnExit.TOLERATE)
     if nodes.recorder is not None:
         supervisor.watch(nodes.recorder, stop_last=True, before_restart=lambda recorder:
                          _record_into_next_bag(recorder, cell.directory, nodes.bag_dirs))
@@ -372,6 +390,8 @@ def _run_scheduler(supervisor: Supervisor, nodes: RunNodes, config: CampaignConf
     if nodes.bridges:  # remote cells: the scheduler waits for each bridge itself
         _wait_ready(supervisor, monitor, config.cells, required + nodes.bridges + recorder,
                     bool(recorder), interrupted)
+    if nodes.live is not None:
+        _wait_live(nodes.live, monitor, config.cells, interrupted)
     if not interrupted.is_set():
         cell.start(nodes.scheduler)
         _follow(supervisor, monitor, nodes.scheduler, interrupted,
@@ -393,6 +413,23 @@ def _wait_ready(supervisor: Supervisor, monitor: CampaignMonitor, cells: Sequenc
             raise CellProcessError(f"the cell's nodes ({names}) were not ready after "
                                    f"{timeout_s:.0f} s; logs in {cell.directory / 'logs'}")
         monitor.spin(0.1)
+
+
+def _wait_live(live: NodeProcess, monitor: CampaignMonitor, cells: Sequence[str],
+               interrupted: StopFlag, timeout_s: float = LIVE_READY_S) -> None:
+    """Wait (at most ``timeout_s``) until the live view subscribes to each cell's results, so
+    that it sees the campaign from its first trial; it is not needed, so go on without it."""
+    topics = [f"{cell}/pegimp/trial_result" if cell else "/pegimp/trial_result"
+              for cell in cells]
+    deadline = time.monotonic() + timeout_s
+    while not interrupted.is_set() and live.running:
+        if all(monitor.subscribes(LIVE_LABEL, topic) for topic in topics):
+            return
+        if time.monotonic() > deadline:
+            break
+        monitor.spin(0.1)
+    _warn(f"warning: the live view is not ready (see {live.log_file}); the campaign starts "
+          "without waiting for it")
 
 
 def _progress_bar(campaign_id: str) -> tqdm:

@@ -23,7 +23,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pegimp_ros.cli import campaign_checks, campaign_fri, campaign_remote, campaign_resume
+from pegimp_ros.cli import (
+    campaign_checks,
+    campaign_fri,
+    campaign_live,
+    campaign_remote,
+    campaign_resume,
+)
 from pegimp_ros.cli._arguments import (
     add_backend_arguments,
     backend_values,
@@ -63,6 +69,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_adaptive_options(parser)
     campaign_remote.add_options(parser)
     campaign_fri.add_options(parser)
+    campaign_live.add_options(parser)
     track_given(parser)
     parser.set_defaults(handler=run_campaign)
 
@@ -180,6 +187,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     campaign_resume.resolve(args)
     config = _config_from_args(args)
     campaign_checks.check_before_start(args, len(config.cells))
+    campaign_live.check_options(args)
     try:
         check_can_start(config, resume=args.resume, predictor=not args.no_predictor,
                         check_adaptive=lambda adaptive: check_adaptive(
@@ -250,7 +258,7 @@ def _run_settings(args: argparse.Namespace, config: CampaignConfig) -> RunSettin
         extra_subscribers=campaign_fri.extra_subscribers(args),
         add_fri=lambda cell: campaign_fri.add_processes(cell, args, config),
         report_fri=lambda bag_dirs: campaign_fri.print_recorded(bag_dirs, config.cells),
-        robot=_robot_text(args, config))
+        robot=_robot_text(args, config), live=campaign_live.parameters(args))
 
 
 def _robot_text(args: argparse.Namespace, config: CampaignConfig) -> str:

@@ -5,7 +5,8 @@ renamed directory resumes), the last run's other options (backend and its option
 predictor, FRI, cells on other PCs) from ``DIR/options.yaml``, which each run writes. An option
 given again takes precedence: one of the configuration must agree with ``campaign.yaml`` (the
 store refuses another configuration, naming the field), the others are this run's choice.
-``--limit`` and ``--no-progress`` belong to one run and are never taken over.
+``--limit``, ``--no-progress``, ``--live`` and ``--live-host`` belong to one run and are never
+taken over.
 ``--allow-prior-on-target`` is one of the other options: it only lets a run start with a prior
 that knows a peg of the campaign (the prior and the pegs are configuration), so it is kept in
 ``options.yaml`` and taken over.
@@ -31,8 +32,8 @@ if TYPE_CHECKING:
 #: The last run's options beyond the configuration, in the campaign directory.
 OPTIONS_FILE: Final = "options.yaml"
 #: Options of one run only, and what is not an option.
-_NOT_KEPT: Final = frozenset({"resume", "out", "limit", "no_progress", "handler", "command",
-                              GIVEN_ATTRIBUTE})
+_NOT_KEPT: Final = frozenset({"resume", "out", "limit", "no_progress", "live", "live_host",
+                              "handler", "command", GIVEN_ATTRIBUTE})
 #: Options that make up the configuration (campaign.yaml has them).
 _CONFIG_OPTIONS: Final = frozenset({
     "campaign_id", "peg", "design", "count", "seed", "repeats", "trial_timeout", "max_retries",

@@ -16,6 +16,7 @@ NODES: Final = {
     "recorder": "pegimp_ros.nodes.recorder",
     "predictor": "pegimp_ros.nodes.predictor",
     "fri_monitor": "pegimp_ros.nodes.fri_monitor",
+    "live_view": "pegimp_ros.nodes.live_view",
 }
 
 

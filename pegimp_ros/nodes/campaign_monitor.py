@@ -15,6 +15,7 @@ from typing import Final
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import NodeNameNonExistentError
 from rclpy.signals import SignalHandlerOptions
 
 from pegimp_msgs.msg import CampaignStatus, RecorderStatus
@@ -25,6 +26,7 @@ from pegimp_ros.nodes.common import (
     RECORDER_STATUS_TOPIC,
     TRIAL_COMMAND_TOPIC,
     TRIAL_RESULT_TOPIC,
+    listeners,
 )
 
 NODE_NAME: Final = "pegimp_campaign_monitor"
@@ -74,7 +76,9 @@ class CampaignMonitorNode:
     def listening(self, cells: Sequence[str], results_too: bool) -> bool:
         """Each cell's bridge listens for commands; with ``results_too`` something (the
         recorder, before the scheduler starts) listens for each cell's results."""
-        count = self.node.count_subscribers
+        def count(topic: str) -> int:
+            return listeners(self.node, topic)
+
         if not all(count(cell_topic(c, TRIAL_COMMAND_TOPIC)) > 0 for c in cells):
             return False
         return not results_too or all(count(cell_topic(c, TRIAL_RESULT_TOPIC)) > 0
@@ -82,6 +86,13 @@ class CampaignMonitorNode:
 
     def recorded_results(self, bag_dir: Path) -> int:
         return self.recorded.get(str(bag_dir), 0)
+
+    def subscribes(self, node_name: str, topic: str) -> bool:
+        try:
+            topics = self.node.get_subscriber_names_and_types_by_node(node_name, "/")
+        except NodeNameNonExistentError:
+            return False
+        return any(name == topic for name, _ in topics)
 
     def close(self) -> None:
         if self._closed:

@@ -106,6 +106,25 @@ def wait_delivered(publishers: Sequence[Publisher], timeout_s: float) -> bool:
     return True
 
 
+#: Nodes that only watch (the live view, foxglove_bridge): never counted as a topic's listener,
+#: so that the campaign neither waits for them nor takes one for the recorder.
+VIEWER_NODES: Final = frozenset({"live_view", "foxglove_bridge"})
+
+
+def listeners(node: Node, topic: str, matched: int | None = None) -> int:
+    """Subscribers of ``topic`` (absolute) that are no viewer (:data:`VIEWER_NODES`).
+
+    ``matched`` is a publisher's count of matched subscriptions (else the graph's count of
+    subscribers is taken), less the viewers' subscriptions in the graph; 0 while the graph has
+    not seen every matched subscription yet (it cannot tell which of them are viewers).
+    """
+    infos = node.get_subscriptions_info_by_topic(topic)
+    viewers = sum(1 for info in infos if info.node_name in VIEWER_NODES)
+    if matched is None:
+        return len(infos) - viewers
+    return matched - viewers if len(infos) >= matched else 0
+
+
 #: Wrench stream: latest data matters more than every sample.
 SENSOR_QOS: Final = qos_profile_sensor_data
 #: Latched state (campaign status): late joiners get the last value.

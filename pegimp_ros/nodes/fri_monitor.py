@@ -49,6 +49,7 @@ from pegimp_ros.nodes.common import (
     NodeParameterError,
     ParameterSpec,
     declare_parameters,
+    listeners,
     run_node,
 )
 from pegimp_ros.robot.fri.codec import FriSample, Quality, SessionState
@@ -282,7 +283,8 @@ class FriMonitorNode(Node):
         """Fewest subscriptions matched by any of the four stream publishers (0: one stream
         reaches nobody, e.g. no recorder yet; samples published before a match are lost to it)."""
         publishers = (self._joint_pub, self._external_pub, self._wrench_pub, self._state_pub)
-        return min(publisher.get_subscription_count() for publisher in publishers)
+        return min(listeners(self, publisher.topic_name, publisher.get_subscription_count())
+                   for publisher in publishers)
 
     def destroy_node(self) -> None:
         """Stop receiving, publish what is queued and a last state, wait for the acks."""

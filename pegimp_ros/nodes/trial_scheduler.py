@@ -53,6 +53,7 @@ from pegimp_ros.nodes.common import (
     acknowledged,
     declare_parameters,
     interrupts_deferred,
+    listeners,
     run_node,
 )
 from pegimp_ros.nodes.convert import parameters_to_msg
@@ -335,13 +336,14 @@ class TrialScheduler(Node):
         if self.remote is not None:
             self.remote.subscribe_results(cell, result_topic)
         settings = self.settings
-        commands_heard = (self._command_pubs[cell].get_subscription_count()
+        publisher = self._command_pubs[cell]
+        commands_heard = (listeners(self, publisher.topic_name, publisher.get_subscription_count())
                           >= settings.command_subscribers)
-        if commands_heard and self.count_subscribers(result_topic) < settings.result_subscribers:
+        results_heard = listeners(self, result_topic) >= settings.result_subscribers
+        if commands_heard and not results_heard:
             self.get_logger().info(f"holding commands for {cell or '/'}: fewer than "
                                    f"{settings.result_subscribers} result subscribers", once=True)
-        return (commands_heard
-                and self.count_subscribers(result_topic) >= settings.result_subscribers
+        return (commands_heard and results_heard
                 and self.count_publishers(result_topic) > 0)
 
     def _dispatch(self) -> None:

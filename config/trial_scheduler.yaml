@@ -20,6 +20,7 @@
     command_subscribers: 1  # 2 when a recorder should see every command
     result_subscribers: 1   # this scheduler; 2 when a recorder should see every result
     confirm_recording: false  # true: a trial counts once the recorder has its result on disk
+    viewers: 0              # viewer nodes (live view) the first command waits for; 1 with --live
     max_outage_s: 0.0       # end the run when every cell has failed this long (0 = wait)
     cell_addresses: [""]    # robot host:port of each cell, for log lines
     discovery_timeout_s: 10.0

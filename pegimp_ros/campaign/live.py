@@ -104,35 +104,39 @@ class LiveViewError(PegimpError, RuntimeError):
 
 class DropQueue:
     """A bounded FIFO of ``(topic, data, time_ns)``: when full, the oldest item goes and is
-    counted as dropped for its topic. Never blocks the producer."""
+    counted as dropped for its topic. Never blocks the producer (one producer, one consumer:
+    the deque's appends and pops are atomic; no lock on the way in)."""
 
     def __init__(self, size: int) -> None:
         if size < 1:
             raise ValueError("queue size must be at least 1")
         self.size = size
         self._items: collections.deque[tuple[str, bytes, int]] = collections.deque()
-        self._ready = threading.Condition()
         #: Dropped items per topic.
         self.dropped: collections.Counter[str] = collections.Counter()
 
     def put(self, topic: str, data: bytes, time_ns: int) -> None:
-        with self._ready:
-            if len(self._items) >= self.size:
-                old_topic, _, _ = self._items.popleft()
-                self.dropped[old_topic] += 1
-            self._items.append((topic, data, time_ns))
-            self._ready.notify()
+        items = self._items
+        if len(items) >= self.size:
+            try:
+                self.dropped[items.popleft()[0]] += 1
+            except IndexError:  # the consumer took it meanwhile
+                pass
+        items.append((topic, data, time_ns))
 
     def get(self, timeout_s: float) -> tuple[str, bytes, int] | None:
-        """The oldest item, waiting up to ``timeout_s``; None when there is none."""
-        with self._ready:
-            if not self._items:
-                self._ready.wait(timeout_s)
-            return self._items.popleft() if self._items else None
+        """The oldest item, waiting up to ``timeout_s`` (in short naps); None when none."""
+        end = time.monotonic() + timeout_s
+        while True:
+            try:
+                return self._items.popleft()
+            except IndexError:
+                if time.monotonic() >= end:
+                    return None
+                time.sleep(min(0.005, max(0.0, end - time.monotonic())))
 
     def __len__(self) -> int:
-        with self._ready:
-            return len(self._items)
+        return len(self._items)
 
 
 # -- the summary ---------------------------------------------------------------------------------
@@ -304,12 +308,16 @@ class LiveServerSettings:
 class LiveServer:
     """The Foxglove WebSocket server of the live view, with its forwarding thread.
 
-    ``say(level, text)`` gets what the server has to tell (the node's logger).
+    ``topics`` (name, ROS type) are advertised from the start: their channels exist before
+    the server listens (a viewer that subscribes to a channel advertised while the server
+    registers it is refused by the SDK). ``say(level, text)`` gets what the server has to
+    tell (the node's logger).
 
     :raises LiveViewError: the server cannot listen on the address.
+    :raises DefinitionNotFoundError: a type's definition is not installed.
     """
 
-    def __init__(self, settings: LiveServerSettings,
+    def __init__(self, settings: LiveServerSettings, topics: Sequence[tuple[str, str]] = (),
                  say: Callable[[int, str], None] = lambda level, text: None) -> None:
         import foxglove
         from foxglove import Channel
@@ -322,6 +330,11 @@ class LiveServer:
         sdk_logger.propagate = False
         foxglove.set_log_level("INFO")
         self._context = foxglove.Context()
+        self._channel_class = Channel
+        self._channels: dict[str, Any] = {}
+        self._summary = Channel(SUMMARY_TOPIC, schema=SUMMARY_SCHEMA, context=self._context)
+        for topic, type_name in topics:
+            self.add_ros_topic(topic, type_name)
         try:
             self._server = foxglove.start_server(
                 name=settings.name, host=settings.host, port=settings.port,
@@ -331,9 +344,6 @@ class LiveServer:
             sdk_logger.removeHandler(self._log)
             raise LiveViewError(f"cannot serve the live view on {settings.host}:"
                                 f"{settings.port}: {error}") from error
-        self._channel_class = Channel
-        self._channels: dict[str, Any] = {}
-        self._summary = Channel(SUMMARY_TOPIC, schema=SUMMARY_SCHEMA, context=self._context)
         self.queue = DropQueue(settings.queue_size)
         #: Messages handed to the SDK per topic.
         self.forwarded: collections.Counter[str] = collections.Counter()
@@ -393,11 +403,21 @@ class LiveServer:
                 channel.log(data, log_time=time_ns)
                 self.forwarded[topic] += 1
 
-    def close(self) -> None:
-        """Stop forwarding and serving (idempotent)."""
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Stop forwarding and serving (idempotent), in at most about ``timeout_s``.
+
+        The SDK's stop waits for every viewer's connection to close, which a viewer that does
+        not read never lets happen: it runs in a thread of its own, left behind after
+        ``timeout_s`` (the process is ending).
+        """
         if self._stop.is_set():
             return
         self._stop.set()
-        self._thread.join(timeout=2.0)
-        self._server.stop()
+        self._thread.join(timeout=timeout_s)
+        stopper = threading.Thread(target=self._server.stop, name="live-stop", daemon=True)
+        stopper.start()
+        stopper.join(timeout=timeout_s)
+        if stopper.is_alive():
+            self._say(logging.WARNING, "a viewer did not let its connection close; the server "
+                                       "stops without waiting for it")
         logging.getLogger("foxglove").removeHandler(self._log)

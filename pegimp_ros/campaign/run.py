@@ -239,7 +239,8 @@ def declare_nodes(cell: LocalCell, settings: RunSettings, config: CampaignConfig
                for namespace, parameters in settings.bridges]
     # The scheduler writes the ledger under this command's lock (it inherits the descriptor).
     parameters = {**scheduler_parameters(config, recorder is not None,
-                                         settings.extra_subscribers), **settings.scheduler}
+                                         settings.extra_subscribers), **settings.scheduler,
+                  **({"viewers": 1} if settings.live is not None else {})}
     scheduler = cell.add(SCHEDULER_LABEL, "trial_scheduler", parameters, pass_fds=(lock.fd,),
                          extra_env={LOCK_FD_ENV: str(lock.fd)})
     fri = settings.add_fri(cell) if settings.add_fri is not None else []

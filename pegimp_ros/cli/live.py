@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from pegimp_ros.cli._arguments import int_at_least
 from pegimp_ros.cli.campaign_live import add_host_port, check_address
 from pegimp_ros.cli.main import CommandError
 
@@ -23,6 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="cell namespaces subscribed at once, e.g. /cell1 /cell2 (default: "
                              "the root namespace; pegimp topics of other namespaces are found "
                              "as they appear)")
+    parser.add_argument("--backlog", type=int_at_least(16), default=1024,
+                        help="messages buffered per viewer; a viewer that cannot keep up "
+                             "loses its oldest ones, counted in the log (default 1024)")
     parser.add_argument("--campaign-dir", default="",
                         help="the campaign directory, when this PC has it: an adaptive "
                              "campaign's proposals in the summary (default: none)")
@@ -49,7 +53,8 @@ def run_live(args: argparse.Namespace) -> int:
           f"{', '.join(c or '/' for c in cells)}; Ctrl-C ends it")
     cell_list = "[" + ", ".join(f"'{c}'" for c in cells) + "]"
     ros_args = ["pegimp live", "--ros-args", "-p", f"host:={args.host}", "-p",
-                f"port:={args.port}", "-p", f"cells:={cell_list}"]
+                f"port:={args.port}", "-p", f"cells:={cell_list}", "-p",
+                f"backlog:={args.backlog}"]
     if args.campaign_dir:
         ros_args += ["-p", f"campaign_dir:={os.path.abspath(args.campaign_dir)}"]
     return live_view.main(ros_args)

@@ -115,14 +115,18 @@ def listeners(node: Node, topic: str, matched: int | None = None) -> int:
     """Subscribers of ``topic`` (absolute) that are no viewer (:data:`VIEWER_NODES`).
 
     ``matched`` is a publisher's count of matched subscriptions (else the graph's count of
-    subscribers is taken), less the viewers' subscriptions in the graph; 0 while the graph has
-    not seen every matched subscription yet (it cannot tell which of them are viewers).
+    subscribers is taken), less the viewers' subscriptions in the graph. 0 while the graph has
+    not seen every matched subscription (it cannot tell which are viewers) and, when a viewer
+    is there, while not every subscription in the graph is matched: a live viewer then sees
+    the first message too (one that has died has left the graph and is not waited for).
     """
     infos = node.get_subscriptions_info_by_topic(topic)
     viewers = sum(1 for info in infos if info.node_name in VIEWER_NODES)
     if matched is None:
         return len(infos) - viewers
-    return matched - viewers if len(infos) >= matched else 0
+    if len(infos) < matched or (viewers and len(infos) > matched):
+        return 0
+    return matched - viewers
 
 
 #: Wrench stream: latest data matters more than every sample.

@@ -152,14 +152,14 @@ class LiveViewNode(Node):
         self._dropped_logged = 0
         self._drop_logged_at = 0.0
         self._proposals_at = 0.0
+        initial = [(_absolute(cell, name), type_name, qos) for cell in self._cells
+                   for name, type_name, qos in CELL_TOPICS] + list(GLOBAL_TOPICS)
+        initial = [entry for entry in initial if self._servable(entry[0], entry[1])]
         self.server = LiveServer(LiveServerSettings(
             host=str(values["host"]), port=int(values["port"]), backlog=int(values["backlog"]),
-            queue_size=int(values["queue_size"])), say=self._say)
+            queue_size=int(values["queue_size"])), [(t, n) for t, n, _ in initial], say=self._say)
         try:
-            for cell in self._cells:
-                for name, type_name, qos in CELL_TOPICS:
-                    self._subscribe(_absolute(cell, name), type_name, qos)
-            for topic, type_name, qos in GLOBAL_TOPICS:
+            for topic, type_name, qos in initial:
                 self._subscribe(topic, type_name, qos)
             self.create_timer(float(values["discovery_period_s"]), self.discover)
             self.create_timer(float(values["summary_period_s"]), self.publish_summary)
@@ -177,6 +177,18 @@ class LiveViewNode(Node):
             logger.warning(text)
         else:
             logger.info(text)
+
+    def _servable(self, topic: str, type_name: str) -> bool:
+        """Whether ``topic`` matches the patterns and its type is installed (else skipped)."""
+        if not self._filter(topic):
+            return False
+        try:
+            message_class(type_name)
+        except DefinitionNotFoundError as error:
+            self.get_logger().error(f"not serving {topic}: {error}")
+            self._skipped.add(topic)
+            return False
+        return True
 
     def _subscribe(self, topic: str, type_name: str, qos: QoSProfile) -> None:
         if topic in self._served or topic in self._skipped or not self._filter(topic):
@@ -210,9 +222,11 @@ class LiveViewNode(Node):
         cell = cell_of(topic)
         summary = self.summary
         if type_name == _STATUS_TYPE:
-            def on_status(data: bytes) -> None:
+            def on_status(data: bytes) -> None:  # and the summary at once: it changed
                 msg = deserialize_message(data, msg_type)
-                summary.on_status({name: getattr(msg, name) for name in msg.get_fields_and_field_types()})
+                summary.on_status({name: getattr(msg, name)
+                                   for name in msg.get_fields_and_field_types()})
+                self.server.publish_summary(summary.snapshot(self.server.counts()))
             return on_status
         if type_name == _COMMAND_TYPE and topic.endswith("/" + TRIAL_COMMAND_TOPIC):
             def on_command(data: bytes) -> None:
@@ -265,15 +279,17 @@ class LiveViewNode(Node):
         """One line: messages forwarded and dropped, viewers that fell behind."""
         counts = self.server.counts()
         behind = self.server.viewers_behind
-        return (f"live view served {counts['forwarded']} messages, dropped {counts['dropped']}"
+        served = ", ".join(f"{t}: {n}" for t, n in sorted(self.server.forwarded.items()))
+        return (f"live view served {counts['forwarded']} messages ({served}), dropped "
+                f"{counts['dropped']}"
                 + (f" ({', '.join(f'{t}: {n}' for t, n in sorted(self.server.queue.dropped.items()))})"
                    if counts["dropped"] else "")
                 + f"; viewers that fell behind: {len(behind)}"
                 + (f" ({', '.join(sorted(behind))})" if behind else ""))
 
     def destroy_node(self) -> None:
-        self.server.close()
         self.get_logger().info(self.final_counts())
+        self.server.close()
         super().destroy_node()
 
 

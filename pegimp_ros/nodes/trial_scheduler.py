@@ -48,6 +48,7 @@ from pegimp_ros.nodes.common import (
     RELIABLE_QOS,
     TRIAL_COMMAND_TOPIC,
     TRIAL_RESULT_TOPIC,
+    VIEWER_NODES,
     NodeParameterError,
     ParameterSpec,
     acknowledged,
@@ -91,6 +92,10 @@ SCHEDULER_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
     ParameterSpec("max_outage_s", 0.0,
                   "end the run when every cell has failed for this long (0 = wait forever)",
                   0.0, 10.0**7),
+    ParameterSpec("viewers", 0,
+                  "viewer nodes (the live view) the first command waits for, at most "
+                  "discovery_timeout_s, so that they see the campaign from its start; never "
+                  "counted as subscribers", 0, 100),
     ParameterSpec("confirm_recording", False,
                   "count a trial only once the recorder confirms its result is in the bag"),
     ParameterSpec("cell_addresses", [""],
@@ -149,6 +154,7 @@ class SchedulerSettings:
     result_subscribers: int = _SPECS["result_subscribers"].default
     max_outage_s: float = _SPECS["max_outage_s"].default
     confirm_recording: bool = _SPECS["confirm_recording"].default
+    viewers: int = _SPECS["viewers"].default
     #: Robot address of each cell, in the order of ``campaign.cells`` ('' = unknown).
     cell_addresses: tuple[str, ...] = tuple(_SPECS["cell_addresses"].default)
     remote_cells: bool = _SPECS["remote_cells"].default
@@ -362,7 +368,7 @@ class TrialScheduler(Node):
         if not self._started_dispatching:
             # Start when every cell is there, so that the work spreads over all of them.
             waiting = time.monotonic() < self._discovery_deadline
-            if waiting and len(ready) < len(self.config.cells):
+            if waiting and (len(ready) < len(self.config.cells) or not self._viewers_there()):
                 ready = ()
             elif ready:
                 self._started_dispatching = True
@@ -377,6 +383,15 @@ class TrialScheduler(Node):
                                        _topic(c, TRIAL_COMMAND_TOPIC)) for c in self.config.cells))
             self._waiting_logged = True
         return ready
+
+    def _viewers_there(self) -> bool:
+        """Every cell's command topic has the ``viewers`` viewer subscriptions in the graph
+        (their match is then waited for by :func:`listeners`)."""
+        want = self.settings.viewers
+        return not want or all(
+            sum(1 for info in self.get_subscriptions_info_by_topic(publisher.topic_name)
+                if info.node_name in VIEWER_NODES) >= want
+            for publisher in self._command_pubs.values())
 
     def _cell_name(self, cell: str) -> str:
         """A cell as the log names it: its namespace, with its robot's address if known."""

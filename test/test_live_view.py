@@ -67,6 +67,60 @@ def test_summary_tells_progress_rate_and_each_cells_state_and_set() -> None:
     assert snapshot["live"]["dropped"] == 1
 
 
+def _leaves(node: object) -> list[str]:
+    if isinstance(node, str):
+        return [node]
+    assert isinstance(node, dict)
+    return _leaves(node["first"]) + _leaves(node["second"])
+
+
+def _paths(config: object) -> list[str]:
+    """Every message path of a panel's configuration."""
+    if isinstance(config, dict):
+        found = [v for k, v in config.items() if k in ("value", "topicPath")]
+        return found + [p for v in config.values() for p in _paths(v)]
+    if isinstance(config, list):
+        return [p for v in config for p in _paths(v)]
+    return []
+
+
+def test_the_shipped_layout_shows_only_what_the_live_view_serves() -> None:
+    """Each panel of config/foxglove/pegimp_live.json is placed, and each of its message paths
+    names a served topic and fields its message (or the summary's schema) has."""
+    import re
+
+    from pegimp_ros.campaign.live import SUMMARY_SCHEMA
+    from pegimp_ros.nodes.live_view import CELL_TOPICS, GLOBAL_TOPICS
+    from pegimp_ros.nodes.topics import message_class
+
+    layout = json.loads((REPO / "config" / "foxglove" / "pegimp_live.json").read_text())
+    assert sorted(_leaves(layout["layout"])) == sorted(layout["configById"])
+    kinds = {panel.split("!")[0] for panel in layout["configById"]}
+    assert {"Plot", "Table", "StateTransitions", "RawMessages"} <= kinds
+    types = {"/" + name: type_name for name, type_name, _ in CELL_TOPICS}
+    types.update({name: type_name for name, type_name, _ in GLOBAL_TOPICS})
+    paths = _paths(layout["configById"])
+    assert any(p.startswith("/pegimp/wrench.") for p in paths)
+    assert any(p.startswith("/pegimp/joint_states.") for p in paths)
+    assert any(p.startswith("/pegimp/fri/state.") for p in paths)
+    for path in paths:
+        topic, _, fields = path.partition(".")
+        names = [re.sub(r"\[\d*\]$", "", part) for part in fields.split(".")] if fields else []
+        if topic == SUMMARY_TOPIC:
+            schema: dict = SUMMARY_SCHEMA
+            for name in names:
+                assert name in schema["properties"], path
+                schema = schema["properties"][name]
+                schema = schema.get("items", schema)
+            continue
+        assert topic in types, path
+        message = message_class(types[topic])()
+        for name in names:
+            assert name in message.get_fields_and_field_types(), path
+            value = getattr(message, name)
+            message = value if hasattr(value, "get_fields_and_field_types") else message
+
+
 # -- real campaigns ------------------------------------------------------------------------------
 
 def _free_port() -> int:

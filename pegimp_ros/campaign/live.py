@@ -19,6 +19,7 @@ ADDRESS full``), which :class:`LiveServer` counts per viewer.
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import re
 import threading
@@ -118,10 +119,8 @@ class DropQueue:
     def put(self, topic: str, data: bytes, time_ns: int) -> None:
         items = self._items
         if len(items) >= self.size:
-            try:
+            with contextlib.suppress(IndexError):  # the consumer may take it meanwhile
                 self.dropped[items.popleft()[0]] += 1
-            except IndexError:  # the consumer took it meanwhile
-                pass
         items.append((topic, data, time_ns))
 
     def get(self, timeout_s: float) -> tuple[str, bytes, int] | None:
@@ -340,7 +339,7 @@ class LiveServer:
                 name=settings.name, host=settings.host, port=settings.port,
                 capabilities=[], context=self._context,
                 message_backlog_size=settings.backlog)
-        except Exception as error:  # noqa: BLE001 - the SDK raises its own (Rust) errors
+        except Exception as error:  # the SDK raises its own (Rust) errors
             sdk_logger.removeHandler(self._log)
             raise LiveViewError(f"cannot serve the live view on {settings.host}:"
                                 f"{settings.port}: {error}") from error

@@ -13,7 +13,9 @@ messages, counted and logged (docs/live.md).
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -280,10 +282,9 @@ class LiveViewNode(Node):
         counts = self.server.counts()
         behind = self.server.viewers_behind
         served = ", ".join(f"{t}: {n}" for t, n in sorted(self.server.forwarded.items()))
+        dropped = ", ".join(f"{t}: {n}" for t, n in sorted(self.server.queue.dropped.items()))
         return (f"live view served {counts['forwarded']} messages ({served}), dropped "
-                f"{counts['dropped']}"
-                + (f" ({', '.join(f'{t}: {n}' for t, n in sorted(self.server.queue.dropped.items()))})"
-                   if counts["dropped"] else "")
+                f"{counts['dropped']}" + (f" ({dropped})" if dropped else "")
                 + f"; viewers that fell behind: {len(behind)}"
                 + (f" ({', '.join(sorted(behind))})" if behind else ""))
 
@@ -293,8 +294,15 @@ class LiveViewNode(Node):
         super().destroy_node()
 
 
+#: The view's scheduling priority (added niceness): on a busy PC the campaign's nodes go first;
+#: what the view cannot take in then is lost to the viewers, never slows a trial.
+NICENESS: Final = 10
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    """Serve the live view until SIGINT or SIGTERM."""
+    """Serve the live view until SIGINT or SIGTERM, at a lower priority than the campaign."""
+    with contextlib.suppress(OSError):
+        os.nice(NICENESS)  # before any thread starts: DDS's and the server's inherit it
     return run_node(LiveViewNode, args, fatal_errors=(LiveViewError,),
                     parameters=LIVE_VIEW_PARAMETERS,
                     summary="Serves the pegimp topics and a campaign summary to Foxglove over its "

@@ -33,11 +33,18 @@ function plain(value) {
   return JSON.parse(JSON.stringify(value, (_, v) => (typeof v === "bigint" ? Number(v) : v)));
 }
 
+let reported = false;
+
 function report(reason) {
-  process.stdout.write(JSON.stringify({
+  if (reported) {
+    return;
+  }
+  reported = true;
+  const text = JSON.stringify({
     reason, serverInfo, channels, counts, errors, first, last, results, commands, summaries,
-  }) + "\n");
-  process.exit(0);
+  }) + "\n";
+  // Exit once all of it is written: a pipe takes it in pieces.
+  process.stdout.write(text, () => process.exit(0));
 }
 
 function connect() {

@@ -67,6 +67,36 @@ def test_summary_tells_progress_rate_and_each_cells_state_and_set() -> None:
     assert snapshot["live"]["dropped"] == 1
 
 
+def test_a_viewer_is_never_taken_for_a_listener(ros_context) -> None:
+    """The scheduler's count of a topic's listeners leaves the live view out: with only the
+    view subscribed nobody listens, with the recorder too one does (real nodes, loopback DDS)."""
+    import rclpy
+    from rosutil import wait_until
+
+    from pegimp_msgs.msg import TrialCommand
+    from pegimp_ros.nodes.common import RELIABLE_QOS, listeners
+
+    topic = "/pegimp/trial_command"
+    scheduler = rclpy.create_node("trial_scheduler", context=ros_context)
+    viewer = rclpy.create_node("live_view", context=ros_context)
+    recorder = rclpy.create_node("recorder", context=ros_context)
+    try:
+        publisher = scheduler.create_publisher(TrialCommand, topic, RELIABLE_QOS)
+        viewer.create_subscription(TrialCommand, topic, lambda _: None, 10)
+        assert wait_until(lambda: publisher.get_subscription_count() == 1
+                          and scheduler.count_subscribers(topic) == 1)
+        assert listeners(scheduler, topic, publisher.get_subscription_count()) == 0
+        assert listeners(scheduler, topic) == 0
+        recorder.create_subscription(TrialCommand, topic, lambda _: None, RELIABLE_QOS)
+        assert wait_until(lambda: publisher.get_subscription_count() == 2
+                          and scheduler.count_subscribers(topic) == 2)
+        assert listeners(scheduler, topic, publisher.get_subscription_count()) == 1
+        assert listeners(scheduler, topic) == 1
+    finally:
+        for node in (scheduler, viewer, recorder):
+            node.destroy_node()
+
+
 def _leaves(node: object) -> list[str]:
     if isinstance(node, str):
         return [node]

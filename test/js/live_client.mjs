@@ -61,8 +61,12 @@ function connect() {
       channels[channel.topic] = channel;
       let decode;
       if (channel.encoding === "cdr" && channel.schemaEncoding === "ros2msg") {
-        const reader = new MessageReader(parse(channel.schema, { ros2: true }));
-        decode = (data) => reader.readMessage(data);
+        try {
+          const reader = new MessageReader(parse(channel.schema, { ros2: true }));
+          decode = (data) => reader.readMessage(data);
+        } catch (error) { // a schema the app could not parse: each message an error
+          decode = () => { throw error; };
+        }
       } else if (channel.encoding === "json") {
         decode = (data) => JSON.parse(new TextDecoder().decode(data));
       } else {

@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Final
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -140,6 +141,9 @@ class LiveViewNode(Node):
     """
 
     def __init__(self, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
+        # No parameter services: six services fewer in every wait of the executor (its
+        # parameters are read-only anyway).
+        node_kwargs.setdefault("start_parameter_services", False)
         super().__init__(node_name, **node_kwargs)
         values = declare_parameters(self, LIVE_VIEW_PARAMETERS)
         try:
@@ -160,9 +164,13 @@ class LiveViewNode(Node):
         self.server = LiveServer(LiveServerSettings(
             host=str(values["host"]), port=int(values["port"]), backlog=int(values["backlog"]),
             queue_size=int(values["queue_size"])), [(t, n) for t, n, _ in initial], say=self._say)
+        #: The streams' QoS: they are subscribed once a publisher appears (discover()), so
+        #: that an idle one costs the executor nothing.
+        self._streams = {topic: qos for topic, _, qos in initial if qos is _STREAM}
         try:
             for topic, type_name, qos in initial:
-                self._subscribe(topic, type_name, qos)
+                if topic not in self._streams:
+                    self._subscribe(topic, type_name, qos)
             self.create_timer(float(values["discovery_period_s"]), self.discover)
             self.create_timer(float(values["summary_period_s"]), self.publish_summary)
             self.get_logger().info(
@@ -202,9 +210,11 @@ class LiveViewNode(Node):
             self.get_logger().error(f"not serving {topic}: {error}")
             self._skipped.add(topic)
             return
+        # No QoS event handlers: each would be one more entity in every wait of the executor.
         self._served[topic] = self.create_subscription(
             msg_type, topic, self._callback(topic, type_name, msg_type),  # type: ignore[arg-type]
-            qos, raw=True)
+            qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
     def _callback(self, topic: str, type_name: str,
                   msg_type: Any) -> Callable[[bytes, dict[str, Any]], None]:
@@ -254,7 +264,8 @@ class LiveViewNode(Node):
             if publishers:
                 if topic.endswith("/" + TRIAL_COMMAND_TOPIC):
                     self.summary.cell(cell_of(topic))
-                self._subscribe(topic, types[0], viewer_qos([p.qos_profile for p in publishers]))
+                qos = self._streams.get(topic) or viewer_qos([p.qos_profile for p in publishers])
+                self._subscribe(topic, types[0], qos)
 
     def publish_summary(self) -> None:
         """Publish the summary; log the dropped messages (at most every 10 s)."""

@@ -28,7 +28,8 @@
     target_successes: 0     # stop a peg at this many verified successes (0 = no target)
     budget: 0               # at most this many trials per peg (0 = no budget)
     batch: 0                # sets per model update (0 = one per idle cell)
-    pool: ""                # "replay" (with replay_data), a design file, or "" (free proposals)
+    pool: ""                # "paper", "uniform", "replay" (with replay_data), a design file, or "" (free proposals)
+    pool_size: 0            # sets of pool "uniform" (0 = 6561)
     prior: ""               # feasibility model directory used as the prior
     allow_prior_on_target: false  # use a prior whose card says it knows a campaign peg
     goal: successes         # successes | map

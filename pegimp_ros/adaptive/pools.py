@@ -1,7 +1,8 @@
 """Candidate pools and the learners of an adaptive campaign, built from its options.
 
-``--pool replay|FILE``, ``--replay-data PATH``, ``--prior MODEL``, ``--goal``, ``--seed``
-become one :class:`~pegimp_ros.adaptive.learner.AdaptiveLearner` per peg::
+``--pool paper|uniform|replay|FILE``, ``--pool-size N``, ``--replay-data PATH``, ``--prior
+MODEL``, ``--goal``, ``--seed`` become one
+:class:`~pegimp_ros.adaptive.learner.AdaptiveLearner` per peg::
 
     learner = learner_for_campaign("triangle", goal="successes", seed=0, pool="replay",
                                    replay_data="data/", prior="models/prior")
@@ -23,13 +24,21 @@ import numpy as np
 from pegimp_ros.adaptive.learner import AdaptiveLearner
 from pegimp_ros.campaign.config import CampaignConfig, CampaignConfigError
 from pegimp_ros.core.errors import PegimpError
-from pegimp_ros.core.impedance import ImpedanceError, validate_peg
+from pegimp_ros.core.impedance import PEGS, ImpedanceError, validate_peg
 
 if TYPE_CHECKING:
     from pegimp_ros.learning.service import FeasibilityModel
 
 #: ``--pool`` value that means "the replay data's sets of the campaign's peg".
 POOL_REPLAY = "replay"
+#: ``--pool`` value: the authors' 3^8 stratified random design of the peg (seeded).
+POOL_PAPER = "paper"
+#: ``--pool`` value: ``--pool-size`` sets uniform inside the renderable limits (seeded).
+POOL_UNIFORM = "uniform"
+#: The ``--pool`` values that name a pool rather than a design file.
+NAMED_POOLS: Final = (POOL_PAPER, POOL_UNIFORM, POOL_REPLAY)
+#: ``--pool-size`` of ``--pool uniform`` when none is given: as many sets as the paper design.
+DEFAULT_UNIFORM_POOL_SIZE: Final = 6561
 #: What :func:`prior_on_target` says of a prior whose card does not say which pegs it knows.
 UNKNOWN_PEGS: Final = "unknown"
 
@@ -39,16 +48,34 @@ class AdaptiveSetupError(PegimpError, ValueError):
 
 
 def load_pool(pool: str | os.PathLike[str] | None, peg: str,
-              replay_data: str | os.PathLike[str] | None = None) -> np.ndarray | None:
-    """Candidate sets of ``peg``: the replay data's recorded sets, a design file's, or ``None``.
+              replay_data: str | os.PathLike[str] | None = None, seed: int = 0,
+              pool_size: int = 0) -> np.ndarray | None:
+    """Candidate sets of ``peg``: the paper design's, a uniform draw, the replay data's recorded
+    sets, a design file's, or ``None`` (free proposals).
 
-    A design file whose rows name pegs contributes the rows of ``peg`` only.
+    ``paper`` and ``uniform`` are the rows ``--design paper`` and ``--design uniform --count
+    pool_size`` would run for ``peg`` with this ``seed`` (seeded by (seed, peg), so a resumed
+    campaign rebuilds the same pool); ``pool_size`` 0 with ``uniform`` means
+    :data:`DEFAULT_UNIFORM_POOL_SIZE`. A design file whose rows name pegs contributes the rows of
+    ``peg`` only.
 
-    :raises AdaptiveSetupError: ``replay`` without replay data, or no set for ``peg``.
+    :raises AdaptiveSetupError: ``replay`` without replay data, a ``pool_size`` with another
+        pool than ``uniform``, or no set for ``peg``.
     """
     validate_peg(peg)
+    if pool_size < 0:
+        raise AdaptiveSetupError(f"--pool-size must be positive, got {pool_size}")
+    if pool_size and str(pool) != POOL_UNIFORM:
+        raise AdaptiveSetupError("--pool-size N is the size of --pool uniform only")
     if pool is None:
         return None
+    if str(pool) in (POOL_PAPER, POOL_UNIFORM):
+        from pegimp_ros.campaign.designs import paper_design, uniform_design
+
+        design_seed = [int(seed), PEGS.index(peg)]  # the fixed designs' seeding (campaign.plan)
+        if str(pool) == POOL_PAPER:
+            return paper_design(design_seed)
+        return uniform_design(pool_size or DEFAULT_UNIFORM_POOL_SIZE, design_seed)
     if str(pool) == POOL_REPLAY:
         if replay_data is None:
             raise AdaptiveSetupError("--pool replay needs --replay-data PATH")
@@ -121,7 +148,8 @@ def learner_for_campaign(peg: str, goal: str = "successes", seed: int = 0,
                          pool: str | os.PathLike[str] | None = None,
                          replay_data: str | os.PathLike[str] | None = None,
                          prior: str | os.PathLike[str] | None = None,
-                         allow_prior_on_target: bool = False) -> AdaptiveLearner:
+                         allow_prior_on_target: bool = False,
+                         pool_size: int = 0) -> AdaptiveLearner:
     """The learner of one peg of an adaptive campaign (the prior checked by
     :func:`check_prior`).
 
@@ -130,7 +158,7 @@ def learner_for_campaign(peg: str, goal: str = "successes", seed: int = 0,
     """
     model = None if prior is None else load_prior(prior, (peg,), allow_prior_on_target)
     return AdaptiveLearner(peg, goal=goal, seed=seed,
-                           pool=load_pool(pool, peg, replay_data), prior=model)
+                           pool=load_pool(pool, peg, replay_data, seed, pool_size), prior=model)
 
 
 def load_prior(prior: str | os.PathLike[str], pegs: Sequence[str],
@@ -163,7 +191,8 @@ def build_learners(config: CampaignConfig,
         for peg in config.pegs:
             learners[peg] = AdaptiveLearner(
                 peg, goal=config.goal, seed=config.seed, prior=model,
-                pool=load_pool(config.pool or None, peg, config.replay_data or None))
+                pool=load_pool(config.pool or None, peg, config.replay_data or None,
+                               config.seed, config.pool_size))
     except (AdaptiveSetupError, ImpedanceError, OSError, ValueError) as error:
         raise CampaignConfigError(str(error)) from error
     return learners

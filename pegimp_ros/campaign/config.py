@@ -49,9 +49,12 @@ class CampaignConfig:
     budget: int = 0
     #: Adaptive design: sets per model update (0 = one per idle cell).
     batch: int = 0
-    #: Adaptive design: candidate sets, ``replay`` (the replay data's) or a design file
+    #: Adaptive design: candidate sets, ``paper`` (the peg's paper design, seeded by ``seed``),
+    #: ``uniform`` (``pool_size`` sets, seeded), ``replay`` (the replay data's) or a design file
     #: ('' = free proposals inside the renderable limits).
     pool: str = ""
+    #: Adaptive design with ``pool: uniform``: sets in the pool (0 with ``uniform``: 6561).
+    pool_size: int = 0
     #: Adaptive design: feasibility model directory used as the prior ('' = none).
     prior: str = ""
     #: Adaptive design: ``successes`` or ``map``.
@@ -123,6 +126,11 @@ class CampaignConfig:
                                       f"{', '.join(ADAPTIVE_GOALS)}")
         if self.pool == "replay" and not self.replay_data:
             raise CampaignConfigError("--pool replay needs --backend replay --replay-data PATH")
+        if self.pool_size < 0:
+            raise CampaignConfigError(f"pool_size must not be negative, got {self.pool_size}")
+        if self.pool_size and self.pool != "uniform":
+            raise CampaignConfigError("--pool-size N needs --pool uniform (the size of a "
+                                      "uniform pool)")
         if self.repeats != 1:
             raise CampaignConfigError("the adaptive design runs each proposed set once "
                                       "(--repeats 1)")

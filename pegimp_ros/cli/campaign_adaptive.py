@@ -21,7 +21,11 @@ if TYPE_CHECKING:
 
 #: Options of the adaptive design and their defaults ("not given").
 _DEFAULTS: dict[str, Any] = {"target_successes": None, "budget": None, "batch": None,
-                             "pool": None, "prior": None, "goal": None}
+                             "pool": None, "pool_size": None, "prior": None, "goal": None}
+#: ``--pool`` values that name a pool (a design file of such a name: ``./paper``).
+_NAMED_POOLS = ("paper", "uniform", "replay")
+#: ``--pool-size`` of ``--pool uniform`` when not given: the paper design's 3^8 sets.
+_DEFAULT_UNIFORM_POOL_SIZE = 6561
 
 
 def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
@@ -37,10 +41,17 @@ def add_adaptive_options(parser: argparse.ArgumentParser) -> None:
                             "--budget")
     group.add_argument("--batch", type=_at_least_one("batch"), default=None, metavar="B",
                        help="B proposals per model update (default: one set per idle cell)")
-    group.add_argument("--pool", default=None, metavar="replay|FILE",
-                       help="candidates: 'replay' (the --replay-data sets of the peg) or a "
-                            "design file's sets (default: free proposals inside the "
-                            "renderable limits)")
+    group.add_argument("--pool", default=None, metavar="paper|uniform|replay|FILE",
+                       help="candidates: 'paper' (the peg's 3^8 sets of --design paper, "
+                            "seeded by --seed), 'uniform' (--pool-size sets uniform inside the "
+                            "renderable limits, seeded by --seed), 'replay' (the "
+                            "--replay-data sets of the peg; --backend replay) or a design "
+                            "file's sets (./paper for a file of that name); default: free "
+                            "proposals inside the renderable limits")
+    group.add_argument("--pool-size", type=_at_least_one("pool_size"), default=None,
+                       metavar="N", help="sets of --pool uniform (only with it; default "
+                                         f"{_DEFAULT_UNIFORM_POOL_SIZE}, as many as the "
+                                         "paper design)")
     group.add_argument("--prior", default=None, metavar="MODEL",
                        help="feasibility model directory (pegimp train) as the prior; a peg "
                             "it does not know gets its peg-agnostic prediction (default: none)")
@@ -79,7 +90,10 @@ def adaptive_config_fields(args: argparse.Namespace) -> dict[str, Any]:
     if args.target_successes is None and args.budget is None:
         raise CommandError("--design adaptive needs --target-successes K and/or --budget N")
     pool = args.pool or ""
-    if pool and pool != "replay":
+    if args.pool_size is not None and pool != "uniform":
+        raise CommandError("--pool-size N needs --pool uniform (the size of a uniform pool)")
+    pool_size = (args.pool_size or _DEFAULT_UNIFORM_POOL_SIZE) if pool == "uniform" else 0
+    if pool and pool not in _NAMED_POOLS:
         if not Path(pool).is_file():
             raise CommandError(f"--pool {pool}: no such design file")
         pool = str(Path(pool).resolve())
@@ -91,7 +105,7 @@ def adaptive_config_fields(args: argparse.Namespace) -> dict[str, Any]:
             raise CommandError(f"--prior {args.prior}: no such model directory")
         prior = str(Path(args.prior).resolve())
     return {"target_successes": args.target_successes or 0, "budget": args.budget or 0,
-            "batch": args.batch or 0, "pool": pool, "prior": prior,
+            "batch": args.batch or 0, "pool": pool, "pool_size": pool_size, "prior": prior,
             "goal": args.goal or "successes",
             "replay_data": (str(Path(args.replay_data).resolve())
                             if pool == "replay" and args.replay_data else "")}
@@ -116,6 +130,7 @@ def adaptive_scheduler_parameters(config: CampaignConfig,
     if config.design != "adaptive":
         return {}
     return {"target_successes": config.target_successes, "budget": config.budget,
-            "batch": config.batch, "pool": config.pool, "prior": config.prior,
+            "batch": config.batch, "pool": config.pool, "pool_size": config.pool_size,
+            "prior": config.prior,
             "goal": config.goal, "replay_data": config.replay_data,
             "allow_prior_on_target": bool(allow_prior_on_target)}

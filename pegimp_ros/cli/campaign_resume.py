@@ -37,7 +37,7 @@ _NOT_KEPT: Final = frozenset({"resume", "out", "limit", "no_progress", "handler"
 _CONFIG_OPTIONS: Final = frozenset({
     "campaign_id", "peg", "design", "count", "seed", "repeats", "trial_timeout", "max_retries",
     "design_file", "min_probability", "cells", "target_successes", "budget", "batch", "pool",
-    "prior", "goal"})
+    "pool_size", "prior", "goal"})
 #: Options naming files, kept as absolute paths (a resume may run from another directory).
 _PATH_OPTIONS: Final = frozenset({"replay_data", "model", "secret_file"})
 
@@ -110,7 +110,8 @@ def _config_options(config: CampaignConfig, options: Mapping[str, Any]) -> dict[
     if config.design == "adaptive":
         values.update(target_successes=config.target_successes or None,
                       budget=config.budget or None, batch=config.batch or None,
-                      pool=config.pool or None, prior=config.prior or None, goal=config.goal)
+                      pool=config.pool or None, pool_size=config.pool_size or None,
+                      prior=config.prior or None, goal=config.goal)
     return values
 
 

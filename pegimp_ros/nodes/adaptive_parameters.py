@@ -25,8 +25,12 @@ ADAPTIVE_PARAMETERS: Final[tuple[ParameterSpec, ...]] = (
                   0, 10**7),
     ParameterSpec("batch", 0, "adaptive: sets per model update (0 = one per idle cell)",
                   0, 10**4),
-    ParameterSpec("pool", "", "adaptive: 'replay' (the replay data's sets), a design file, "
-                              "or '' (free proposals inside the renderable limits)"),
+    ParameterSpec("pool", "", "adaptive: 'paper' (the peg's paper design, seeded), 'uniform' "
+                              "(pool_size sets, seeded), 'replay' (the replay data's sets), a "
+                              "design file, or '' (free proposals inside the renderable "
+                              "limits)"),
+    ParameterSpec("pool_size", 0, "adaptive with pool 'uniform': sets in the pool (0 = 6561)",
+                  0, 10**6),
     ParameterSpec("prior", "", "adaptive: feasibility model directory used as the prior"),
     ParameterSpec("goal", "successes", "adaptive: successes or map",
                   choices=ADAPTIVE_GOALS),

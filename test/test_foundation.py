@@ -198,8 +198,8 @@ def test_colcon_builds_both_packages_from_a_clone(tmp_path):
     assert built.returncode == 0, built.stdout[-3000:] + built.stderr[-3000:]
     install = workspace / "install"
     executables = sorted(p.name for p in (install / "pegimp_ros" / "lib" / "pegimp_ros").iterdir())
-    assert executables == ["fri_monitor", "pegimp", "predictor", "recorder", "robot_bridge",
-                           "trial_scheduler"]
+    assert executables == ["fri_monitor", "live_view", "pegimp", "predictor", "recorder",
+                           "robot_bridge", "trial_scheduler"]
     assert (install / "pegimp_ros" / "share" / "ament_index" / "resource_index" / "packages"
             / "pegimp_ros").is_file()
     assert (install / "pegimp_ros" / "share" / "pegimp_ros" / "package.xml").is_file()

@@ -17,6 +17,8 @@ from pegimp_ros.core.processes import StopFlag
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    """The ``fake-sunrise`` command. Long because it declares each fault option once, in the
+    order ``--help`` shows them."""
     parser = subparsers.add_parser(
         "fake-sunrise", help="run a fake KUKA Sunrise trial server (sim-driven) for testing",
         description="Serve the Sunrise command-channel protocol (docs/sunrise_protocol.md) on a "

@@ -41,6 +41,27 @@ GARBAGE_LINES: Final = (b"GARBAGE !!\n", b"W 1 not numbers at all\n", b"\xff\xfe
                         b"RESULT 1 maybe\n", b"\n")
 
 
+
+def _check_options(protocol_version: int, rot_damping: str, delay_s: float,
+                   resume_after_s: float | None, counts: dict[str, int | None],
+                   timeouts: dict[str, float]) -> None:
+    """The fake server's options, checked (ValueError naming the bad one)."""
+    if protocol_version < 1:
+        raise ValueError(f"protocol_version must be at least 1, got {protocol_version}")
+    if rot_damping not in p.ROT_DAMPING_MODES:
+        raise ValueError(f"rot_damping must be one of {', '.join(p.ROT_DAMPING_MODES)}")
+    for label, value in counts.items():
+        if value is not None and value < 1:
+            raise ValueError(f"{label} must be at least 1, got {value}")
+    if resume_after_s is not None and not (math.isfinite(resume_after_s)
+                                           and resume_after_s >= 0.0):
+        raise ValueError(f"resume_after_s must be finite and >= 0, got {resume_after_s}")
+    if not (math.isfinite(delay_s) and delay_s >= 0.0):
+        raise ValueError(f"delay_s must be finite and >= 0, got {delay_s}")
+    for label, limit in timeouts.items():
+        if not (math.isfinite(limit) and limit > 0.0):
+            raise ValueError(f"{label} must be positive and finite, got {limit}")
+
 class FakeSunriseServer:
     """In-process stand-in for the Sunrise Java application.
 
@@ -88,25 +109,12 @@ class FakeSunriseServer:
                  fri: FriSessionOptions | None = None, halted: str | None = None,
                  resume_after_s: float | None = None,
                  protocol_version: int = p.PROTOCOL_VERSION) -> None:
-        if protocol_version < 1:
-            raise ValueError(f"protocol_version must be at least 1, got {protocol_version}")
-        if rot_damping not in p.ROT_DAMPING_MODES:
-            raise ValueError(f"rot_damping must be one of {', '.join(p.ROT_DAMPING_MODES)}")
-        for label, value in (("drop_after_samples", drop_after_samples),
-                             ("garbage_every", garbage_every),
-                             ("oversized_every", oversized_every)):
-            if value is not None and value < 1:
-                raise ValueError(f"{label} must be at least 1, got {value}")
-        if resume_after_s is not None and not (math.isfinite(resume_after_s)
-                                               and resume_after_s >= 0.0):
-            raise ValueError(f"resume_after_s must be finite and >= 0, got {resume_after_s}")
-        if not (math.isfinite(delay_s) and delay_s >= 0.0):
-            raise ValueError(f"delay_s must be finite and >= 0, got {delay_s}")
-        for label, limit in (("client_timeout_s", client_timeout_s),
-                             ("handshake_timeout_s", handshake_timeout_s),
-                             ("write_timeout_s", write_timeout_s)):
-            if not (math.isfinite(limit) and limit > 0.0):
-                raise ValueError(f"{label} must be positive and finite, got {limit}")
+        _check_options(protocol_version, rot_damping, delay_s, resume_after_s,
+                       {"drop_after_samples": drop_after_samples, "garbage_every": garbage_every,
+                        "oversized_every": oversized_every},
+                       {"client_timeout_s": client_timeout_s,
+                        "handshake_timeout_s": handshake_timeout_s,
+                        "write_timeout_s": write_timeout_s})
         self._secret = (p.load_secret() if secret is None
                         else p.check_secret(secret, "the fake server's secret")).encode("ascii")
         self.host = host

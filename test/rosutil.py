@@ -5,6 +5,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from rclpy.executors import MultiThreadedExecutor
@@ -65,3 +66,19 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float = 10.0,
             return True
         time.sleep(period_s)
     return predicate()
+
+
+def pids_of(fragment: str) -> list[int]:
+    """Live (not zombie) processes whose command line contains ``fragment``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if fragment in command and state != "Z":
+            found.append(int(entry.name))
+    return found

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from rosutil import wait_until
+from rosutil import pids_of, wait_until
 from sunrise_servers import TEST_SECRET, VersionRefusingServer
 
 from pegimp_ros.campaign.store import (
@@ -46,20 +46,6 @@ def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return int(probe.getsockname()[1])
-
-
-def pids_of(fragment: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-                state = (entry / "stat").read_text().split()[2]
-            except OSError:
-                continue
-            if fragment in command and state != "Z":
-                pids.append(int(entry.name))
-    return pids
 
 
 def result_ids(directory: Path) -> list[int]:

@@ -19,7 +19,7 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
-from rosutil import wait_until
+from rosutil import pids_of, wait_until
 
 from pegimp_ros.campaign.provenance import NOT_A_CHECKOUT, git_state, software
 from pegimp_ros.records.campaign_dir import RESULTS_FILE
@@ -70,20 +70,6 @@ def mcap_custom_data(bag: Path) -> dict[str, str]:
 def result_count(out: Path) -> int:
     path = out / RESULTS_FILE
     return len(path.read_text().splitlines()) - 1 if path.exists() else 0
-
-
-def pids_of(fragment: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-                state = (entry / "stat").read_text().split()[2]
-            except OSError:
-                continue
-            if fragment in command and state != "Z":
-                pids.append(int(entry.name))
-    return pids
 
 
 def tree_sha256(directory: Path) -> str:

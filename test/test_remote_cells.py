@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from rosutil import Collector, Spinner, wait_until
+from rosutil import Collector, Spinner, pids_of, wait_until
 
 from pegimp_msgs.msg import CampaignStatus
 from pegimp_ros.campaign.notices import NoticeKind
@@ -30,21 +30,6 @@ ENV = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
 
 def pegimp(*args: str) -> list[str]:
     return [sys.executable, "-m", "pegimp_ros.cli.main", *args]
-
-
-def pids_of(fragment: str) -> list[int]:
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except (OSError, IndexError):
-            continue
-        if fragment in command and state != "Z":
-            found.append(int(entry.name))
-    return found
 
 
 def stop(process: subprocess.Popen[str]) -> tuple[str, str]:

@@ -10,7 +10,10 @@ senders never reach it again. The campaign then sees results come in that the ba
 and the recorder's own count of each cell's TrialResults on disk (its RecorderStatus). A cell
 is *unheard* when at least :data:`UNHEARD_RESULTS` of its results came in more than
 ``after_s`` ago, after the bag's count of that cell last grew, while the recorder's status
-kept coming (a stalled recorder publishes none and is waited for). The run then starts the
+kept coming (a stalled recorder publishes none and is waited for). Only a cell the recorder
+has written a result of in this bag counts: a recorder just started may have missed the
+results sent before it matched, and the scheduler may send nothing more until they are dealt
+with (that is the scheduler's to settle, not a deaf recorder). The run then starts the
 recorder again, into the next bag; the scheduler runs again only the trials whose results are
 in no bag.
 """
@@ -64,7 +67,9 @@ class RecorderWatch:
             return []  # no status lately: a stalled recorder is waited for
         cells = []
         for cell, times in received.items():
-            start = max(self._since, self._grew_at.get(cell, self._since))
+            if cell not in self._grew_at:
+                continue  # nothing of it written yet in this bag
+            start = max(self._since, self._grew_at[cell])
             missing = [t for t in times if t > start and now - t > self.after_s]
             if len(missing) >= UNHEARD_RESULTS:
                 cells.append(cell)

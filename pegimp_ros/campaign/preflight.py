@@ -66,6 +66,10 @@ class Check:
         text = f"{self.status:<4} {self.name}: {self.detail}"
         return f"{text} -> {self.fix}" if self.fix else text
 
+#: ROS_DOMAIN_ID values that work on every PC (docs/deployment.md): each domain has its own
+#: UDP ports, and above 101 they run into the ephemeral ports on Linux.
+ROS_DOMAIN_IDS: Final = range(0, 102)
+
 
 def failed(checks: Sequence[Check]) -> bool:
     """True when any check failed."""
@@ -481,11 +485,12 @@ def ros_checks(environ: Mapping[str, str], remote_cells: Sequence[str] = (),
     domain = environ.get("ROS_DOMAIN_ID", "").strip()
     if not domain:
         checks.append(Check(OK, "ROS domain", "ROS_DOMAIN_ID unset: domain 0"))
-    elif domain.isdigit() and 0 <= int(domain) <= 101:
+    elif domain.isdigit() and int(domain) in ROS_DOMAIN_IDS:
         checks.append(Check(OK, "ROS domain", f"ROS_DOMAIN_ID={domain}"))
     else:
         checks.append(Check(FAIL, "ROS domain", f"ROS_DOMAIN_ID={domain} is not a usable domain",
-                            "export ROS_DOMAIN_ID=N with N in 0..101, the same on every PC"))
+                            f"export ROS_DOMAIN_ID=N with N in {ROS_DOMAIN_IDS.start}.."
+                            f"{ROS_DOMAIN_IDS.stop - 1}, the same on every PC"))
     scope = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip() or "SUBNET (unset)"
     peers = environ.get("ROS_STATIC_PEERS", "").strip()
     checks.append(Check(OK, "ROS discovery", f"ROS_AUTOMATIC_DISCOVERY_RANGE={scope}, "

@@ -17,6 +17,7 @@ import os
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Final
 
+from pegimp_ros.campaign.preflight import ROS_DOMAIN_IDS
 from pegimp_ros.cli.main import CommandError
 from pegimp_ros.robot.base import BackendOption, OptionValue
 from pegimp_ros.robot.registry import all_backend_options, backend_class
@@ -29,9 +30,6 @@ _NODE_TABLES: Final = {
     "robot_bridge": ("pegimp_ros.nodes.robot_bridge", "BRIDGE_PARAMETERS"),
     "fri_monitor": ("pegimp_ros.nodes.fri_monitor", "FRI_MONITOR_PARAMETERS"),
 }
-#: ROS_DOMAIN_ID values that work on every PC (docs/deployment.md): each domain has its own
-#: UDP ports, and above 101 they run into the ephemeral ports on Linux.
-ROS_DOMAIN_IDS: Final = range(0, 102)
 
 
 def int_at_least(minimum: int) -> Callable[[str], int]:
